@@ -1,0 +1,262 @@
+"""Environments: footprint masks (synthetic or real), crops, buildings, heights; 2D obstacle grids.
+
+The paper's step (its section "The training data sets"): take a random crop of a building-footprint
+mask, separate the buildings by flood fill, give each its own height drawn U(0, 1). DESIGN.md adds
+the map scale: a map of ``M`` cells is a crop of ``crop_px`` source pixels (1 m per pixel) resampled
+to ``M`` cells, a cell being a building when at least half of its block is.
+
+Sources
+-------
+``"synthetic"``
+    :func:`repro.synthetic.synthetic_mask`, a stationary generator at 1 m per pixel, so a draw of
+    ``crop_px`` pixels is distributed like a random crop of a large tile.
+``"masks:PATH"``
+    A folder of binary PNG/TIFF masks laid out like the Massachusetts Buildings dataset
+    (``PATH/*.tif`` or ``PATH/map/*.tif``, 1500 x 1500 at 1 m per pixel), or one mask file.
+    Crops are drawn uniformly over (file, offset), seeded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from repro.errors import ReproError
+
+__all__ = [
+    "Environment",
+    "MASK_SUFFIXES",
+    "list_masks",
+    "load_mask",
+    "crop_mask",
+    "resample_mask",
+    "label_buildings",
+    "building_heights",
+    "heights_from_mask",
+    "sample_environment",
+    "validate_heights",
+    "random_obstacles_2d",
+]
+
+MASK_SUFFIXES = (".tif", ".tiff", ".png")
+
+
+@dataclass
+class Environment:
+    """A sampled 3D environment.
+
+    Attributes
+    ----------
+    heights : (M, M) float64, obstacle tops in domain units (0 = street), values exactly
+        representable in float32 (the precision every viewshed is stored at).
+    labels : (M, M) int32, building id per cell (0 = street), from flood fill.
+    n_buildings : int
+    top : float, the domain top (free space in a column is (heights, top]).
+    meta : dict, how it was made (source, crop_px, seed, crop origin, file).
+    """
+
+    heights: np.ndarray
+    labels: np.ndarray
+    n_buildings: int
+    top: float = 1.0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def building_fraction(self) -> float:
+        return float(np.mean(self.labels > 0))
+
+
+# --------------------------------------------------------------------------------------------
+# Masks
+# --------------------------------------------------------------------------------------------
+
+
+def list_masks(path) -> list[Path]:
+    """Mask files under ``path``: the file itself, ``path/*.{tif,tiff,png}``, or ``path/map/*``."""
+    p = Path(path)
+    if p.is_file():
+        return [p]
+    if not p.is_dir():
+        raise ReproError(f"mask source {str(p)!r} does not exist; give a folder of PNG/TIFF masks or one mask file")
+    for d in (p, p / "map"):
+        files = sorted(f for f in d.glob("*") if f.suffix.lower() in MASK_SUFFIXES and f.is_file())
+        if files:
+            return files
+    raise ReproError(f"no PNG/TIFF mask in {str(p)!r} (nor in its map/ folder)")
+
+
+def load_mask(path) -> np.ndarray:
+    """Read a binary footprint mask: bool (H, W), True = building.
+
+    Any image Pillow reads (PNG, TIFF; grey, RGB or palette): a pixel is a building when any
+    channel is above half the image's maximum (masks store 0/1 or 0/255).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    try:
+        with Image.open(p) as im:
+            im.load()
+            arr = np.asarray(im)
+    except FileNotFoundError:
+        raise ReproError(f"mask file {str(p)!r} does not exist") from None
+    except (UnidentifiedImageError, OSError, ValueError) as err:
+        raise ReproError(f"cannot read {str(p)!r} as an image ({type(err).__name__}); give a PNG or TIFF mask") from None
+    if arr.ndim == 3:
+        arr = arr.max(axis=2)
+    if arr.ndim != 2 or arr.size == 0:
+        raise ReproError(f"{str(p)!r} is not a 2D image")
+    arr = arr.astype(np.float64)
+    top = arr.max()
+    return arr > (top / 2.0) if top > 0 else np.zeros(arr.shape, dtype=bool)
+
+
+def crop_mask(mask: np.ndarray, size: int, rng: np.random.Generator) -> tuple[np.ndarray, tuple[int, int]]:
+    """A uniformly random ``size`` x ``size`` crop; returns (crop, (row0, col0))."""
+    h, w = mask.shape
+    if size > h or size > w:
+        raise ReproError(f"a crop of {size} px does not fit in a {h} x {w} mask; lower crop_px or use larger masks")
+    r0 = int(rng.integers(0, h - size + 1))
+    c0 = int(rng.integers(0, w - size + 1))
+    return mask[r0 : r0 + size, c0 : c0 + size].copy(), (r0, c0)
+
+
+def resample_mask(mask: np.ndarray, size: int) -> np.ndarray:
+    """Resample a square mask to ``size`` x ``size`` cells: block mean >= 0.5 is a building.
+
+    ``mask.shape[0]`` must be a multiple of ``size`` (crop_px = n * M); n = 1 returns a copy.
+    """
+    n = mask.shape[0]
+    if mask.shape[0] != mask.shape[1]:
+        raise ReproError(f"resample needs a square mask, got {mask.shape[0]} x {mask.shape[1]}")
+    if n % size:
+        raise ReproError(f"crop_px ({n}) must be a multiple of the map size ({size})")
+    f = n // size
+    if f == 1:
+        return mask.astype(bool, copy=True)
+    return mask.reshape(size, f, size, f).mean(axis=(1, 3)) >= 0.5
+
+
+def label_buildings(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Flood fill: connected components of the footprint (4-connectivity). (labels int32, count)."""
+    labels, n = ndimage.label(np.asarray(mask, dtype=bool))
+    return labels.astype(np.int32), int(n)
+
+
+def building_heights(labels: np.ndarray, n: int, rng: np.random.Generator, low: float = 0.0, high: float = 1.0):
+    """One height per building drawn U(low, high), rounded to float32; street = 0. (M, M) float64.
+
+    U(0, 1) draws are strictly positive in practice (numpy draws in [0, 1)); a draw of exactly 0
+    would turn a building into street, so draws are kept at least the smallest float32 above 0.
+    """
+    draws = rng.uniform(low, high, size=n).astype(np.float32)
+    draws = np.maximum(draws, np.nextafter(np.float32(0), np.float32(1)))
+    table = np.concatenate([[np.float32(0)], draws]).astype(np.float64)
+    return table[labels]
+
+
+def heights_from_mask(mask: np.ndarray, rng: np.random.Generator, low: float = 0.0, high: float = 1.0):
+    """The paper's step: label buildings and give each a U(low, high) height. (heights, labels, n)."""
+    labels, n = label_buildings(mask)
+    return building_heights(labels, n, rng, low, high), labels, n
+
+
+def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int) -> tuple[np.ndarray, dict]:
+    if source == "synthetic":
+        from repro.synthetic import synthetic_mask
+
+        return synthetic_mask(crop_px, int(rng.integers(2**63 - 1))), {"source": "synthetic"}
+    if isinstance(source, str) and source.startswith("masks:"):
+        files = list_masks(source[len("masks:") :])
+        f = files[int(rng.integers(len(files)))]
+        crop, origin = crop_mask(load_mask(f), crop_px, rng)
+        return crop, {"source": "masks", "file": str(f), "crop_origin": list(origin)}
+    raise ReproError(f"unknown environment source {source!r}; use 'synthetic' or 'masks:DIR'")
+
+
+def sample_environment(
+    size: int = 128,
+    seed: int = 0,
+    source: str = "synthetic",
+    crop_px: int | None = None,
+    top: float = 1.0,
+) -> Environment:
+    """Sample one 3D environment as the paper does, at the map scale of DESIGN.md.
+
+    Parameters
+    ----------
+    size : int, M (cells per side), 32..512 typical
+    seed : int, the only source of randomness
+    source : "synthetic" or "masks:PATH"
+    crop_px : source pixels (1 m each) per side of the crop; a multiple of ``size``; default
+        ``2 * size`` (2 m per cell, the default profile's scale until calibration decides)
+    top : the domain top, >= 1 since heights are drawn U(0, 1) as in the paper (default 1)
+
+    Returns
+    -------
+    Environment
+    """
+    size = int(size)
+    if size < 2:
+        raise ReproError(f"map size must be >= 2 cells, got {size}")
+    crop_px = 2 * size if crop_px is None else int(crop_px)
+    if crop_px < size or crop_px % size:
+        raise ReproError(f"crop_px ({crop_px}) must be a positive multiple of the map size ({size})")
+    if not (np.isfinite(top) and top >= 1.0):
+        raise ReproError(f"top must be >= 1 (building heights are drawn U(0, 1)), got {top!r}")
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), size, crop_px]))
+    mask, meta = _source_mask(source, crop_px, rng, seed)
+    cells = resample_mask(mask, size)
+    heights, labels, n = heights_from_mask(cells, rng)
+    if n and not np.any(labels == 0):
+        raise ReproError("the sampled map has no street cell; try another seed")
+    meta.update({"size": size, "crop_px": crop_px, "seed": int(seed), "metres_per_cell": crop_px / size})
+    return Environment(heights=heights, labels=labels, n_buildings=n, top=float(top), meta=meta)
+
+
+def validate_heights(heights, top: float = 1.0, need_street: bool = True) -> np.ndarray:
+    """Check a height map for use: 2D, finite, >= 0, <= top, and (optionally) a street cell.
+
+    Returns the map as C-contiguous float64.
+    """
+    from repro.coverage import check_top
+    from repro.visibility import _as_heights
+
+    h = _as_heights(heights)
+    check_top(h, top)
+    if need_street and not np.any(h == 0):
+        raise ReproError("the map has no street cell (height 0) to place a sensor on; use anywhere placement")
+    return h
+
+
+# --------------------------------------------------------------------------------------------
+# 2D environments
+# --------------------------------------------------------------------------------------------
+
+
+def random_obstacles_2d(size: int = 64, seed: int = 0, n_obstacles: int = 8, max_extent: float = 0.2) -> np.ndarray:
+    """A 2D environment for the paper's illustrations: random rectangles and discs.
+
+    Returns bool (size, size), True = obstacle, with the border rows free so sensors fit anywhere
+    around the obstacles. ``max_extent`` is the largest obstacle side as a fraction of the map.
+    """
+    size = int(size)
+    if size < 8:
+        raise ReproError(f"a 2D environment needs at least 8 x 8 cells, got {size}")
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), size, 2]))
+    rr, cc = np.mgrid[0:size, 0:size]
+    obst = np.zeros((size, size), dtype=bool)
+    big = max(2, int(max_extent * size))
+    for _ in range(int(n_obstacles)):
+        h, w = rng.integers(2, big + 1, size=2)
+        r0 = int(rng.integers(1, size - h - 1))
+        c0 = int(rng.integers(1, size - w - 1))
+        if rng.uniform() < 0.7:
+            obst[r0 : r0 + h, c0 : c0 + w] = True
+        else:
+            rad = min(h, w) / 2.0
+            obst |= (rr - (r0 + rad)) ** 2 + (cc - (c0 + rad)) ** 2 <= rad**2
+    return obst

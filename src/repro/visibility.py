@@ -1,0 +1,507 @@
+"""Line-of-sight visibility on height fields (3D) and on obstacle grids (2D).
+
+Conventions (DESIGN.md): ``heights[r, c] >= 0`` is the obstacle top of the square column
+``(r, c)``; the terrain is point-sampled at cell centres. For a sensor at the centre of cell
+``s = (r0, c0)``, raised ``sensor_height`` above ``heights[s]``, ``g[r, c]`` is the lowest absolute
+height at which the vertical line through the centre of ``(r, c)`` is visible, never below the
+obstacle top: column ``(r, c)`` is seen on ``(g[r, c], top]``. Heights and g share the map's units
+(domain units, 0 = street).
+
+Two models:
+
+* ``sweep`` -- the single-pass sweep of Wang, Robinson & White (2000), each cell's horizon
+  interpolated from its two parents on the previous ring ("Edge" mode). It reproduces
+  ``gdal_viewshed -om DEM -cc 0 -oz <sensor_height>`` followed by ``g = max(output, heights)``.
+  O(M^2) per sensor.
+* ``r3`` -- the accuracy reference: for every target, the sight line is sampled at each crossing
+  of a row or column line through cell centres, the terrain linearly interpolated between the two
+  neighbouring centres there. O(M^3) per sensor.
+
+Kernels are numba-compiled (``cache=True``); the all-candidates kernels run ``parallel=True`` over
+blocks of sensors, each block with its own scratch, so a table of g for every candidate is written
+in place without temporaries (:func:`total_viewshed`) and maps whose table does not fit in memory are
+handled chunk by chunk (:func:`iter_viewsheds`) or by fused kernels that reduce as they go
+(:mod:`repro.coverage`).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from repro.errors import ReproError
+
+__all__ = [
+    "candidate_cells",
+    "viewshed",
+    "viewshed_r3",
+    "total_viewshed",
+    "iter_viewsheds",
+    "visibility_2d",
+    "table_nbytes",
+    "sweep_vs_r3",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------------------------
+
+
+def _as_heights(heights) -> np.ndarray:
+    h = np.asarray(heights)
+    if h.ndim != 2:
+        raise ReproError(f"heights must be a 2D array, got {h.ndim} dimension(s); pass one height map")
+    if h.shape[0] < 2 or h.shape[1] < 2:
+        raise ReproError(f"heights must be at least 2 x 2 cells, got {h.shape[0]} x {h.shape[1]}")
+    if not np.issubdtype(h.dtype, np.number) or np.issubdtype(h.dtype, np.complexfloating):
+        raise ReproError(f"heights must be real numbers, got dtype {h.dtype}")
+    h = np.ascontiguousarray(h, dtype=np.float64)
+    if not np.all(np.isfinite(h)):
+        raise ReproError("heights contain NaN or infinite values; fill them (e.g. with 0 for street)")
+    if h.min() < 0:
+        raise ReproError(f"heights must be >= 0 (0 = street), found {h.min():g}; shift or clip the map")
+    return h
+
+
+def _as_sensor(heights: np.ndarray, sensor) -> tuple[int, int]:
+    try:
+        r, c = (int(v) for v in sensor)
+    except (TypeError, ValueError):
+        raise ReproError(f"a sensor is a cell ROW,COL, got {sensor!r}") from None
+    n_rows, n_cols = heights.shape
+    if not (0 <= r < n_rows and 0 <= c < n_cols):
+        raise ReproError(
+            f"sensor ({r}, {c}) lies outside the {n_rows} x {n_cols} map; rows 0..{n_rows - 1}, "
+            f"columns 0..{n_cols - 1}"
+        )
+    return r, c
+
+
+def _as_candidates(heights: np.ndarray, candidates) -> np.ndarray:
+    cand = np.asarray(candidates)
+    if cand.ndim != 2 or cand.shape[1] != 2 or not np.issubdtype(cand.dtype, np.integer):
+        raise ReproError("candidates must be an (n, 2) integer array of ROW, COL cells")
+    n_rows, n_cols = heights.shape
+    if cand.size and (
+        cand[:, 0].min() < 0 or cand[:, 0].max() >= n_rows or cand[:, 1].min() < 0 or cand[:, 1].max() >= n_cols
+    ):
+        raise ReproError(f"candidate cells must lie inside the {n_rows} x {n_cols} map")
+    return np.ascontiguousarray(cand, dtype=np.int64)
+
+
+def candidate_cells(heights, where: str = "street") -> np.ndarray:
+    """Cells where a sensor may stand, in row-major order.
+
+    Parameters
+    ----------
+    heights : (M, N) float array
+        Obstacle tops, 0 = street.
+    where : {"street", "anywhere"}
+        ``"street"``: cells with ``heights == 0`` (the paper's sensors in the streets);
+        ``"anywhere"``: every cell (rooftops included).
+
+    Returns
+    -------
+    (n, 2) int64 array of ``(row, col)``.
+    """
+    h = _as_heights(heights)
+    if where == "street":
+        mask = h == 0
+    elif where == "anywhere":
+        mask = np.ones(h.shape, dtype=bool)
+    else:
+        raise ReproError(f"candidates must be 'street' or 'anywhere', got {where!r}")
+    cells = np.argwhere(mask).astype(np.int64)
+    if len(cells) == 0:
+        raise ReproError("the map has no street cell (heights == 0) to place a sensor on; use anywhere placement")
+    return cells
+
+
+def table_nbytes(shape: tuple[int, int], n_candidates: int) -> int:
+    """Bytes of a float32 table of g for ``n_candidates`` sensors on a map of ``shape``."""
+    return int(n_candidates) * int(shape[0]) * int(shape[1]) * 4
+
+
+# --------------------------------------------------------------------------------------------
+# Wang-Robinson-White sweep ("Edge" mode), GDAL-exact
+# --------------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, inline="always")
+def _settle(Z, out, heights, r, c, dfz, zo):
+    # g = max(horizon, obstacle top); the effective surface carried outward is max(terrain, horizon).
+    h = heights[r, c]
+    v = dfz + zo
+    out[r, c] = v if v > h else h
+    own = h - zo
+    Z[r, c] = dfz if dfz > own else own
+
+
+@nb.njit(cache=True)
+def _sweep(heights, r0, c0, sensor_height, Z, out):
+    """g for one sensor into ``out`` (any float dtype), using ``Z`` (float64, map-shaped) as scratch.
+
+    ``Z`` holds the effective surface relative to the observer, max(terrain, horizon) - zo. A cell
+    at offsets (xoff, yoff) takes its horizon from its two parents on the previous ring, as GDAL's
+    "Edge" mode does: y-major cells (xoff < yoff) from the previous row, x-major cells from the
+    previous column, diagonal and axis cells by straight-line extrapolation. Those dependencies
+    let the y-major octants run row by row and the x-major ones column by column with no chain
+    inside a row or column (GDAL scans lines, so its x-major cells wait on their left neighbour);
+    the values are GDAL's up to rounding of a division.
+    """
+    n_rows, n_cols = heights.shape
+    zo = heights[r0, c0] + sensor_height
+    Z[r0, c0] = heights[r0, c0] - zo
+    out[r0, c0] = heights[r0, c0]
+    left, right, up, down = c0, n_cols - 1 - c0, r0, n_rows - 1 - r0
+    # the observer's row and column: straight lines; the four neighbours see their own top
+    for c in range(c0 - 1, -1, -1):
+        d = c0 - c
+        _settle(Z, out, heights, r0, c, heights[r0, c] - zo if d == 1 else Z[r0, c + 1] * d / (d - 1), zo)
+    for c in range(c0 + 1, n_cols):
+        d = c - c0
+        _settle(Z, out, heights, r0, c, heights[r0, c] - zo if d == 1 else Z[r0, c - 1] * d / (d - 1), zo)
+    for r in range(r0 - 1, -1, -1):
+        d = r0 - r
+        _settle(Z, out, heights, r, c0, heights[r, c0] - zo if d == 1 else Z[r + 1, c0] * d / (d - 1), zo)
+    for r in range(r0 + 1, n_rows):
+        d = r - r0
+        _settle(Z, out, heights, r, c0, heights[r, c0] - zo if d == 1 else Z[r - 1, c0] * d / (d - 1), zo)
+    # y-major octants and the diagonals, row by row
+    for sr in (-1, 1):
+        nr = up if sr < 0 else down
+        for yoff in range(1, nr + 1):
+            r = r0 + sr * yoff
+            last = r - sr
+            inv = 1.0 / (yoff - 1) if yoff > 1 else 0.0
+            m = min(yoff - 1, right)
+            for c in range(c0 + 1, c0 + m + 1):
+                xoff = c - c0
+                _settle(Z, out, heights, r, c, (Z[last, c - 1] * xoff + Z[last, c] * (yoff - xoff)) * inv, zo)
+            m = min(yoff - 1, left)
+            for c in range(c0 - m, c0):
+                xoff = c0 - c
+                _settle(Z, out, heights, r, c, (Z[last, c + 1] * xoff + Z[last, c] * (yoff - xoff)) * inv, zo)
+            if yoff <= right:
+                c = c0 + yoff
+                _settle(Z, out, heights, r, c, heights[r, c] - zo if yoff == 1 else Z[last, c - 1] * yoff * inv, zo)
+            if yoff <= left:
+                c = c0 - yoff
+                _settle(Z, out, heights, r, c, heights[r, c] - zo if yoff == 1 else Z[last, c + 1] * yoff * inv, zo)
+    # x-major octants, column by column
+    for sc in (-1, 1):
+        nc = left if sc < 0 else right
+        for xoff in range(2, nc + 1):
+            c = c0 + sc * xoff
+            prev = c - sc
+            inv = 1.0 / (xoff - 1)
+            m = min(xoff - 1, down)
+            for r in range(r0 + 1, r0 + m + 1):
+                yoff = r - r0
+                _settle(Z, out, heights, r, c, (Z[r - 1, prev] * yoff + Z[r, prev] * (xoff - yoff)) * inv, zo)
+            m = min(xoff - 1, up)
+            for r in range(r0 - m, r0):
+                yoff = r0 - r
+                _settle(Z, out, heights, r, c, (Z[r + 1, prev] * yoff + Z[r, prev] * (xoff - yoff)) * inv, zo)
+
+
+@nb.njit(cache=True, parallel=True)
+def _total_sweep(heights, cand, sensor_height, out, n_blocks):
+    n = cand.shape[0]
+    n_rows, n_cols = heights.shape
+    for b in nb.prange(n_blocks):
+        Z = np.empty((n_rows, n_cols), dtype=np.float64)
+        # sweep into a cache-resident buffer, then copy it out in one contiguous pass: the sweep
+        # writes x-major cells column-wise, which thrashes the cache when aimed at a large table
+        buf = np.empty((n_rows, n_cols), dtype=out.dtype)
+        lo = b * n // n_blocks
+        hi = (b + 1) * n // n_blocks
+        for i in range(lo, hi):
+            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, buf)
+            dst = out[i]
+            for r in range(n_rows):
+                for c in range(n_cols):
+                    dst[r, c] = buf[r, c]
+
+
+# --------------------------------------------------------------------------------------------
+# R3 reference
+# --------------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True)
+def _r3_target(heights, r0, c0, zo, r1, c1):
+    """Horizon height over target (r1, c1): the sight line sampled at every row/column centre line."""
+    dr = r1 - r0
+    dc = c1 - c0
+    n_rows, n_cols = heights.shape
+    best = -np.inf  # max over samples of (z - zo) / t, t in (0, 1) the fraction of the way
+    adc = abs(dc)
+    adr = abs(dr)
+    # crossings of column centre lines c = c0 + s * sign(dc), s = 1 .. |dc| - 1
+    sc = 1 if dc > 0 else -1
+    for s in range(1, adc):
+        t = s / adc
+        c = c0 + s * sc
+        rf = r0 + t * dr
+        ri = int(np.floor(rf))
+        f = rf - ri
+        if f > 0.0 and ri + 1 < n_rows:
+            z = heights[ri, c] * (1.0 - f) + heights[ri + 1, c] * f
+        else:
+            z = heights[ri, c]
+        v = (z - zo) / t
+        if v > best:
+            best = v
+    sr = 1 if dr > 0 else -1
+    for s in range(1, adr):
+        t = s / adr
+        r = r0 + s * sr
+        cf = c0 + t * dc
+        ci = int(np.floor(cf))
+        f = cf - ci
+        if f > 0.0 and ci + 1 < n_cols:
+            z = heights[r, ci] * (1.0 - f) + heights[r, ci + 1] * f
+        else:
+            z = heights[r, ci]
+        v = (z - zo) / t
+        if v > best:
+            best = v
+    return zo + best
+
+
+@nb.njit(cache=True, parallel=True)
+def _r3(heights, r0, c0, sensor_height, out):
+    n_rows, n_cols = heights.shape
+    zo = heights[r0, c0] + sensor_height
+    for r1 in nb.prange(n_rows):
+        for c1 in range(n_cols):
+            h = heights[r1, c1]
+            if r1 == r0 and c1 == c0:
+                out[r1, c1] = h
+                continue
+            v = _r3_target(heights, r0, c0, zo, r1, c1)
+            out[r1, c1] = v if v > h else h
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------
+
+
+def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep") -> np.ndarray:
+    """g for one sensor.
+
+    Parameters
+    ----------
+    heights : (M, N) float array
+        Obstacle tops, >= 0, domain units.
+    sensor : (row, col)
+        The sensor's cell; it stands at the cell centre, ``sensor_height`` above ``heights[sensor]``.
+    sensor_height : float
+        Height of the sensor above the obstacle top of its cell, domain units (default 0).
+    model : {"sweep", "r3"}
+        ``"sweep"``: Wang-Robinson-White Edge sweep (GDAL-exact); ``"r3"``: the sight-line reference.
+
+    Returns
+    -------
+    g : (M, N) float64 array
+        Lowest visible absolute height over each cell centre, ``g >= heights``.
+    """
+    h = _as_heights(heights)
+    r0, c0 = _as_sensor(h, sensor)
+    sh = float(sensor_height)
+    if not np.isfinite(sh) or sh < 0:
+        raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
+    out = np.empty(h.shape, dtype=np.float64)
+    if model == "sweep":
+        _sweep(h, r0, c0, sh, np.empty(h.shape, dtype=np.float64), out)
+    elif model == "r3":
+        _r3(h, r0, c0, sh, out)
+    else:
+        raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
+    return out
+
+
+def viewshed_r3(heights, sensor, sensor_height: float = 0.0) -> np.ndarray:
+    """The R3 reference viewshed; see :func:`viewshed` with ``model="r3"``."""
+    return viewshed(heights, sensor, sensor_height, model="r3")
+
+
+def _n_blocks(n: int) -> int:
+    return max(1, min(n, 8 * nb.get_num_threads()))
+
+
+def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+    """g of every candidate at once (sweep model), as a float32 table.
+
+    Parameters
+    ----------
+    heights : (M, N) float array
+    candidates : (n, 2) int array of (row, col), e.g. from :func:`candidate_cells`
+    sensor_height : float
+    out : optional (n, M, N) float32 C-contiguous array to write into (e.g. a memmap)
+
+    Returns
+    -------
+    table : (n, M, N) float32 array; ``table[i]`` is g of ``candidates[i]`` rounded to float32.
+        At 128 x 128 with about 14,000 street cells this is about 0.9 GB.
+    """
+    h = _as_heights(heights)
+    cand = _as_candidates(h, candidates)
+    sh = float(sensor_height)
+    shape = (len(cand),) + h.shape
+    if out is None:
+        try:
+            out = np.empty(shape, dtype=np.float32)
+        except MemoryError:
+            raise ReproError(
+                f"a g table of {table_nbytes(h.shape, len(cand)) / 2**30:.1f} GiB does not fit in memory; "
+                "use the streamed path (iter_viewsheds or the streamed gain kernels)"
+            ) from None
+    elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise ReproError(f"out must be a C-contiguous float32 array of shape {shape}")
+    if len(cand):
+        _total_sweep(h, cand, sh, out, _n_blocks(len(cand)))
+    return out
+
+
+def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int = 256):
+    """Stream g for many candidates, ``chunk`` at a time, reusing one float32 buffer.
+
+    Yields ``(start, block)`` where ``block[j]`` is g of ``candidates[start + j]``; the buffer is
+    overwritten by the next chunk, so reduce or copy it before advancing.
+    """
+    h = _as_heights(heights)
+    cand = _as_candidates(h, candidates)
+    if chunk < 1:
+        raise ReproError(f"chunk must be >= 1, got {chunk}")
+    buf = np.empty((min(chunk, max(len(cand), 1)),) + h.shape, dtype=np.float32)
+    for start in range(0, len(cand), chunk):
+        part = cand[start : start + chunk]
+        block = buf[: len(part)]
+        _total_sweep(h, part, float(sensor_height), block, _n_blocks(len(part)))
+        yield start, block
+
+
+# --------------------------------------------------------------------------------------------
+# 2D: exact segment / cell test
+# --------------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True)
+def _segment_blocked(obst, a0, a1, b0, b1, transposed):
+    """Does the segment between centres (a0, a1) -> (b0, b1) meet a closed obstacle square?
+
+    Coordinates are (major, minor) with |b0 - a0| >= |b1 - a1| and b0 > a0; cell (i, j) is the
+    square [i - 1/2, i + 1/2] x [j - 1/2, j + 1/2]. Exact integer arithmetic: along the major axis
+    the minor coordinate is m(x) = a1 + (x - a0) * d1 / d0; every test is scaled by 2 * d0.
+    """
+    d0 = b0 - a0
+    d1 = b1 - a1
+    for i in range(a0, b0 + 1):
+        # the part of the segment inside the major slab [i - 1/2, i + 1/2], in doubled coordinates
+        x2lo = max(2 * i - 1, 2 * a0)
+        x2hi = min(2 * i + 1, 2 * b0)
+        # minor coordinate scaled by 2 * d0: M(x2) = 2*d0*a1 + (x2 - 2*a0) * d1
+        m_lo = 2 * d0 * a1 + (x2lo - 2 * a0) * d1
+        m_hi = 2 * d0 * a1 + (x2hi - 2 * a0) * d1
+        if m_lo > m_hi:
+            m_lo, m_hi = m_hi, m_lo
+        # rows j whose closed interval [j - 1/2, j + 1/2] meets [m_lo, m_hi] / (2 d0):
+        # (2j - 1) d0 <= m_hi and (2j + 1) d0 >= m_lo
+        j_lo = -((-(m_lo - d0)) // (2 * d0))  # ceil((m_lo - d0) / (2 d0))
+        j_hi = (m_hi + d0) // (2 * d0)  # floor((m_hi + d0) / (2 d0))
+        for j in range(j_lo, j_hi + 1):
+            if transposed:
+                if 0 <= j < obst.shape[0] and 0 <= i < obst.shape[1] and obst[j, i]:
+                    return True
+            else:
+                if 0 <= i < obst.shape[0] and 0 <= j < obst.shape[1] and obst[i, j]:
+                    return True
+    return False
+
+
+@nb.njit(cache=True, parallel=True)
+def _vis2d(obst, r0, c0, out):
+    n_rows, n_cols = obst.shape
+    for r in nb.prange(n_rows):
+        for c in range(n_cols):
+            if obst[r, c]:
+                out[r, c] = False
+                continue
+            dr = r - r0
+            dc = c - c0
+            if dr == 0 and dc == 0:
+                out[r, c] = True
+            elif abs(dr) >= abs(dc):
+                if dr > 0:
+                    out[r, c] = not _segment_blocked(obst, r0, c0, r, c, False)
+                else:
+                    out[r, c] = not _segment_blocked(obst, r, c, r0, c0, False)
+            else:
+                if dc > 0:
+                    out[r, c] = not _segment_blocked(obst, c0, r0, c, r, True)
+                else:
+                    out[r, c] = not _segment_blocked(obst, c, r, c0, r0, True)
+
+
+def visibility_2d(obstacles, sensor) -> np.ndarray:
+    """phi_x on a 2D obstacle grid: which free cells the sensor sees.
+
+    Parameters
+    ----------
+    obstacles : (M, N) bool array, True = obstacle
+    sensor : (row, col) of a free cell
+
+    Returns
+    -------
+    (M, N) bool array: True where the segment between the two cell centres meets no obstacle cell
+    (cells are closed squares, so a sight line through the corner between two obstacles is
+    blocked). Obstacle cells are never visible.
+    """
+    obst = np.asarray(obstacles)
+    if obst.ndim != 2:
+        raise ReproError(f"obstacles must be a 2D boolean grid, got {obst.ndim} dimension(s)")
+    obst = np.ascontiguousarray(obst, dtype=np.bool_)
+    r0, c0 = _as_sensor(obst, sensor)
+    if obst[r0, c0]:
+        raise ReproError(f"sensor ({r0}, {c0}) stands in an obstacle; pick a free cell")
+    out = np.empty(obst.shape, dtype=np.bool_)
+    _vis2d(obst, r0, c0, out)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Accuracy of the sweep against R3
+# --------------------------------------------------------------------------------------------
+
+
+def sweep_vs_r3(heights, sensors, sensor_height: float = 0.0, top: float = 1.0) -> dict:
+    """How much visible volume the sweep gains or loses against the R3 reference, per sensor.
+
+    Parameters
+    ----------
+    heights : (M, N) float array
+    sensors : (n, 2) int array
+    sensor_height, top : floats, domain units
+
+    Returns
+    -------
+    dict of float64 (n,) arrays, volumes in domain units (dx = 1 / max(M, N)):
+    ``sweep`` and ``r3`` (volume each model sees), ``gained`` (seen by the sweep, hidden in R3),
+    ``lost`` (seen in R3, hidden by the sweep). ``sweep - r3 == gained - lost``.
+    """
+    h = _as_heights(heights)
+    cand = _as_candidates(h, sensors)
+    area = (1.0 / max(h.shape)) ** 2
+    out = {key: np.empty(len(cand)) for key in ("sweep", "r3", "gained", "lost")}
+    for i, s in enumerate(cand):
+        gs = np.minimum(viewshed(h, s, sensor_height), top)
+        gr = np.minimum(viewshed_r3(h, s, sensor_height), top)
+        out["sweep"][i] = area * np.sum(top - gs)
+        out["r3"][i] = area * np.sum(top - gr)
+        out["gained"][i] = area * np.sum(np.maximum(gr - gs, 0.0))
+        out["lost"][i] = area * np.sum(np.maximum(gs - gr, 0.0))
+    return out

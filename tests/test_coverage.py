@@ -1,0 +1,198 @@
+"""The objective: Psi, A_i, f_k, V_i, G_k against brute force, and the paper's propositions."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import blocky_map
+from repro import coverage as cv
+from repro.errors import ReproError
+from repro.visibility import candidate_cells, total_viewshed
+
+
+def _table(h, sensor_height=0.0):
+    cells = candidate_cells(h)
+    return cells, total_viewshed(h, cells, sensor_height)
+
+
+# --------------------------------------------------------------------------------------------
+# References written independently of the kernels
+# --------------------------------------------------------------------------------------------
+
+
+def f_reference(E, subset, weights, top=1.0):
+    """f_k by sorting, float64: E (n, M, N) holds e_x = min(g_x, top)."""
+    k = len(weights)
+    shape = E.shape[1:]
+    vals = np.full((max(k, len(subset)),) + shape, top)
+    if len(subset):
+        vals[: len(subset)] = E[list(subset)]
+    psi = np.sort(vals, axis=0)[:k]
+    area = 1.0 / max(shape) ** 2
+    return float(np.dot(weights, area * np.sum(top - psi, axis=(1, 2))))
+
+
+def voxel_volumes(h, gs, k, top, levels):
+    """A_i by counting voxels: a voxel centre z in column (r, c) is seen by x iff z > g_x and z > h."""
+    z = (np.arange(levels) + 0.5) * top / levels  # (L,)
+    free = z[None, None, :] > h[:, :, None]
+    count = np.zeros(h.shape + (levels,), dtype=np.int32)
+    for g in gs:
+        count += (z[None, None, :] > g[:, :, None]) & free
+    vox = (1.0 / max(h.shape)) ** 2 * top / levels
+    return np.array([vox * np.sum(count >= i) for i in range(1, k + 1)])
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def test_psi_is_the_n_min(map32):
+    cells, table = _table(map32)
+    rng = np.random.default_rng(0)
+    P = rng.choice(len(cells), 7, replace=False)
+    psi = cv.psi_of(table[P], 3)
+    expect = np.sort(np.minimum(table[P].astype(np.float64), 1.0), axis=0)[:3]
+    assert np.array_equal(psi, expect.astype(np.float32))
+    few = cv.psi_of(table[P[:2]], 3)  # fewer sensors than k: the rest is top
+    assert np.all(few[2] == 1.0) and np.all(few[1] <= 1.0)
+    assert np.array_equal(cv.psi_of([], 3, shape=map32.shape), cv.empty_psi(map32.shape, 3))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_order_volumes_match_voxel_count(seed):
+    h = blocky_map(16, seed)
+    cells = candidate_cells(h)
+    rng = np.random.default_rng(seed)
+    P = cells[rng.choice(len(cells), 6, replace=False)]
+    table = total_viewshed(h, P, 0.05)
+    top, levels = 1.0, 4000
+    A = cv.order_volumes(cv.psi_of(table, 4, top), top)
+    V = voxel_volumes(h, table.astype(np.float64), 4, top, levels)
+    # each column's set {z: seen >= i times} is one interval (Psi_i, top]: at most one voxel off
+    assert np.all(np.abs(A - V) <= h.size * (1.0 / 16) ** 2 * top / levels)
+    assert np.all(np.diff(A) <= 0)  # A_1 >= A_2 >= ...
+    assert A[0] > 0.3 * cv.free_volume(h, top)
+
+
+def test_gains_are_marginal_volumes(map32):
+    cells, table = _table(map32)
+    rng = np.random.default_rng(1)
+    psi = cv.psi_of(table[rng.choice(len(cells), 12, replace=False)], 3)
+    A0 = cv.order_volumes(psi)
+    V = cv.gains_from_table(table, psi)
+    assert V.shape == (len(cells), 3) and np.all(V >= 0)
+    for x in rng.choice(len(cells), 25, replace=False):
+        after = cv.insert(psi.copy(), table[x])
+        assert np.allclose(cv.order_volumes(after) - A0, V[x], rtol=1e-5, atol=1e-12)
+    G = V @ cv.default_weights(3)
+    x = int(np.argmax(G))
+    f0 = cv.objective(psi, cv.default_weights(3))
+    f1 = cv.objective(cv.insert(psi.copy(), table[x]), cv.default_weights(3))
+    assert f1 - f0 == pytest.approx(G[x], rel=1e-5)
+
+
+def test_table_and_streamed_gains_are_identical(map32):
+    cells, table = _table(map32, 0.02)
+    psi = cv.psi_of(table[::50], 3)
+    V = cv.gains_from_table(table, psi)
+    assert np.array_equal(V, cv.gains_streamed(map32, cells, psi, sensor_height=0.02))
+    sub = np.array([5, 0, 17])
+    assert np.array_equal(cv.gains_from_table(table, psi, idx=sub), V[sub])
+
+
+def test_ceiling_table_and_streamed(map32):
+    cells, table = _table(map32)
+    c_table = cv.ceiling_psi(map32, cells, 3, table=table)
+    c_stream = cv.ceiling_psi(map32, cells, 3)
+    assert np.array_equal(c_table, c_stream)
+    frac = cv.coverage_fractions(c_table, map32)
+    some = cv.coverage_fractions(cv.psi_of(table[:: 7], 3), map32)
+    assert np.all(frac <= 1.0) and np.all(some <= frac + 1e-12)
+    assert frac[0] > 0.9
+
+
+def test_free_volume_and_fraction_bounds():
+    h = np.zeros((10, 10))
+    assert cv.free_volume(h) == pytest.approx(1.0)
+    h[2:5, 2:5] = 0.5
+    assert cv.free_volume(h, 2.0) == pytest.approx(2.0 - 9 * 0.5 / 100)
+    cells, table = _table(h)
+    assert np.all(cv.coverage_fractions(cv.ceiling_psi(h, cells, 2, table=table), h) <= 1.0)
+
+
+def test_parameter_errors():
+    h = np.zeros((4, 4))
+    with pytest.raises(ReproError, match="k"):
+        cv.default_weights(0)
+    with pytest.raises(ReproError, match="need 3 weights"):
+        cv.check_weights([1, 0.5], 3)
+    with pytest.raises(ReproError, match=">= 0"):
+        cv.check_weights([1, -1])
+    with pytest.raises(ReproError, match="top"):
+        cv.free_volume(h + 2.0, 1.0)
+    with pytest.raises(ReproError, match="top"):
+        cv.free_volume(h, 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Propositions 1 and 2: monotone; submodular iff weights non-increasing (here: violations occur)
+# --------------------------------------------------------------------------------------------
+
+E_RANDOM = np.random.default_rng(42).uniform(0.0, 1.3, (14, 6, 6)).clip(max=1.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    a=st.sets(st.integers(0, 13), max_size=6),
+    extra=st.sets(st.integers(0, 13), max_size=6),
+    z=st.integers(0, 13),
+    w=st.lists(st.floats(0, 4), min_size=1, max_size=4).map(lambda v: sorted(v, reverse=True)),
+)
+def test_monotone_and_submodular_for_any_g(a, extra, z, w):
+    """For ANY g (random values, not viewsheds) and non-increasing w: f(A) <= f(B) and
+    G(z, A) >= G(z, B) for A within B: zero violations beyond float64 rounding."""
+    A, B = sorted(a), sorted(a | extra)
+    fA, fB = f_reference(E_RANDOM, A, w), f_reference(E_RANDOM, B, w)
+    assert fA <= fB + 1e-12
+    gA = f_reference(E_RANDOM, A + [z], w) - fA
+    gB = f_reference(E_RANDOM, B + [z], w) - fB
+    assert gA >= gB - 1e-12
+
+
+def _violations(E, weights, trials, rng):
+    count = 0
+    n = E.shape[0]
+    for _ in range(trials):
+        B = rng.choice(n, int(rng.integers(1, 9)), replace=False)
+        A = B[: int(rng.integers(0, len(B)))]
+        z = int(rng.integers(n))
+        gA = f_reference(E, list(A) + [z], weights) - f_reference(E, list(A), weights)
+        gB = f_reference(E, list(B) + [z], weights) - f_reference(E, list(B), weights)
+        count += gA < gB - 1e-12
+    return count
+
+
+def test_submodularity_on_real_viewsheds_and_its_failure_with_increasing_weights(map32):
+    cells, table = _table(map32)
+    rng = np.random.default_rng(3)
+    E = np.minimum(table[rng.choice(len(cells), 40, replace=False)].astype(np.float64), 1.0)
+    assert _violations(E, [1.0, 0.5, 0.25], 300, np.random.default_rng(0)) == 0
+    assert _violations(E, [1.0, 1.0, 1.0], 300, np.random.default_rng(0)) == 0
+    # increasing weights: the proposition's condition fails and so does submodularity
+    assert _violations(E, [0.25, 0.5, 1.0], 300, np.random.default_rng(0)) > 0
+
+
+def test_kernel_gains_obey_submodularity(map32):
+    """The fast kernel's gains: G(z, A) >= G(z, B) for A within B, up to float32 rounding."""
+    cells, table = _table(map32)
+    rng = np.random.default_rng(9)
+    w = cv.default_weights(3)
+    worst = 0.0
+    for _ in range(20):
+        B = rng.choice(len(cells), 15, replace=False)
+        A = B[: int(rng.integers(0, 15))]
+        GA = cv.gains_from_table(table, cv.psi_of(table[A], 3, shape=map32.shape)) @ w
+        GB = cv.gains_from_table(table, cv.psi_of(table[B], 3)) @ w
+        worst = max(worst, float(np.max(GB - GA)))
+    assert worst <= 1e-6 * cv.free_volume(map32)
