@@ -115,3 +115,60 @@ def test_failed_write_leaves_old_file(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert np.array_equal(np.load(dest), np.arange(3))
     assert [p.name for p in tmp_path.iterdir()] == ["out.npy"]
+
+
+def test_place_round_trip(tmp_path):
+    m = tmp_path / "map.npy"
+    assert run("map", "--size", "48", "--seed", "2", "--out", str(m)).returncode == 0
+    out = tmp_path / "result.json"
+    r = run("place", "--heights", str(m), "--method", "lazy", "--k", "3", "--target", "0.9", "--seed", "1",
+            "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "placed" in r.stdout and "stopped: target" in r.stdout
+    res = json.loads(out.read_text())
+    for key in ("sensors", "coverage", "coverage_of_ceiling", "ceiling", "stop_reason", "parameters", "gains", "timings"):
+        assert key in res
+    assert res["parameters"]["method"] == "lazy" and res["parameters"]["eps"] == 0.01
+    r = run("coverage", "--heights", str(m), "--sensors", str(out))
+    assert r.returncode == 0, r.stderr
+    cov = json.loads(r.stdout)
+    assert np.allclose(cov["coverage"], res["coverage"][-1], rtol=1e-12)
+    assert np.allclose(cov["ceiling"], res["ceiling"], rtol=1e-12)
+    assert cov["coverage"][-1] >= 0.9
+    # every method runs from the command line
+    for method in ("greedy", "stochastic", "parallel", "random"):
+        o = tmp_path / f"{method}.json"
+        r = run("place", "--heights", str(m), "--method", method, "--out", str(o), "--quiet")
+        assert r.returncode == 0, (method, r.stderr)
+        assert json.loads(o.read_text())["parameters"]["method"] == method
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--k", "0"], ">= 1"),
+        (["--weights", "1,0.5"], "need 3 weights"),
+        (["--target", "1.5"], "target"),
+        (["--target", "0"], "target"),
+        (["--eps", "1"], "eps"),
+        (["--sensor-height", "-1"], "sensor height"),
+    ],
+)
+def test_place_bad_input(tmp_path, extra, match):
+    m = tmp_path / "map.npy"
+    np.save(m, np.zeros((8, 8)))
+    r = run("place", "--heights", str(m), "--out", str(tmp_path / "o.json"), *extra)
+    assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_place_no_candidate_and_weights_warning(tmp_path):
+    m = tmp_path / "roof.npy"
+    np.save(m, np.full((8, 8), 0.5))
+    r = run("place", "--heights", str(m), "--out", str(tmp_path / "o.json"))
+    assert r.returncode == 2 and "no street cell" in r.stderr
+    h = np.zeros((10, 10))
+    h[3:6, 3:6] = 0.6
+    np.save(m, h)
+    r = run("place", "--heights", str(m), "--weights", "0.25,0.5,1", "--out", str(tmp_path / "o.json"), "--quiet")
+    assert r.returncode == 0 and "repro: warning:" in r.stderr and "not submodular" in r.stderr

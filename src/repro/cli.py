@@ -1,4 +1,4 @@
-"""The command line: ``repro map | viewshed | coverage``.
+"""The command line: ``repro map | viewshed | place | coverage``.
 
 Bad input gets one line on stderr (``repro: error: ...``) and exit code 2; outputs are written to
 a temporary name and renamed, so a failed run never leaves a half-written file.
@@ -110,6 +110,45 @@ def _cmd_coverage(args) -> int:
     return 0
 
 
+def _cmd_place(args) -> int:
+    import warnings
+
+    from tqdm import tqdm
+
+    from repro.io import load_heights, save_json
+    from repro.placement import Problem, place
+
+    h = load_heights(args.heights)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        problem = Problem.build(
+            h, args.k, args.weights, args.top, args.sensor_height, "anywhere" if args.anywhere else "street",
+            table=None if args.memory == "auto" else args.memory == "table", max_table_gib=args.max_table_gib,
+        )
+    for w in caught:
+        print(f"repro: warning: {w.message}", file=sys.stderr)
+    kwargs = {"target": args.target, "max_sensors": args.max_sensors, "seed": args.seed}
+    if args.method != "random":
+        kwargs["eps"] = args.eps
+    if args.method == "stochastic":
+        kwargs["sample_eps"] = args.sample_eps
+    with tqdm(total=args.max_sensors, desc=f"{args.method} placement", unit="sensor", disable=args.quiet or None,
+              file=sys.stderr, leave=False) as bar:
+        result = place(problem, args.method, progress=bar, **kwargs)
+    out = result.to_dict()
+    out["map"] = {"path": str(args.heights), "shape": list(h.shape)}
+    save_json(args.out, out)
+    k = problem.k
+    final = result.final()
+    ceil = problem.ceiling[-1]
+    print(
+        f"placed {result.n_sensors} sensors ({args.method}): order-{k} coverage {100 * final[-1]:.1f}% of the free "
+        f"volume ({100 * final[-1] / ceil:.1f}% of the {100 * ceil:.1f}% that {problem.where} sensors can reach); "
+        f"stopped: {result.stop_reason}; wrote {args.out}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="repro",
@@ -135,6 +174,30 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--top", type=float, default=1.0, help="domain top (default 1)")
     v.add_argument("--out", required=True, help="output .npy")
     v.set_defaults(func=_cmd_viewshed)
+
+    from repro.placement import METHODS
+
+    pl = sub.add_parser("place", help="place sensors for order-k coverage; writes a result JSON")
+    pl.add_argument("--heights", required=True, help="2D .npy height map")
+    pl.add_argument("--k", type=_positive_int, default=3, help="order of coverage (default 3)")
+    pl.add_argument("--target", type=float, default=0.9, help="order-k coverage to reach, in (0, 1] (default 0.9)")
+    pl.add_argument("--method", choices=METHODS, default="lazy",
+                    help="greedy (Algorithm 1, brute force), lazy (the same sensors, faster; default), "
+                         "stochastic, parallel (Algorithm 2), random")
+    pl.add_argument("--eps", type=float, default=0.01, help="choose among gains >= (1 - eps) max (default 0.01)")
+    pl.add_argument("--weights", type=_weights_arg, default=None, help="w_1..w_k (default 1,1/2,1/4,...)")
+    pl.add_argument("--max-sensors", type=_positive_int, default=200, help="stop after this many (default 200)")
+    pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pl.add_argument("--anywhere", action="store_true", help="sensors on any cell, rooftops included (default: streets)")
+    pl.add_argument("--sensor-height", type=float, default=0.0, help="sensor height above its cell (default 0)")
+    pl.add_argument("--top", type=float, default=1.0, help="domain top (default 1)")
+    pl.add_argument("--sample-eps", type=float, default=0.01, help="stochastic: sample ln(1/eps') n/K candidates")
+    pl.add_argument("--memory", choices=["auto", "table", "streamed"], default="auto",
+                    help="keep every viewshed in memory (table) or sweep on demand (streamed); auto: table if it fits")
+    pl.add_argument("--max-table-gib", type=float, default=4.0, help="auto: the largest table kept (default 4 GiB)")
+    pl.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl.add_argument("--out", required=True, help="output result JSON")
+    pl.set_defaults(func=_cmd_place)
 
     c = sub.add_parser("coverage", help="order-1..k coverage of a sensor set, and the ceiling, as JSON")
     c.add_argument("--heights", required=True, help="2D .npy height map")

@@ -43,6 +43,7 @@ __all__ = [
     "gains_streamed",
     "kmin_streamed",
     "ceiling_psi",
+    "GainState",
 ]
 
 
@@ -123,92 +124,126 @@ def _insert_value(psi, r, c, e):
     psi[j, r, c] = e
 
 
-@nb.njit(cache=True, parallel=True)
-def _insert(psi, g, top):
-    n_rows, n_cols = g.shape
-    for r in nb.prange(n_rows):
-        for c in range(n_cols):
-            e = np.float32(g[r, c])
-            if e > top:
-                e = top
-            _insert_value(psi, r, c, e)
-
-
 @nb.njit(cache=True, fastmath=True)
-def _gain_one(g, psi, top, out):
-    """out[l] = sum over columns of max(0, Psi_l - max(Psi_{l-1}, e)) for one candidate's g."""
-    k, n_rows, n_cols = psi.shape
-    for l in range(k):
-        out[l] = 0.0
-    for r in range(n_rows):
+def _row_sums(gr, psi, r, top, dst):
+    """dst[l] = sum over row r of max(0, Psi_l - max(Psi_{l-1}, e)), float32, for one candidate."""
+    k = psi.shape[0]
+    n_cols = gr.shape[0]
+    p0 = psi[0, r]
+    acc = np.float32(0.0)
+    for c in range(n_cols):
+        e = min(np.float32(gr[c]), top)
+        acc += max(p0[c] - e, np.float32(0.0))
+    dst[0] = acc
+    for l in range(1, k):
+        lo = psi[l - 1, r]
+        hi = psi[l, r]
         acc = np.float32(0.0)
-        p0 = psi[0, r]
-        gr = g[r]
         for c in range(n_cols):
             e = min(np.float32(gr[c]), top)
-            acc += max(p0[c] - e, np.float32(0.0))
-        out[0] += acc
-        for l in range(1, k):
-            lo = psi[l - 1, r]
-            hi = psi[l, r]
-            acc = np.float32(0.0)
-            for c in range(n_cols):
-                e = min(np.float32(gr[c]), top)
-                acc += max(hi[c] - max(lo[c], e), np.float32(0.0))
-            out[l] += acc
+            acc += max(hi[c] - max(lo[c], e), np.float32(0.0))
+        dst[l] = acc
+
+
+@nb.njit(cache=True)
+def _eval_one(g, psi, top, stamp, since, rs, out):
+    """V (unscaled) of one candidate: refresh its row sums ``rs`` (M, k) on the rows of Psi that
+    changed after step ``since`` (``stamp[r]`` = step of row r's last change), then add the rows
+    in order in float64. A full evaluation is the case since = -1; both give the same bits."""
+    k = psi.shape[0]
+    n_rows = psi.shape[1]
+    for r in range(n_rows):
+        if stamp[r] > since:
+            _row_sums(g[r], psi, r, top, rs[r])
+    for l in range(k):
+        tot = 0.0
+        for r in range(n_rows):
+            tot += rs[r, l]
+        out[l] = tot
+
+
+@nb.njit(cache=True)
+def _any_dirty(stamp, since):
+    for r in range(stamp.shape[0]):
+        if stamp[r] > since:
+            return True
+    return False
 
 
 @nb.njit(cache=True, parallel=True)
-def _gains_table(table, idx, psi, top, out):
-    for q in nb.prange(idx.shape[0]):
-        _gain_one(table[idx[q]], psi, top, out[q])
+def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks):
+    n = idx.shape[0]
+    for b in nb.prange(n_blocks):
+        for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            _eval_one(table[idx[q]], psi, top, stamp, since[q], rs[slot[q]], out[q])
 
 
 @nb.njit(cache=True, parallel=True)
-def _gains_streamed(heights, cand, sensor_height, psi, top, out, n_blocks):
-    n = cand.shape[0]
+def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs, slot, out, n_blocks):
+    n = idx.shape[0]
     n_rows, n_cols = heights.shape
     for b in nb.prange(n_blocks):
         Z = np.empty((n_rows, n_cols), dtype=np.float64)
         gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
-        lo = b * n // n_blocks
-        hi = (b + 1) * n // n_blocks
-        for i in range(lo, hi):
-            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
-            _gain_one(gbuf, psi, top, out[i])
+        for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            i = idx[q]
+            if _any_dirty(stamp, since[q]):
+                _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
+            _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q])
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, sensor_height, top, acc):
+def _insert_rows(psi, g, top, changed):
+    """Insert one sensor's g into Psi in place; changed[r] = whether row r of Psi changed."""
+    k, n_rows, n_cols = psi.shape
+    for r in nb.prange(n_rows):
+        hit = False
+        for c in range(n_cols):
+            e = np.float32(g[r, c])
+            if e > top:
+                e = top
+            if e < psi[k - 1, r, c]:
+                hit = True
+                _insert_value(psi, r, c, e)
+        changed[r] = hit
+
+
+@nb.njit(cache=True, inline="always")
+def _kmin_add(g, psi, top):
+    """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled)."""
+    n_rows, n_cols = g.shape
+    vis = 0.0
+    for r in range(n_rows):
+        acc = np.float32(0.0)
+        for c in range(n_cols):
+            e = np.float32(g[r, c])
+            if e > top:
+                e = top
+            acc += top - e
+            _insert_value(psi, r, c, e)
+        vis += acc
+    return vis
+
+
+@nb.njit(cache=True, parallel=True)
+def _kmin_blocks(heights, cand, sensor_height, top, acc, vis):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     for b in nb.prange(n_blocks):
         Z = np.empty((n_rows, n_cols), dtype=np.float64)
         gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
-        psi = acc[b]
-        lo = b * n // n_blocks
-        hi = (b + 1) * n // n_blocks
-        for i in range(lo, hi):
+        for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
-            for r in range(n_rows):
-                for c in range(n_cols):
-                    e = gbuf[r, c]
-                    if e > top:
-                        e = top
-                    _insert_value(psi, r, c, e)
+            vis[i] = _kmin_add(gbuf, acc[b], top)
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_table(table, top, psi):
+def _kmin_table(table, top, acc, vis):
+    n_blocks = acc.shape[0]
     n = table.shape[0]
-    k, n_rows, n_cols = psi.shape
-    for r in nb.prange(n_rows):
-        for i in range(n):
-            for c in range(n_cols):
-                e = table[i, r, c]
-                if e > top:
-                    e = top
-                _insert_value(psi, r, c, e)
+    for b in nb.prange(n_blocks):
+        for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            vis[i] = _kmin_add(table[i], acc[b], top)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -239,7 +274,7 @@ def _check_psi(psi, shape=None) -> np.ndarray:
 def insert(psi: np.ndarray, g, top: float = 1.0) -> np.ndarray:
     """Add one sensor with viewshed ``g`` (M, N) to ``psi`` in place; returns ``psi``."""
     _check_psi(psi, np.shape(g))
-    _insert(psi, np.ascontiguousarray(g), np.float32(top))
+    _insert_rows(psi, np.ascontiguousarray(g), np.float32(top), np.empty(psi.shape[1], dtype=np.bool_))
     return psi
 
 
@@ -276,6 +311,23 @@ def objective(psi: np.ndarray, weights, top: float = 1.0) -> float:
     return float(np.dot(w, order_volumes(psi, top)))
 
 
+def _one_shot(n_idx, psi):
+    """Buffers for a full evaluation of ``n_idx`` candidates (every row counts as changed): row
+    sums live in one scratch slot per block of candidates. Returns (stamp, since, rs, slot, n_blocks)."""
+    k, n_rows = psi.shape[0], psi.shape[1]
+    n_blocks = _n_blocks(n_idx)
+    slot = np.empty(n_idx, dtype=np.int64)
+    for b in range(n_blocks):
+        slot[b * n_idx // n_blocks : (b + 1) * n_idx // n_blocks] = b
+    return (
+        np.zeros(n_rows, dtype=np.int64),
+        np.full(n_idx, -1, dtype=np.int64),
+        np.empty((n_blocks, n_rows, k), dtype=np.float32),
+        slot,
+        n_blocks,
+    )
+
+
 def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=None) -> np.ndarray:
     """V_i(x, P) for the candidates ``idx`` (default: all rows of ``table``).
 
@@ -296,45 +348,151 @@ def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=N
     idx = np.arange(table.shape[0], dtype=np.int64) if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
     out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
     if len(idx):
-        _gains_table(table, idx, psi, np.float32(top), out)
+        stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
+        _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks)
     return out * cell_area(psi.shape[1:])
 
 
-def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, sensor_height: float = 0.0) -> np.ndarray:
-    """V_i(x, P) for every candidate without a table: each viewshed is swept and reduced at once.
+def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, sensor_height: float = 0.0, idx=None):
+    """V_i(x, P) without a table: each candidate's viewshed is swept and reduced at once.
 
     Same values as :func:`gains_from_table` bit for bit; memory O(threads * M * N).
-    Returns (n, k) float64.
+    Returns (len(idx), k) float64 (default idx: every candidate).
     """
     h = _as_heights(heights)
     cand = _as_candidates(h, candidates)
     _check_psi(psi, h.shape)
-    out = np.empty((len(cand), psi.shape[0]), dtype=np.float64)
-    if len(cand):
-        _gains_streamed(h, cand, float(sensor_height), psi, np.float32(top), out, _n_blocks(len(cand)))
+    idx = np.arange(len(cand), dtype=np.int64) if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
+    out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
+    if len(idx):
+        stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
+        _eval_streamed(h, cand, float(sensor_height), idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks)
     return out * cell_area(h.shape)
+
+
+def _kmin(heights, candidates, k, top, sensor_height, table):
+    h = _as_heights(heights)
+    cand = _as_candidates(h, candidates)
+    if table is not None and (table.dtype != np.float32 or table.ndim != 3 or len(table) != len(cand)):
+        raise ReproError("table must be a float32 (n, M, N) array from total_viewshed, one row per candidate")
+    n_blocks = max(1, min(len(cand), nb.get_num_threads()))
+    acc = np.full((n_blocks, int(k)) + h.shape, np.float32(top), dtype=np.float32)
+    vis = np.zeros(len(cand), dtype=np.float64)
+    if len(cand):
+        if table is None:
+            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis)
+        else:
+            _kmin_table(table, np.float32(top), acc, vis)
+    return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape)
 
 
 def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0) -> np.ndarray:
     """Psi (k, M, N) of all ``candidates`` at once, streamed (no table)."""
-    h = _as_heights(heights)
-    cand = _as_candidates(h, candidates)
-    n_blocks = max(1, min(len(cand), nb.get_num_threads()))
-    acc = np.full((n_blocks, int(k)) + h.shape, np.float32(top), dtype=np.float32)
-    if len(cand):
-        _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc)
-    return np.ascontiguousarray(_merge_blocks(acc))
+    return _kmin(heights, candidates, k, top, sensor_height, None)[0]
 
 
-def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None) -> np.ndarray:
+def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
+                return_visible: bool = False):
     """Psi of every candidate at once: what the candidates can see at best (the ceiling).
 
     Uses ``table`` when given (its rows must be the candidates' g), else the streamed kernel.
+    With ``return_visible`` also returns each candidate's visible volume (n,) float64, swept in
+    the same pass: V_1(x, {}), the first greedy step's gains.
     """
-    if table is not None:
-        if table.dtype != np.float32 or table.ndim != 3:
-            raise ReproError("table must be a float32 (n, M, N) array from total_viewshed")
-        psi = empty_psi(table.shape[1:], k, top)
-        _kmin_table(table, np.float32(top), psi)
-        return psi
-    return kmin_streamed(heights, candidates, k, top, sensor_height)
+    psi, vis = _kmin(heights, candidates, k, top, sensor_height, table)
+    return (psi, vis) if return_visible else psi
+
+
+# --------------------------------------------------------------------------------------------
+# A growing sensor set with incrementally exact gains
+# --------------------------------------------------------------------------------------------
+
+
+class GainState:
+    """Psi of a growing sensor set P, and exact gains V_i(x, P) of candidates on demand.
+
+    Each candidate keeps the per-row partial sums of its last evaluation; a new evaluation
+    recomputes only the rows of Psi that changed since (a sensor changes Psi only where it sees
+    below Psi_k), then adds the rows in order. The result is bit-identical to a full evaluation
+    (``full=True``, every row recomputed), which is what makes lazy and brute-force greedy
+    choose the same sensors.
+
+    Parameters
+    ----------
+    heights : (M, N) float array
+    candidates : (n, 2) int array
+    k : int, orders tracked
+    top, sensor_height : floats
+    table : optional (n, M, N) float32 g of every candidate; without it every evaluation sweeps
+        the candidate's viewshed afresh (the streamed path, memory O(threads * M * N)).
+    cache_rows : keep per-row partial sums (n * M * k float32); off, every evaluation is full.
+    """
+
+    def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, cache_rows=True):
+        self.heights = _as_heights(heights)
+        self.candidates = _as_candidates(self.heights, candidates)
+        self.k = int(k)
+        self.top = np.float32(check_top(self.heights, top))
+        self.sensor_height = float(sensor_height)
+        n = len(self.candidates)
+        m = self.heights.shape[0]
+        if table is not None and (table.dtype != np.float32 or table.shape != (n,) + self.heights.shape):
+            raise ReproError("table must be float32 (n_candidates, M, N) for these candidates")
+        self.table = table
+        self.psi = empty_psi(self.heights.shape, self.k, float(self.top))
+        self.step = 0
+        self.stamp = np.zeros(m, dtype=np.int64)
+        self.cache_rows = bool(cache_rows)
+        self.since = np.full(n, -1, dtype=np.int64)
+        self.rs = np.empty((n, m, self.k), dtype=np.float32) if self.cache_rows else None
+        self.area = cell_area(self.heights.shape)
+        self.free_volume = free_volume(self.heights, float(self.top))
+        self.n_evaluations = 0
+        self._changed = np.empty(m, dtype=np.bool_)
+
+    def g(self, i: int) -> np.ndarray:
+        """g of candidate ``i`` (a table row, or swept now)."""
+        if self.table is not None:
+            return self.table[i]
+        out = np.empty(self.heights.shape, dtype=np.float32)
+        r, c = self.candidates[i]
+        _sweep(self.heights, r, c, self.sensor_height, np.empty(self.heights.shape), out)
+        return out
+
+    def evaluate(self, idx, full: bool = False) -> np.ndarray:
+        """V_i(x, P) for candidates ``idx``: (len(idx), k) float64, domain units."""
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        out = np.empty((len(idx), self.k), dtype=np.float64)
+        if len(idx) == 0:
+            return out
+        if self.cache_rows:
+            since = np.full(len(idx), -1, dtype=np.int64) if full else self.since[idx]
+            stamp, rs, slot, n_blocks = self.stamp, self.rs, idx, _n_blocks(len(idx))
+        else:
+            stamp, since, rs, slot, n_blocks = _one_shot(len(idx), self.psi)
+        if self.table is not None:
+            _eval_table(self.table, idx, self.psi, self.top, stamp, since, rs, slot, out, n_blocks)
+        else:
+            _eval_streamed(
+                self.heights, self.candidates, self.sensor_height, idx, self.psi, self.top,
+                stamp, since, rs, slot, out, n_blocks,
+            )
+        if self.cache_rows:
+            self.since[idx] = self.step
+        self.n_evaluations += len(idx)
+        return out * self.area
+
+    def add(self, i: int, g: np.ndarray | None = None) -> None:
+        """Add candidate ``i`` to P (``g``: its viewshed, if already at hand)."""
+        g = self.g(i) if g is None else g
+        _insert_rows(self.psi, np.ascontiguousarray(g), self.top, self._changed)
+        self.step += 1
+        self.stamp[self._changed] = self.step
+
+    def volumes(self) -> np.ndarray:
+        """A_1..A_k of P."""
+        return order_volumes(self.psi, float(self.top))
+
+    def fractions(self) -> np.ndarray:
+        """Order-1..k coverage of P: A_i / V_free."""
+        return self.volumes() / self.free_volume

@@ -1,0 +1,478 @@
+"""Placement: the paper's Algorithm 1 (eps-greedy), its lazy and stochastic accelerations,
+Algorithm 2 (parallel greedy), and random placement.
+
+Every method grows a sensor set on one :class:`Problem` and returns a :class:`Placement`: the
+sensors in order, the order-1..k coverage after each step (of V_free and of the ceiling), the gain
+of each chosen sensor, why it stopped, its parameters and timings.
+
+Algorithm 1 (paper): each step computes G_k for every candidate and picks uniformly at random
+(seeded) among those with ``G_k >= (1 - eps) * max G_k``. Lazy evaluation (Minoux; CELF) uses the
+submodularity the paper proves: a candidate's last computed gain bounds its current one, so only
+candidates whose bound reaches ``(1 - eps)`` times the best fresh gain are re-evaluated, in
+parallel batches, until every member of the choice set is fresh. The choice set is then exactly
+the brute-force one and, with bit-identical gains (:class:`repro.coverage.GainState`), lazy and
+brute force place the same sensors for the same seed. Stochastic greedy (Mirzasoleiman et al.
+2015) applies the same rule within a random sample of ``ceil(n / K * ln(1 / eps'))`` candidates
+each step (evaluated lazily too, which changes no choice). The bounds start from each candidate's
+visible volume, which the ceiling pass sweeps anyway, so the first step evaluates only the
+candidates near the top instead of all of them.
+
+Algorithm 2 (paper): k independent single-coverage (G_1) greedy sequences, each from a random first
+sensor, each until its own order-1 coverage reaches ``1 - delta / k`` (``delta = 1 - target``);
+their union is returned, listed round-robin. A location chosen by two sequences counts once.
+
+Stopping (all methods): order-k coverage reaches ``target``; ``max_sensors`` placed; or saturation
+(no candidate has positive gain). The sensors already chosen are never chosen again (adding a
+location twice adds nothing to a set).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from repro import coverage as cv
+from repro.errors import ReproError
+from repro.visibility import _as_candidates, _as_heights, candidate_cells, table_nbytes, total_viewshed
+
+__all__ = ["Problem", "Placement", "METHODS", "place", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
+
+METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
+
+# A stale gain bounds the fresh one exactly in real arithmetic; float32 row sums can break the
+# bound by rounding, so bounds are inflated by this much before pruning (it only costs evaluations).
+_BOUND_SLACK = 1e-5
+
+
+# --------------------------------------------------------------------------------------------
+# The problem: one map, its candidates, viewsheds (table or streamed), the ceiling
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Problem:
+    """A map and everything the placement methods share on it.
+
+    Build with :meth:`Problem.build`. ``table`` is the float32 g of every candidate when it fits
+    in ``max_table_gib``; otherwise None and every evaluation sweeps afresh (streamed).
+    """
+
+    heights: np.ndarray
+    candidates: np.ndarray
+    k: int
+    weights: np.ndarray
+    top: float
+    sensor_height: float
+    where: str
+    table: np.ndarray | None
+    ceiling: np.ndarray  # order-1..k coverage of V_free by every candidate at once
+    free_volume: float
+    visible: np.ndarray  # (n,) volume each candidate sees alone: V_1(x, {}), an upper bound on every V_i(x, P)
+    timings: dict = field(default_factory=dict)
+
+    @classmethod
+    def build(
+        cls,
+        heights,
+        k: int = 3,
+        weights=None,
+        top: float = 1.0,
+        sensor_height: float = 0.0,
+        where: str = "street",
+        candidates=None,
+        table: bool | None = None,
+        max_table_gib: float = 4.0,
+    ) -> "Problem":
+        """Check the inputs, pick candidates, build the table (or not) and the ceiling.
+
+        ``table``: True forces the in-memory table, False the streamed path, None (default)
+        uses the table when it needs at most ``max_table_gib``.
+        """
+        h = _as_heights(heights)
+        if int(k) != k or k < 1:
+            raise ReproError(f"k (the order of coverage) must be an integer >= 1, got {k!r}")
+        k = int(k)
+        w = cv.default_weights(k) if weights is None else cv.check_weights(weights, k)
+        if np.any(np.diff(w) > 0):
+            warnings.warn(
+                f"weights {list(w)} increase somewhere: f_k is not submodular, the (1 - e^-1) bound does "
+                "not hold and lazy evaluation is not exact (use greedy)",
+                stacklevel=2,
+            )
+        cv.check_top(h, top)
+        sh = float(sensor_height)
+        if not np.isfinite(sh) or sh < 0:
+            raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
+        cand = candidate_cells(h, where) if candidates is None else _as_candidates(h, candidates)
+        if len(cand) == 0:
+            raise ReproError("no candidate cell to place a sensor on")
+        timings = {}
+        t = time.perf_counter()
+        need = table_nbytes(h.shape, len(cand)) / 2**30
+        use_table = need <= max_table_gib if table is None else bool(table)
+        tab = total_viewshed(h, cand, sh) if use_table else None
+        timings["viewsheds_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        ceil_psi, visible = cv.ceiling_psi(h, cand, k, top, sh, table=tab, return_visible=True)
+        timings["ceiling_s"] = time.perf_counter() - t
+        fv = cv.free_volume(h, top)
+        ceiling = cv.order_volumes(ceil_psi, top) / fv
+        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, timings)
+
+    def state(self, k: int | None = None) -> cv.GainState:
+        """A fresh GainState (empty sensor set) tracking ``k`` orders (default the problem's)."""
+        return cv.GainState(
+            self.heights, self.candidates, self.k if k is None else k, self.top, self.sensor_height, self.table
+        )
+
+    def parameters(self) -> dict:
+        return {
+            "k": self.k,
+            "weights": [float(v) for v in self.weights],
+            "top": self.top,
+            "sensor_height": self.sensor_height,
+            "candidates": self.where,
+            "n_candidates": int(len(self.candidates)),
+            "map_shape": list(self.heights.shape),
+            "streamed": self.table is None,
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# The result
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Placement:
+    """What a placement method did, step by step.
+
+    ``coverage[j]`` holds the order-1..k fractions of V_free after ``j + 1`` sensors;
+    ``coverage_of_ceiling`` the same divided by the ceiling; ``gains[j]`` the G_k of sensor j
+    when it was chosen (for Algorithm 2: the G_1 within its own sequence).
+    """
+
+    method: str
+    sensors: list
+    coverage: list
+    coverage_of_ceiling: list
+    gains: list
+    stop_reason: str
+    ceiling: list
+    parameters: dict
+    timings: dict
+    n_evaluations: int
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_sensors(self) -> int:
+        return len(self.sensors)
+
+    def final(self) -> np.ndarray:
+        return np.asarray(self.coverage[-1]) if self.coverage else np.zeros(len(self.ceiling))
+
+    def sensors_needed(self, target: float, order: int | None = None) -> int | None:
+        """Sensors needed for order-``order`` coverage >= ``target`` (None: not reached)."""
+        i = (order or len(self.ceiling)) - 1
+        for j, row in enumerate(self.coverage):
+            if row[i] >= target:
+                return j + 1
+        return None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["n_sensors"] = self.n_sensors
+        return d
+
+
+class _Trace:
+    """Records each step of a run."""
+
+    def __init__(self, problem: Problem, method: str, params: dict, progress=None):
+        self.problem = problem
+        self.method = method
+        self.params = params
+        self.sensors, self.coverage, self.gains = [], [], []
+        self.t0 = time.perf_counter()
+        self.progress = progress
+
+    def record(self, cell, fractions, gain):
+        self.sensors.append([int(cell[0]), int(cell[1])])
+        self.coverage.append([float(v) for v in fractions])
+        self.gains.append(float(gain))
+        if self.progress is not None:
+            self.progress.update(1)
+            self.progress.set_postfix_str(f"order-{len(fractions)} {100 * fractions[-1]:.1f}%")
+
+    def done(self, reason: str, n_evaluations: int, extra=None) -> Placement:
+        p = self.problem
+        ceil = np.asarray(p.ceiling)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            of_ceiling = [[float(v) for v in np.where(ceil > 0, np.asarray(c) / ceil, 0.0)] for c in self.coverage]
+        timings = dict(p.timings)
+        timings["placement_s"] = time.perf_counter() - self.t0
+        return Placement(
+            method=self.method,
+            sensors=self.sensors,
+            coverage=self.coverage,
+            coverage_of_ceiling=of_ceiling,
+            gains=self.gains,
+            stop_reason=reason,
+            ceiling=[float(v) for v in ceil],
+            parameters={**p.parameters(), **self.params},
+            timings=timings,
+            n_evaluations=int(n_evaluations),
+            extra=extra or {},
+        )
+
+
+def _check_run(target: float, max_sensors: int, eps: float) -> None:
+    if not (0 < target <= 1):
+        raise ReproError(f"target must be in (0, 1] (a fraction of the free volume), got {target!r}")
+    if int(max_sensors) != max_sensors or max_sensors < 1:
+        raise ReproError(f"max sensors must be a whole number >= 1, got {max_sensors!r}")
+    if not (0 <= eps < 1):
+        raise ReproError(f"eps must be in [0, 1), got {eps!r}")
+
+
+def _choose(G: np.ndarray, pool: np.ndarray, eps: float, rng: np.random.Generator) -> tuple[int, float]:
+    """Uniform among ``pool`` (sorted candidate ids) with G >= (1 - eps) * max; (candidate, G)."""
+    best = G.max()
+    members = pool[G >= (1.0 - eps) * best]
+    pick = int(members[rng.integers(len(members))])
+    return pick, float(best)
+
+
+# --------------------------------------------------------------------------------------------
+# Algorithm 1 and its accelerations
+# --------------------------------------------------------------------------------------------
+
+
+def greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
+           progress=None) -> Placement:
+    """Algorithm 1 by brute force: every candidate's G_k, fully recomputed, every step."""
+    return _greedy(problem, eps, target, max_sensors, seed, "greedy", progress)
+
+
+def lazy_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
+                batch: int | None = None, progress=None) -> Placement:
+    """Algorithm 1 with lazy evaluation: the same sensors as :func:`greedy`, fewer evaluations."""
+    return _greedy(problem, eps, target, max_sensors, seed, "lazy", progress, batch=batch)
+
+
+def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None, sample=None):
+    _check_run(target, max_sensors, eps)
+    st = problem.state()
+    w = problem.weights
+    n = len(problem.candidates)
+    rng = np.random.default_rng(seed)
+    params = {"method": mode, "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
+              "seed": int(seed)}
+    if sample is not None:
+        params["sample_size"] = int(sample)
+    trace = _Trace(problem, mode, params, progress)
+    chosen = np.zeros(n, dtype=bool)
+    # lazy: the last computed G_k bounds the current one; before any, G_k(x, {}) = w_1 V_1(x, {})
+    bound = problem.visible * w[0]
+    batch = batch or max(64, 32 * _threads())
+    reason = "max_sensors"
+    for _ in range(int(max_sensors)):
+        if mode == "greedy":
+            pool = np.flatnonzero(~chosen)
+            G = st.evaluate(pool, full=True) @ w
+        else:
+            pool = np.flatnonzero(~chosen)
+            if mode == "stochastic":  # the same (1 - eps) rule, within a random sample, lazily
+                pool = np.sort(rng.choice(pool, size=min(sample, len(pool)), replace=False))
+            pool, G = _lazy_choice_set(st, w, bound, pool, eps, batch)
+        if len(pool) == 0 or G.max() <= 0:
+            reason = "saturated"
+            break
+        x, gx = _choose(G, pool, eps, rng)
+        chosen[x] = True
+        st.add(x)
+        frac = st.fractions()
+        trace.record(problem.candidates[x], frac, gx)
+        if frac[-1] >= target:
+            reason = "target"
+            break
+    return trace.done(reason, st.n_evaluations)
+
+
+def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch):
+    """Among candidates ``pool``, evaluate in decreasing order of their bounds until every one
+    that can be in the (1 - eps) choice set is fresh; ``bound`` is updated in place.
+    Returns (fresh candidate ids sorted, their G_k): the choice set of ``pool`` is among them."""
+    order = pool[np.argsort(-bound[pool], kind="stable")]
+    fresh_ids, fresh_G = [], []
+    best = -np.inf
+    for pos in range(0, len(order), batch):
+        nxt = order[pos : pos + batch]
+        if fresh_ids:
+            # bounds are sorted, so once one falls short of the bar every later one does too
+            keep = bound[nxt] * (1 + _BOUND_SLACK) >= (1.0 - eps) * best
+            nxt = nxt[keep]
+            if len(nxt) == 0:
+                break
+        G = st.evaluate(nxt) @ w
+        bound[nxt] = G
+        fresh_ids.append(nxt)
+        fresh_G.append(G)
+        best = max(best, float(G.max()))
+        if len(nxt) < batch:
+            break
+    if not fresh_ids:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    ids = np.concatenate(fresh_ids)
+    G = np.concatenate(fresh_G)
+    o = np.argsort(ids)
+    return ids[o], G[o]
+
+
+def stochastic_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
+                      seed: int = 0, sample_eps: float = 0.01, expected_sensors: int | None = None,
+                      progress=None) -> Placement:
+    """Stochastic greedy: each step, the (1 - eps) rule on a random sample of
+    ``ceil(n / K * ln(1 / sample_eps))`` candidates, K = ``expected_sensors`` (default max_sensors)."""
+    if not (0 < sample_eps < 1):
+        raise ReproError(f"sample eps must be in (0, 1), got {sample_eps!r}")
+    K = int(expected_sensors or max_sensors)
+    n = len(problem.candidates)
+    s = min(n, max(1, math.ceil(n / K * math.log(1.0 / sample_eps))))
+    return _greedy(problem, eps, target, max_sensors, seed, "stochastic", progress, sample=s)
+
+
+# --------------------------------------------------------------------------------------------
+# Algorithm 2
+# --------------------------------------------------------------------------------------------
+
+
+def parallel_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
+                    seed: int = 0, batch: int | None = None, stop_at_target: bool = True,
+                    progress=None) -> Placement:
+    """Algorithm 2: k independent lazy G_1 greedy sequences, merged round-robin.
+
+    With ``stop_at_target`` (default) the run ends as soon as the round-robin union reaches the
+    target, which gives the same count of sensors needed as running every sequence to its goal
+    (``stop_at_target=False``, the paper's termination) and reading the trace."""
+    _check_run(target, max_sensors, eps)
+    k = problem.k
+    n = len(problem.candidates)
+    delta = 1.0 - target
+    goal = 1.0 - delta / k
+    w1 = np.ones(1)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(k)]
+    states = [problem.state(k=1) for _ in range(k)]
+    chosen = [np.zeros(n, dtype=bool) for _ in range(k)]
+    bounds = [problem.visible.copy() for _ in range(k)]  # G_1(x, {}) bounds every later G_1
+    running = [True] * k
+    seq_sensors = [[] for _ in range(k)]
+    seq_stop = [None] * k
+    batch = batch or max(64, 32 * _threads())
+    union = problem.state()
+    in_union = np.zeros(n, dtype=bool)
+    params = {"method": "parallel", "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
+              "seed": int(seed), "sequence_goal": goal, "stop_at_target": bool(stop_at_target)}
+    trace = _Trace(problem, "parallel", params, progress)
+    duplicates = 0
+    reason = None
+    while reason is None and any(running):
+        for i in range(k):
+            if not running[i]:
+                continue
+            st = states[i]
+            if not seq_sensors[i]:
+                x = int(rngs[i].integers(n))
+                gx = float(st.evaluate([x])[0, 0])
+            else:
+                pool, G = _lazy_choice_set(st, w1, bounds[i], np.flatnonzero(~chosen[i]), eps, batch)
+                if len(pool) == 0 or G.max() <= 0:
+                    running[i], seq_stop[i] = False, "saturated"
+                    continue
+                x, gx = _choose(G, pool, eps, rngs[i])
+            chosen[i][x] = True
+            g = st.g(x)
+            st.add(x, g)
+            seq_sensors[i].append(x)
+            if st.fractions()[0] >= goal:
+                running[i], seq_stop[i] = False, "goal"
+            if in_union[x]:
+                duplicates += 1
+                continue
+            in_union[x] = True
+            union.add(x, g)
+            trace.record(problem.candidates[x], union.fractions(), gx)
+            if stop_at_target and trace.coverage[-1][-1] >= target:
+                reason = "target"
+                break
+            if len(trace.sensors) >= max_sensors:
+                reason = "max_sensors"
+                break
+    if reason is None:
+        reached = trace.coverage and trace.coverage[-1][-1] >= target
+        reason = "target" if reached else ("saturated" if "saturated" in seq_stop else "sequences_done")
+    extra = {
+        "sequences": [[problem.candidates[x].tolist() for x in s] for s in seq_sensors],
+        "sequence_stop": seq_stop,
+        "duplicates": duplicates,
+    }
+    return trace.done(reason, sum(s.n_evaluations for s in states) + union.n_evaluations, extra)
+
+
+# --------------------------------------------------------------------------------------------
+# Random placement
+# --------------------------------------------------------------------------------------------
+
+
+def random_placement(problem: Problem, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
+                     progress=None) -> Placement:
+    """Street cells (candidates) uniformly without replacement, seeded, until the stop rule."""
+    _check_run(target, max_sensors, 0.0)
+    st = problem.state()
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(problem.candidates))[: int(max_sensors)]
+    trace = _Trace(problem, "random", {"method": "random", "target": float(target),
+                                       "max_sensors": int(max_sensors), "seed": int(seed)}, progress)
+    w = problem.weights
+    reason = "max_sensors"
+    f_prev = 0.0
+    for x in order:
+        st.add(int(x))
+        vol = st.volumes()
+        f = float(w @ vol)
+        trace.record(problem.candidates[x], vol / st.free_volume, f - f_prev)
+        f_prev = f
+        if vol[-1] / st.free_volume >= target:
+            reason = "target"
+            break
+    else:
+        if len(order) < max_sensors:
+            reason = "candidates_exhausted"
+    return trace.done(reason, 0)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _threads() -> int:
+    import numba
+
+    return numba.get_num_threads()
+
+
+def place(problem: Problem, method: str, **kwargs) -> Placement:
+    """Run a placement method by name (see METHODS)."""
+    funcs = {
+        "greedy": greedy,
+        "lazy": lazy_greedy,
+        "stochastic": stochastic_greedy,
+        "parallel": parallel_greedy,
+        "random": random_placement,
+    }
+    if method not in funcs:
+        raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    return funcs[method](problem, **kwargs)

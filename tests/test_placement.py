@@ -1,0 +1,169 @@
+"""Placement: lazy equals brute force, Algorithm 2, random, stopping rules, the result."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import blocky_map
+from repro import coverage as cv
+from repro.environments import sample_environment
+from repro.errors import ReproError
+from repro.placement import Problem, place
+
+
+@pytest.fixture(scope="module")
+def maps():
+    dense = (e for s in range(100) if (e := sample_environment(48, s, crop_px=96)).building_fraction > 0.12)
+    out = [next(dense).heights for _ in range(3)]  # urban maps (a fifth of crops are open fields)
+    out.append(blocky_map(40, 4))
+    return out
+
+
+@pytest.fixture(scope="module")
+def problems(maps):
+    return [Problem.build(h, 3) for h in maps]
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.01, 0.05, 0.2])
+def test_lazy_places_the_same_sensors_as_brute_force(problems, eps):
+    saved = 0
+    for pr in problems:
+        for seed in range(3):
+            a = place(pr, "greedy", eps=eps, seed=seed, target=0.95)
+            b = place(pr, "lazy", eps=eps, seed=seed, target=0.95)
+            assert a.sensors == b.sensors and a.gains == b.gains and a.coverage == b.coverage
+            assert a.stop_reason == b.stop_reason
+            assert b.n_evaluations <= a.n_evaluations
+            saved += a.n_evaluations - b.n_evaluations
+    assert saved > 0
+
+
+def test_lazy_streamed_equals_table(maps):
+    h = maps[1]
+    a = place(Problem.build(h, 3, table=True), "lazy", eps=0.01, seed=4)
+    b = place(Problem.build(h, 3, table=False), "lazy", eps=0.01, seed=4)
+    assert a.sensors == b.sensors and a.gains == b.gains
+    assert b.parameters["streamed"] and not a.parameters["streamed"]
+
+
+def test_eps_changes_choices_with_the_seed(problems):
+    pr = problems[1]
+    runs = {tuple(map(tuple, place(pr, "lazy", eps=0.3, seed=s).sensors)) for s in range(6)}
+    assert len(runs) > 1  # a wide choice set and different seeds: different sequences
+    again = place(pr, "lazy", eps=0.3, seed=2)
+    assert again.sensors == place(pr, "lazy", eps=0.3, seed=2).sensors
+
+
+def test_greedy_follows_the_gain(problems):
+    """eps = 0: each chosen sensor has the largest G_k; trace and gains agree with a replay."""
+    pr = problems[2]
+    r = place(pr, "greedy", eps=0.0, seed=0)
+    st = pr.state()
+    index = {tuple(c): i for i, c in enumerate(pr.candidates.tolist())}
+    f_prev = 0.0
+    for j, cell in enumerate(r.sensors):
+        G = st.evaluate(np.arange(len(pr.candidates))) @ pr.weights
+        x = index[tuple(cell)]
+        assert G[x] == pytest.approx(G.max(), rel=1e-12) and r.gains[j] == pytest.approx(G.max(), rel=1e-12)
+        st.add(x)
+        f = float(pr.weights @ st.volumes())
+        assert f - f_prev == pytest.approx(r.gains[j], rel=1e-4)
+        f_prev = f
+        assert np.allclose(r.coverage[j], st.fractions(), rtol=1e-12)
+    assert r.stop_reason == "target" and r.final()[-1] >= 0.9
+    assert np.all(np.diff(np.array(r.coverage), axis=0) >= -1e-12)  # monotone
+    assert np.all(np.diff(r.gains) <= 1e-9)  # eps = 0 on a submodular f: gains never increase
+
+
+def test_stopping_rules(problems):
+    pr = problems[3]
+    r = place(pr, "lazy", target=1.0, max_sensors=4, seed=0)
+    assert r.stop_reason == "max_sensors" and r.n_sensors == 4
+    full = place(pr, "lazy", target=1.0, max_sensors=5000, seed=0, eps=0.0)
+    assert full.stop_reason == "saturated"
+    assert full.final()[-1] == pytest.approx(pr.ceiling[-1], abs=1e-6)  # saturated = the ceiling
+    assert len(set(map(tuple, full.sensors))) == full.n_sensors  # no location twice
+
+
+def test_parallel_greedy(problems):
+    pr = problems[1]
+    r = place(pr, "parallel", eps=0.01, seed=3, target=0.9)
+    seqs = r.extra["sequences"]
+    assert len(seqs) == 3
+    # round-robin listing: first of each sequence, then the second of each, ...
+    rr = [c for j in range(max(map(len, seqs))) for s in seqs if j < len(s) for c in [s[j]]]
+    dedup = []
+    for c in rr:
+        if c not in dedup:
+            dedup.append(c)
+    assert r.sensors == dedup[: r.n_sensors]
+    assert r.extra["duplicates"] == len(rr) - len(dedup) or r.stop_reason == "target"
+    # each sequence is a single-coverage greedy run: replay the longest one, each sensor after
+    # the random first must be within (1 - eps) of the best G_1 given its own predecessors
+    seq = max(seqs, key=len)
+    assert len(seq) >= 3
+    st = pr.state(k=1)
+    index = {tuple(c): i for i, c in enumerate(pr.candidates.tolist())}
+    st.add(index[tuple(seq[0])])
+    for cell in seq[1:]:
+        G1 = st.evaluate(np.arange(len(pr.candidates)))[:, 0]
+        assert G1[index[tuple(cell)]] >= 0.99 * G1.max()
+        st.add(index[tuple(cell)])
+    assert r.stop_reason == "target" and r.final()[-1] >= 0.9
+    paper = place(pr, "parallel", eps=0.01, seed=3, target=0.9, stop_at_target=False)
+    assert paper.sensors[: r.n_sensors] == r.sensors
+    assert all(s in ("goal", "saturated") for s in paper.extra["sequence_stop"])
+
+
+def test_random_placement(problems):
+    pr = problems[0]
+    a = place(pr, "random", seed=1)
+    assert a.sensors == place(pr, "random", seed=1).sensors
+    assert a.sensors != place(pr, "random", seed=2).sensors
+    cells = {tuple(c) for c in pr.candidates.tolist()}
+    assert all(tuple(c) in cells for c in a.sensors)
+    psi = cv.psi_of([pr.table[[tuple(c) for c in pr.candidates.tolist()].index(tuple(s))] for s in a.sensors], 3)
+    assert np.allclose(cv.coverage_fractions(psi, pr.heights), a.final(), rtol=1e-12)
+
+
+def test_stochastic_is_seeded_and_close(problems):
+    pr = problems[2]
+    a = place(pr, "stochastic", seed=0)
+    assert a.sensors == place(pr, "stochastic", seed=0).sensors
+    assert a.parameters["sample_size"] < len(pr.candidates)
+    assert a.n_evaluations < place(pr, "lazy", seed=0).n_evaluations
+    assert a.stop_reason == "target"
+
+
+def test_result_json_round_trip(problems, tmp_path):
+    r = place(problems[1], "lazy", seed=0)
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["sensors"] == r.sensors and d["stop_reason"] == "target"
+    for key in ("coverage", "coverage_of_ceiling", "gains", "ceiling", "parameters", "timings"):
+        assert key in d
+    assert d["parameters"]["eps"] == 0.01 and d["parameters"]["k"] == 3
+    assert all(abs(a / c - b) < 1e-12 for a, b, c in zip(d["coverage"][-1], d["coverage_of_ceiling"][-1], d["ceiling"]))
+
+
+def test_errors(maps):
+    h = maps[0]
+    pr = Problem.build(h, 2)
+    with pytest.raises(ReproError, match="target"):
+        place(pr, "lazy", target=1.5)
+    with pytest.raises(ReproError, match="target"):
+        place(pr, "lazy", target=0.0)
+    with pytest.raises(ReproError, match="eps"):
+        place(pr, "lazy", eps=1.0)
+    with pytest.raises(ReproError, match="max sensors"):
+        place(pr, "lazy", max_sensors=0)
+    with pytest.raises(ReproError, match="unknown method"):
+        place(pr, "annealing")
+    with pytest.raises(ReproError, match="k"):
+        Problem.build(h, 0)
+    with pytest.raises(ReproError, match="need 3 weights"):
+        Problem.build(h, 3, weights=[1, 0.5])
+    with pytest.warns(UserWarning, match="not submodular"):
+        Problem.build(h, 2, weights=[0.5, 1.0])
+    with pytest.raises(ReproError, match="no street cell"):
+        Problem.build(np.full((8, 8), 0.5), 3)
