@@ -1,41 +1,19 @@
-# The study's DAG. Every parameter comes from params/ (default profile: params/default.yaml;
-# another: `snakemake -j2 --configfile params/ci.yaml`). So far: the engine's smoke target, one
-# sampled map and what its street sensors can see at best (the ceiling).
+# The study's DAG. Every parameter comes from params/: plain `snakemake -j2` runs the default
+# profile (params/default.yaml); `snakemake -j2 --configfile params/ci.yaml` the CI-sized one.
+# Executed notebooks go to results/<profile>/notebooks/, rendered HTML to the profile's
+# reports_dir (reports/ for the default profile, committed).
 
-configfile: "params/default.yaml"
+import os
 
-PROFILE = config["profile"]
-RES = f"results/{PROFILE}"
+configfile: os.path.join(workflow.basedir, "params", "default.yaml")
+
+
+include: "rules/common.smk"
+include: "rules/reports.smk"
 
 
 rule all:
+    default_target: True
     input:
-        f"{RES}/engine/ceiling.json",
-
-
-rule sample_map:
-    output:
-        f"{RES}/engine/map.npy",
-    params:
-        m=config["map"],
-    threads: 1
-    log:
-        f"{RES}/logs/sample_map.log",
-    shell:
-        "repro map --size {params.m[size]} --seed {params.m[seed]} --crop-px {params.m[crop_px]} "
-        "--source {params.m[source]} --out {output} > {log} 2>&1"
-
-
-rule ceiling:
-    input:
-        rules.sample_map.output,
-    output:
-        f"{RES}/engine/ceiling.json",
-    params:
-        k=config["k"],
-    threads: config["threads"]
-    log:
-        f"{RES}/logs/ceiling.log",
-    shell:
-        "NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} "
-        "repro coverage --heights {input} --k {params.k} > {output}.tmp 2> {log} && mv {output}.tmp {output}"
+        f"{REPORTS}/index.html",
+        expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),

@@ -1,9 +1,37 @@
-# The CI profile: the whole DAG in minutes on 2 cores.
+# The CI profile: the whole DAG in a few minutes on 2 cores (overrides params/default.yaml).
 profile: ci
+reports_dir: results/ci/reports
+timeout: 600
 threads: 1
 map:
   size: 48
   crop_px: 96
   seed: 7
   source: synthetic
-k: 3
+notebooks:
+  visibility:
+    size_2d: 48
+    seed: 7
+    map_size: 48
+    crop_px: 96
+    n_maps: 2
+    sensors_per_map: 3
+  bounds:
+    map_size: 24
+    crop_px: 48
+    seed: 3
+    k: 3
+    trials: 200
+    n_candidates: 24
+    l_max: 4
+    n_max: 6
+    eps_values: [0.0, 0.01]
+    min_candidates: 12
+    min_target: 0.9
+    milp_time_limit: 60
+  examples:
+    k: 3
+    eps: 0.01
+    target: 0.9
+    max_sensors: 200
+    place_seed: 0

@@ -1,9 +1,38 @@
-# The default profile: what plain `snakemake -j2` runs.
+# The default profile: what plain `snakemake -j2` runs. Every parameter of the DAG lives here;
+# other profiles (ci.yaml, paper.yaml) override what they change.
 profile: default
-threads: 2          # per rule; -j2 runs two rules at once, so kernels get `threads` each
-map:
-  size: 128         # M: cells per side (the paper's 128 x 128 grid)
-  crop_px: 256      # source pixels per side (1 m each): 2 m per cell until the calibration decides
+reports_dir: reports          # rendered reports (committed for this profile)
+timeout: 3000                 # papermill --execution-timeout per cell, seconds
+threads: 2                    # for heavy rules; -j2 then runs one of them at a time
+map:                          # the example map (DESIGN.md: a crop of crop_px pixels, 1 m each)
+  size: 128                   # M: cells per side (the paper's 128 x 128 grid)
+  crop_px: 256                # 2 m per cell until the calibration sweep decides
   seed: 7
-  source: synthetic # or masks:DIR (a folder of Massachusetts-style PNG/TIFF masks)
-k: 3
+  source: synthetic           # or masks:DIR (Massachusetts-style PNG/TIFF masks)
+notebooks:
+  visibility:
+    size_2d: 96
+    seed: 7
+    map_size: 128
+    crop_px: 256
+    n_maps: 8
+    sensors_per_map: 6
+  bounds:
+    map_size: 32
+    crop_px: 64
+    seed: 3
+    k: 3
+    trials: 2000
+    n_candidates: 40
+    l_max: 6
+    n_max: 12
+    eps_values: [0.0, 0.01, 0.05]
+    min_candidates: 24
+    min_target: 0.9
+    milp_time_limit: 300
+  examples:
+    k: 3
+    eps: 0.01
+    target: 0.9
+    max_sensors: 200
+    place_seed: 0

@@ -1,9 +1,28 @@
-# The paper's full scale: for a bigger machine or a cluster (Snakemake's SLURM executor).
+# The paper's full scale, for a bigger machine or a cluster (Snakemake's SLURM executor runs the
+# same rules as jobs). Overrides params/default.yaml.
 profile: paper
-threads: 8
+reports_dir: results/paper/reports
+timeout: 36000
+threads: 16
 map:
   size: 128
   crop_px: 256
   seed: 7
   source: synthetic
-k: 3
+notebooks:
+  visibility:
+    size_2d: 128
+    map_size: 128
+    crop_px: 256
+    n_maps: 50
+    sensors_per_map: 20
+  bounds:
+    map_size: 48
+    crop_px: 96
+    trials: 20000
+    n_candidates: 60
+    l_max: 8
+    n_max: 16
+    eps_values: [0.0, 0.01, 0.05]
+    min_candidates: 32
+    milp_time_limit: 3600

@@ -43,6 +43,8 @@ __all__ = [
     "gains_streamed",
     "kmin_streamed",
     "ceiling_psi",
+    "ceiling_pass",
+    "tile_size",
     "GainState",
 ]
 
@@ -163,23 +165,39 @@ def _eval_one(g, psi, top, stamp, since, rs, out):
 
 
 @nb.njit(cache=True)
-def _any_dirty(stamp, since):
-    for r in range(stamp.shape[0]):
-        if stamp[r] > since:
-            return True
+def _stale(tiles, i, tile_stamp, since):
+    """Has Psi changed, since step ``since``, on a tile where candidate ``i`` sees anything?
+
+    Outside those tiles every term of the candidate's gain is exactly 0 before and after, so an
+    unchanged answer means its gain is bit for bit what it was (``since < 0``: never evaluated)."""
+    if since < 0:
+        return True
+    for w in range(tiles.shape[1]):
+        bits = tiles[i, w]
+        if bits == 0:
+            continue
+        for b in range(64):
+            if (bits >> np.uint64(b)) & np.uint64(1) and tile_stamp[w * 64 + b] > since:
+                return True
     return False
 
 
 @nb.njit(cache=True, parallel=True)
-def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks):
+def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last):
     n = idx.shape[0]
     for b in nb.prange(n_blocks):
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            _eval_one(table[idx[q]], psi, top, stamp, since[q], rs[slot[q]], out[q])
+            i = idx[q]
+            if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
+                out[q] = last[slot[q]]
+                continue
+            _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q])
+            last[slot[q]] = out[q]
 
 
 @nb.njit(cache=True, parallel=True)
-def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs, slot, out, n_blocks):
+def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
+                   tiles, tile_stamp, last):
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
     for b in nb.prange(n_blocks):
@@ -187,25 +205,54 @@ def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs
         gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
-            if _any_dirty(stamp, since[q]):
-                _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
+            if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
+                out[q] = last[slot[q]]
+                continue
+            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
             _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q])
+            last[slot[q]] = out[q]
 
 
 @nb.njit(cache=True, parallel=True)
-def _insert_rows(psi, g, top, changed):
-    """Insert one sensor's g into Psi in place; changed[r] = whether row r of Psi changed."""
+def _insert_rows(psi, g, top, changed, tile, changed_tiles):
+    """Insert one sensor's g into Psi in place. changed[r]: row r of Psi changed;
+    changed_tiles[r, j]: it changed in tile column j (tiles of ``tile`` x ``tile`` cells)."""
     k, n_rows, n_cols = psi.shape
     for r in nb.prange(n_rows):
         hit = False
+        for j in range(changed_tiles.shape[1]):
+            changed_tiles[r, j] = False
         for c in range(n_cols):
             e = np.float32(g[r, c])
             if e > top:
                 e = top
             if e < psi[k - 1, r, c]:
                 hit = True
+                changed_tiles[r, c // tile] = True
                 _insert_value(psi, r, c, e)
         changed[r] = hit
+
+
+def tile_size(shape) -> int:
+    """Side of the square tiles that track where Psi changed and where a candidate sees
+    (at most 16 x 16 tiles)."""
+    return max(1, -(-max(int(shape[0]), int(shape[1])) // 16))
+
+
+def _tile_grid(shape):
+    t = tile_size(shape)
+    return t, -(-int(shape[0]) // t), -(-int(shape[1]) // t)
+
+
+@nb.njit(cache=True)
+def _mark_tiles(g, top, tile, n_tile_cols, words):
+    """Set bit (r // tile) * n_tile_cols + c // tile of ``words`` wherever g < top."""
+    n_rows, n_cols = g.shape
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if np.float32(g[r, c]) < top:
+                t = (r // tile) * n_tile_cols + c // tile
+                words[t // 64] |= np.uint64(1) << np.uint64(t % 64)
 
 
 @nb.njit(cache=True, inline="always")
@@ -226,7 +273,7 @@ def _kmin_add(g, psi, top):
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, sensor_height, top, acc, vis):
+def _kmin_blocks(heights, cand, sensor_height, top, acc, vis, tile, n_tile_cols, tiles):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     for b in nb.prange(n_blocks):
@@ -235,15 +282,17 @@ def _kmin_blocks(heights, cand, sensor_height, top, acc, vis):
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
             vis[i] = _kmin_add(gbuf, acc[b], top)
+            _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i])
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_table(table, top, acc, vis):
+def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles):
     n_blocks = acc.shape[0]
     n = table.shape[0]
     for b in nb.prange(n_blocks):
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             vis[i] = _kmin_add(table[i], acc[b], top)
+            _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i])
 
 
 @nb.njit(cache=True, parallel=True)
@@ -274,7 +323,9 @@ def _check_psi(psi, shape=None) -> np.ndarray:
 def insert(psi: np.ndarray, g, top: float = 1.0) -> np.ndarray:
     """Add one sensor with viewshed ``g`` (M, N) to ``psi`` in place; returns ``psi``."""
     _check_psi(psi, np.shape(g))
-    _insert_rows(psi, np.ascontiguousarray(g), np.float32(top), np.empty(psi.shape[1], dtype=np.bool_))
+    tile, _, n_tc = _tile_grid(psi.shape[1:])
+    _insert_rows(psi, np.ascontiguousarray(g), np.float32(top), np.empty(psi.shape[1], dtype=np.bool_), tile,
+                 np.empty((psi.shape[1], n_tc), dtype=np.bool_))
     return psi
 
 
@@ -328,6 +379,11 @@ def _one_shot(n_idx, psi):
     )
 
 
+def _NO_TILES(rs, psi):
+    """Tile arguments that switch the unchanged-tiles shortcut off."""
+    return np.zeros((0, 1), dtype=np.uint64), np.zeros(1, dtype=np.int64), np.empty((rs.shape[0], psi.shape[0]))
+
+
 def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=None) -> np.ndarray:
     """V_i(x, P) for the candidates ``idx`` (default: all rows of ``table``).
 
@@ -349,7 +405,7 @@ def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=N
     out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
-        _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks)
+        _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks, *_NO_TILES(rs, psi))
     return out * cell_area(psi.shape[1:])
 
 
@@ -366,7 +422,8 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
     out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
-        _eval_streamed(h, cand, float(sensor_height), idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks)
+        _eval_streamed(h, cand, float(sensor_height), idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks,
+                       *_NO_TILES(rs, psi))
     return out * cell_area(h.shape)
 
 
@@ -378,17 +435,25 @@ def _kmin(heights, candidates, k, top, sensor_height, table):
     n_blocks = max(1, min(len(cand), nb.get_num_threads()))
     acc = np.full((n_blocks, int(k)) + h.shape, np.float32(top), dtype=np.float32)
     vis = np.zeros(len(cand), dtype=np.float64)
+    tile, n_tr, n_tc = _tile_grid(h.shape)
+    tiles = np.zeros((len(cand), -(-(n_tr * n_tc) // 64)), dtype=np.uint64)
     if len(cand):
         if table is None:
-            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis)
+            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis, tile, n_tc, tiles)
         else:
-            _kmin_table(table, np.float32(top), acc, vis)
-    return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape)
+            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles)
+    return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
 
 
 def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0) -> np.ndarray:
     """Psi (k, M, N) of all ``candidates`` at once, streamed (no table)."""
     return _kmin(heights, candidates, k, top, sensor_height, None)[0]
+
+
+def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None):
+    """One pass over every candidate's viewshed: (ceiling Psi (k, M, N), visible volume of each
+    candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into)."""
+    return _kmin(heights, candidates, k, top, sensor_height, table)
 
 
 def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
@@ -399,7 +464,7 @@ def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: fl
     With ``return_visible`` also returns each candidate's visible volume (n,) float64, swept in
     the same pass: V_1(x, {}), the first greedy step's gains.
     """
-    psi, vis = _kmin(heights, candidates, k, top, sensor_height, table)
+    psi, vis, _ = _kmin(heights, candidates, k, top, sensor_height, table)
     return (psi, vis) if return_visible else psi
 
 
@@ -411,11 +476,14 @@ def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: fl
 class GainState:
     """Psi of a growing sensor set P, and exact gains V_i(x, P) of candidates on demand.
 
-    Each candidate keeps the per-row partial sums of its last evaluation; a new evaluation
-    recomputes only the rows of Psi that changed since (a sensor changes Psi only where it sees
-    below Psi_k), then adds the rows in order. The result is bit-identical to a full evaluation
-    (``full=True``, every row recomputed), which is what makes lazy and brute-force greedy
-    choose the same sensors.
+    Two shortcuts keep re-evaluation cheap and exact. (1) Each candidate keeps the per-row
+    partial sums of its last evaluation; a new evaluation recomputes only the rows of Psi that
+    changed since (a sensor changes Psi only where it sees below Psi_k), then adds the rows in
+    order. (2) Given ``tiles`` (where each candidate sees anything, from :func:`ceiling_pass`), a
+    candidate none of whose tiles changed since its last evaluation keeps its gain without being
+    looked at (in the streamed path: without sweeping its viewshed). Both give the bits of a full
+    evaluation (``full=True``), which is what makes lazy and brute-force greedy choose the same
+    sensors.
 
     Parameters
     ----------
@@ -425,10 +493,12 @@ class GainState:
     top, sensor_height : floats
     table : optional (n, M, N) float32 g of every candidate; without it every evaluation sweeps
         the candidate's viewshed afresh (the streamed path, memory O(threads * M * N)).
+    tiles : optional (n, words) uint64 from :func:`ceiling_pass`
     cache_rows : keep per-row partial sums (n * M * k float32); off, every evaluation is full.
     """
 
-    def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, cache_rows=True):
+    def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, tiles=None,
+                 cache_rows=True):
         self.heights = _as_heights(heights)
         self.candidates = _as_candidates(self.heights, candidates)
         self.k = int(k)
@@ -445,10 +515,20 @@ class GainState:
         self.cache_rows = bool(cache_rows)
         self.since = np.full(n, -1, dtype=np.int64)
         self.rs = np.empty((n, m, self.k), dtype=np.float32) if self.cache_rows else None
+        self.tile, n_tr, self.n_tile_cols = _tile_grid(self.heights.shape)
+        if tiles is not None and self.cache_rows:
+            if tiles.dtype != np.uint64 or tiles.shape != (n, -(-(n_tr * self.n_tile_cols) // 64)):
+                raise ReproError("tiles must come from ceiling_pass for these candidates")
+            self.tiles = tiles
+        else:
+            self.tiles = np.zeros((0, 1), dtype=np.uint64)
+        self.tile_stamp = np.zeros(n_tr * self.n_tile_cols, dtype=np.int64)
+        self.last = np.zeros((n, self.k)) if self.cache_rows else None
         self.area = cell_area(self.heights.shape)
         self.free_volume = free_volume(self.heights, float(self.top))
         self.n_evaluations = 0
         self._changed = np.empty(m, dtype=np.bool_)
+        self._changed_tiles = np.empty((m, self.n_tile_cols), dtype=np.bool_)
 
     def g(self, i: int) -> np.ndarray:
         """g of candidate ``i`` (a table row, or swept now)."""
@@ -468,14 +548,17 @@ class GainState:
         if self.cache_rows:
             since = np.full(len(idx), -1, dtype=np.int64) if full else self.since[idx]
             stamp, rs, slot, n_blocks = self.stamp, self.rs, idx, _n_blocks(len(idx))
+            tiles, tile_stamp, last = self.tiles, self.tile_stamp, self.last
         else:
             stamp, since, rs, slot, n_blocks = _one_shot(len(idx), self.psi)
+            tiles, tile_stamp, last = _NO_TILES(rs, self.psi)
         if self.table is not None:
-            _eval_table(self.table, idx, self.psi, self.top, stamp, since, rs, slot, out, n_blocks)
+            _eval_table(self.table, idx, self.psi, self.top, stamp, since, rs, slot, out, n_blocks,
+                        tiles, tile_stamp, last)
         else:
             _eval_streamed(
                 self.heights, self.candidates, self.sensor_height, idx, self.psi, self.top,
-                stamp, since, rs, slot, out, n_blocks,
+                stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last,
             )
         if self.cache_rows:
             self.since[idx] = self.step
@@ -485,9 +568,14 @@ class GainState:
     def add(self, i: int, g: np.ndarray | None = None) -> None:
         """Add candidate ``i`` to P (``g``: its viewshed, if already at hand)."""
         g = self.g(i) if g is None else g
-        _insert_rows(self.psi, np.ascontiguousarray(g), self.top, self._changed)
+        _insert_rows(self.psi, np.ascontiguousarray(g), self.top, self._changed, self.tile, self._changed_tiles)
         self.step += 1
         self.stamp[self._changed] = self.step
+        t = self.tile
+        n_tr = len(self.tile_stamp) // self.n_tile_cols
+        pad = n_tr * t - self._changed_tiles.shape[0]
+        ct = np.pad(self._changed_tiles, ((0, pad), (0, 0))).reshape(n_tr, t, self.n_tile_cols).any(axis=1)
+        self.tile_stamp[ct.ravel()] = self.step
 
     def volumes(self) -> np.ndarray:
         """A_1..A_k of P."""

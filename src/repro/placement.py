@@ -72,6 +72,7 @@ class Problem:
     ceiling: np.ndarray  # order-1..k coverage of V_free by every candidate at once
     free_volume: float
     visible: np.ndarray  # (n,) volume each candidate sees alone: V_1(x, {}), an upper bound on every V_i(x, P)
+    tiles: np.ndarray  # (n, words) uint64: the tiles each candidate sees into (see GainState)
     timings: dict = field(default_factory=dict)
 
     @classmethod
@@ -117,16 +118,17 @@ class Problem:
         tab = total_viewshed(h, cand, sh) if use_table else None
         timings["viewsheds_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        ceil_psi, visible = cv.ceiling_psi(h, cand, k, top, sh, table=tab, return_visible=True)
+        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, sh, table=tab)
         timings["ceiling_s"] = time.perf_counter() - t
         fv = cv.free_volume(h, top)
         ceiling = cv.order_volumes(ceil_psi, top) / fv
-        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, timings)
+        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings)
 
     def state(self, k: int | None = None) -> cv.GainState:
         """A fresh GainState (empty sensor set) tracking ``k`` orders (default the problem's)."""
         return cv.GainState(
-            self.heights, self.candidates, self.k if k is None else k, self.top, self.sensor_height, self.table
+            self.heights, self.candidates, self.k if k is None else k, self.top, self.sensor_height, self.table,
+            self.tiles,
         )
 
     def parameters(self) -> dict:
@@ -253,9 +255,13 @@ def _choose(G: np.ndarray, pool: np.ndarray, eps: float, rng: np.random.Generato
 
 
 def greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
-           progress=None) -> Placement:
-    """Algorithm 1 by brute force: every candidate's G_k, fully recomputed, every step."""
-    return _greedy(problem, eps, target, max_sensors, seed, "greedy", progress)
+           incremental: bool = True, progress=None) -> Placement:
+    """Algorithm 1 by brute force: every candidate's exact G_k, every step.
+
+    ``incremental`` (default) reuses each candidate's partial sums over the rows of Psi that the
+    last sensor left unchanged; ``incremental=False`` recomputes every row, the textbook cost.
+    Both give the same bits."""
+    return _greedy(problem, eps, target, max_sensors, seed, "greedy" if incremental else "greedy_full", progress)
 
 
 def lazy_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
@@ -270,20 +276,22 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
     w = problem.weights
     n = len(problem.candidates)
     rng = np.random.default_rng(seed)
-    params = {"method": mode, "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
+    params = {"method": mode.replace("greedy_full", "greedy"), "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
               "seed": int(seed)}
     if sample is not None:
         params["sample_size"] = int(sample)
-    trace = _Trace(problem, mode, params, progress)
+    if mode.startswith("greedy"):
+        params["incremental"] = mode == "greedy"
+    trace = _Trace(problem, params["method"], params, progress)
     chosen = np.zeros(n, dtype=bool)
     # lazy: the last computed G_k bounds the current one; before any, G_k(x, {}) = w_1 V_1(x, {})
     bound = problem.visible * w[0]
     batch = batch or max(64, 32 * _threads())
     reason = "max_sensors"
     for _ in range(int(max_sensors)):
-        if mode == "greedy":
+        if mode in ("greedy", "greedy_full"):
             pool = np.flatnonzero(~chosen)
-            G = st.evaluate(pool, full=True) @ w
+            G = st.evaluate(pool, full=mode == "greedy_full") @ w
         else:
             pool = np.flatnonzero(~chosen)
             if mode == "stochastic":  # the same (1 - eps) rule, within a random sample, lazily

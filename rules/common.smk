@@ -1,0 +1,23 @@
+# Shared definitions: paths, the stamp's commit, notebook parameters from config.
+
+import json
+import shlex
+
+from repro.report import stamp
+
+PROFILE = config["profile"]
+RES = f"results/{PROFILE}"
+REPORTS = config["reports_dir"]
+NOTEBOOKS = os.path.join(workflow.basedir, "notebooks")
+COMMIT = stamp(PROFILE, cwd=workflow.basedir)["commit"]
+ANALYSES = ["visibility", "bounds", "examples"]
+
+
+def nb_params(name, **extra):
+    """papermill's -y argument: the notebook's parameters from config, plus paths and the stamp."""
+    values = dict(config["notebooks"].get(name, {}), profile=PROFILE, commit=COMMIT, **extra)
+    return "-y " + shlex.quote(json.dumps(values))
+
+
+def threads_env(threads):
+    return f"NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads}"

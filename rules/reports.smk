@@ -1,0 +1,73 @@
+# Analyses: one papermill notebook each, rendered to HTML; then the claims table.
+
+
+rule example_map:
+    output:
+        f"{RES}/maps/example.npy",
+    params:
+        m=config["map"],
+    log:
+        f"{RES}/logs/example_map.log",
+    shell:
+        "repro map --size {params.m[size]} --seed {params.m[seed]} --crop-px {params.m[crop_px]} "
+        "--source {params.m[source]} --out {output} > {log} 2>&1"
+
+
+def analysis_inputs(wildcards):
+    extra = {"examples": rules.example_map.output} if wildcards.name == "examples" else {}
+    return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **extra}
+
+
+def analysis_params(wildcards, input, output):
+    extra = {"claims_out": str(output.claims)}
+    if wildcards.name == "examples":
+        extra["map_path"] = str(input.examples)
+    return nb_params(wildcards.name, **extra)
+
+
+rule analysis:
+    input:
+        unpack(analysis_inputs),
+    output:
+        nb=f"{RES}/notebooks/{{name}}.ipynb",
+        claims=f"{RES}/claims/{{name}}.json",
+    wildcard_constraints:
+        name="|".join(ANALYSES),
+    params:
+        p=analysis_params,
+        timeout=config["timeout"],
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: lambda wildcards: config["threads"] if wildcards.name == "examples" else 1
+    log:
+        f"{RES}/logs/{{name}}.log",
+    shell:
+        "{params.env} papermill {input.nb} {output.nb} -k python3 --execution-timeout {params.timeout} "
+        "{params.p} > {log} 2>&1"
+
+
+rule render:
+    input:
+        f"{RES}/notebooks/{{name}}.ipynb",
+    output:
+        f"{REPORTS}/{{name}}.html",
+    wildcard_constraints:
+        name="|".join(ANALYSES),
+    log:
+        f"{RES}/logs/render_{{name}}.log",
+    shell:
+        "jupyter nbconvert --to html --no-input --output-dir {REPORTS} --output {wildcards.name} {input} > {log} 2>&1"
+
+
+rule index:
+    input:
+        claims=expand(f"{RES}/claims/{{name}}.json", name=ANALYSES),
+        reports=expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),
+    output:
+        f"{REPORTS}/index.html",
+    params:
+        note=f"Profile {PROFILE}: the scale of every number is in its report and in params/{PROFILE}.yaml.",
+    log:
+        f"{RES}/logs/index.log",
+    shell:
+        "python -m repro.report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
+        "--commit {COMMIT} --note {params.note:q} --out {output} > {log} 2>&1"

@@ -1,0 +1,39 @@
+"""The whole DAG on params/ci.yaml, in a temporary directory: every report and the claims table."""
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ANALYSES = ["visibility", "bounds", "examples"]
+
+
+@pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake not installed")
+def test_dag_renders_every_report_on_the_ci_profile(tmp_path):
+    cmd = ["snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path), "--configfile",
+           str(ROOT / "params" / "ci.yaml"), "-j2", "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    reports = tmp_path / "results" / "ci" / "reports"
+    for name in ANALYSES:
+        page = (reports / f"{name}.html").read_text()
+        assert "profile **ci**" not in page  # rendered markdown, not source
+        assert re.search(r"profile <strong>ci</strong>", page), name  # the stamp
+        assert "Traceback" not in page
+    index = (reports / "index.html").read_text()
+    for name in ANALYSES:
+        assert f'href="{name}.html"' in index
+    assert "profile <b>ci</b>" in index
+    rows = re.findall(r"<tr class=([\w-]+)>", index)
+    assert len(rows) >= 15 and "reproduced" in rows and "not-yet" in rows
+    # the committed default reports are not touched by a CI-profile run
+    assert not (tmp_path / "reports").exists()
+    # claims files are JSON lists with the expected fields
+    import json
+
+    for name in ANALYSES:
+        claims = json.loads((tmp_path / "results" / "ci" / "claims" / f"{name}.json").read_text())
+        assert claims and all({"claim", "paper", "reproduced", "status", "report"} <= set(c) for c in claims)
