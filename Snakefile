@@ -9,6 +9,7 @@ configfile: os.path.join(workflow.basedir, "params", "default.yaml")
 
 
 include: "rules/common.smk"
+include: "rules/study.smk"
 include: "rules/reports.smk"
 
 

@@ -8,6 +8,20 @@ map:
   crop_px: 96
   seed: 7
   source: synthetic
+study:                        # every method on the same sampled maps (its own maps: seeds from map_seed)
+  n_maps: 6
+  map_size: 32
+  crop_px: 64
+  map_seed: 1000
+  source: synthetic
+  methods: [lazy, parallel, random]
+  spread_methods: [lazy, random]
+  spread_seeds: [1]
+  where: [street, anywhere]
+  n_batches: 2            # per placement rule (street / anywhere); -j2 runs two at once
+  k: 3
+  eps: 0.01
+  max_sensors: 200
 notebooks:
   visibility:
     size_2d: 48
@@ -35,3 +49,5 @@ notebooks:
     target: 0.9
     max_sensors: 200
     place_seed: 0
+  study:
+    alpha: 0.05

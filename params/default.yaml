@@ -9,6 +9,20 @@ map:                          # the example map (DESIGN.md: a crop of crop_px pi
   crop_px: 256                # 2 m per cell until the calibration sweep decides
   seed: 7
   source: synthetic           # or masks:DIR (Massachusetts-style PNG/TIFF masks)
+study:                        # every method on the same sampled maps (its own maps: seeds from map_seed)
+  n_maps: 50
+  map_size: 128
+  crop_px: 256
+  map_seed: 1000
+  source: synthetic
+  methods: [lazy, parallel, random]
+  spread_methods: [lazy, random]
+  spread_seeds: [1, 2]
+  where: [street, anywhere]
+  n_batches: 4            # per placement rule (street / anywhere); -j2 runs two at once
+  k: 3
+  eps: 0.01
+  max_sensors: 200
 notebooks:
   visibility:
     size_2d: 96
@@ -36,3 +50,5 @@ notebooks:
     target: 0.9
     max_sensors: 200
     place_seed: 0
+  study:
+    alpha: 0.05

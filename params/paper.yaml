@@ -9,6 +9,20 @@ map:
   crop_px: 256
   seed: 7
   source: synthetic
+study:                        # every method on the same sampled maps (its own maps: seeds from map_seed)
+  n_maps: 50
+  map_size: 128
+  crop_px: 256
+  map_seed: 1000
+  source: synthetic
+  methods: [lazy, parallel, random]
+  spread_methods: [lazy, random]
+  spread_seeds: [1, 2, 3, 4]
+  where: [street, anywhere]
+  n_batches: 16            # per placement rule (street / anywhere); -j2 runs two at once
+  k: 3
+  eps: 0.01
+  max_sensors: 200
 notebooks:
   visibility:
     size_2d: 128
@@ -26,3 +40,5 @@ notebooks:
     eps_values: [0.0, 0.01, 0.05]
     min_candidates: 32
     milp_time_limit: 3600
+  study:
+    alpha: 0.05

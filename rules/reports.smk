@@ -14,7 +14,12 @@ rule example_map:
 
 
 def analysis_inputs(wildcards):
-    extra = {"examples": rules.example_map.output} if wildcards.name == "examples" else {}
+    extra = {}
+    if wildcards.name == "examples":
+        extra["examples"] = rules.example_map.output
+    if wildcards.name == "study":
+        extra["summary"] = study_tables("summary")
+        extra["traces"] = study_tables("traces")
     return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **extra}
 
 
@@ -22,6 +27,9 @@ def analysis_params(wildcards, input, output):
     extra = {"claims_out": str(output.claims)}
     if wildcards.name == "examples":
         extra["map_path"] = str(input.examples)
+    if wildcards.name == "study":
+        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
+                     **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors")})
     return nb_params(wildcards.name, **extra)
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ANALYSES = ["visibility", "bounds", "examples"]
+ANALYSES = ["visibility", "bounds", "examples", "study"]
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake not installed")

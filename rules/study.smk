@@ -1,0 +1,33 @@
+# The performance study: every method on the same maps, in batches so -j2 runs two side by side.
+
+S = config["study"]
+STUDY_BATCHES = list(range(S["n_batches"]))
+
+
+rule study_batch:
+    output:
+        summary=f"{RES}/study/{{where}}/summary_{{batch}}.parquet",
+        traces=f"{RES}/study/{{where}}/traces_{{batch}}.parquet",
+    wildcard_constraints:
+        where="street|anywhere",
+        batch=r"\d+",
+    params:
+        s=S,
+        methods=",".join(S["methods"]),
+        spread=",".join(S["spread_methods"]),
+        spread_seeds=",".join(str(v) for v in S["spread_seeds"]),
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: 1
+    log:
+        f"{RES}/logs/study_{{where}}_{{batch}}.log",
+    shell:
+        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.s[n_batches]} "
+        "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "
+        "--crop-px {params.s[crop_px]} --source {params.s[source]} --methods {params.methods} "
+        "--spread-methods {params.spread} --spread-seeds {params.spread_seeds} --where {wildcards.where} "
+        "--k {params.s[k]} --eps {params.s[eps]} --max-sensors {params.s[max_sensors]} "
+        "--summary {output.summary} --traces {output.traces} > {log} 2>&1"
+
+
+def study_tables(kind):
+    return expand(f"{RES}/study/{{where}}/{kind}_{{batch}}.parquet", where=S["where"], batch=STUDY_BATCHES)
