@@ -23,6 +23,18 @@ study:                        # every method on the same sampled maps (its own m
   k: 3
   eps: 0.01
   max_sensors: 200
+calibration:                  # `snakemake -j2 calibration`: the map scale against the paper's numbers
+  crops: [128, 256, 384, 512]    # crop_px candidates (1 m source pixels per side), multiples of map_size
+  n_maps: 50
+  map_size: 128
+  map_seed: 2000
+  source: synthetic
+  methods: [lazy, parallel, random]
+  n_batches: 2                # per scale
+  k: 3
+  eps: 0.01
+  max_sensors: 200
+  sensitivity_maps: 6
 notebooks:
   visibility:
     size_2d: 96
@@ -51,4 +63,6 @@ notebooks:
     max_sensors: 200
     place_seed: 0
   study:
+    alpha: 0.05
+  calibration:
     alpha: 0.05

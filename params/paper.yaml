@@ -23,6 +23,18 @@ study:                        # every method on the same sampled maps (its own m
   k: 3
   eps: 0.01
   max_sensors: 200
+calibration:                  # `snakemake -j2 calibration`: the map scale against the paper's numbers
+  crops: [128, 256, 384, 512]    # crop_px candidates (1 m source pixels per side), multiples of map_size
+  n_maps: 50
+  map_size: 128
+  map_seed: 2000
+  source: synthetic
+  methods: [lazy, parallel, random]
+  n_batches: 8                # per scale
+  k: 3
+  eps: 0.01
+  max_sensors: 200
+  sensitivity_maps: 20
 notebooks:
   visibility:
     size_2d: 128
@@ -41,4 +53,6 @@ notebooks:
     min_candidates: 32
     milp_time_limit: 3600
   study:
+    alpha: 0.05
+  calibration:
     alpha: 0.05

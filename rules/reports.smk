@@ -20,6 +20,9 @@ def analysis_inputs(wildcards):
     if wildcards.name == "study":
         extra["summary"] = study_tables("summary")
         extra["traces"] = study_tables("traces")
+    if wildcards.name == "calibration":
+        extra["summary"] = calib_tables("summary")
+        extra["traces"] = calib_tables("traces")
     return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **extra}
 
 
@@ -30,6 +33,10 @@ def analysis_params(wildcards, input, output):
     if wildcards.name == "study":
         extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
                      **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors")})
+    if wildcards.name == "calibration":
+        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
+                     **{key: C[key] for key in ("crops", "n_maps", "map_size", "map_seed", "max_sensors",
+                                                 "sensitivity_maps")})
     return nb_params(wildcards.name, **extra)
 
 
@@ -40,12 +47,12 @@ rule analysis:
         nb=f"{RES}/notebooks/{{name}}.ipynb",
         claims=f"{RES}/claims/{{name}}.json",
     wildcard_constraints:
-        name="|".join(ANALYSES),
+        name="|".join(ANALYSES + ["calibration"]),
     params:
         p=analysis_params,
         timeout=config["timeout"],
         env=lambda wildcards, threads: threads_env(threads),
-    threads: lambda wildcards: config["threads"] if wildcards.name == "examples" else 1
+    threads: lambda wildcards: config["threads"] if wildcards.name in ("examples", "calibration") else 1
     log:
         f"{RES}/logs/{{name}}.log",
     shell:
@@ -59,17 +66,22 @@ rule render:
     output:
         f"{REPORTS}/{{name}}.html",
     wildcard_constraints:
-        name="|".join(ANALYSES),
+        name="|".join(ANALYSES + ["calibration"]),
     log:
         f"{RES}/logs/render_{{name}}.log",
     shell:
         "jupyter nbconvert --to html --no-input --output-dir {REPORTS} --output {wildcards.name} {input} > {log} 2>&1"
 
 
+# the calibration's claims (committed with its report) join the table when they exist
+CALIB_DONE = [f"{REPORTS}/calibration.json"] if os.path.exists(f"{REPORTS}/calibration.json") else []
+
+
 rule index:
     input:
-        claims=expand(f"{RES}/claims/{{name}}.json", name=ANALYSES),
-        reports=expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),
+        claims=expand(f"{RES}/claims/{{name}}.json", name=ANALYSES) + CALIB_DONE,
+        reports=expand(f"{REPORTS}/{{name}}.html", name=ANALYSES)
+        + ([f"{REPORTS}/calibration.html"] if CALIB_DONE else []),
     output:
         f"{REPORTS}/index.html",
     params:

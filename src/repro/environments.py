@@ -158,6 +158,22 @@ def building_heights(labels: np.ndarray, n: int, rng: np.random.Generator, low: 
     return table[labels]
 
 
+# A storey-based alternative to U(0, 1) heights, for the sensitivity study: storeys of a building
+# (probabilities), 3 m each. Mostly one- to three-storey houses, a few apartment blocks, rare towers.
+STOREYS = (np.arange(1, 21), np.array([20, 35, 25, 8, 4, 2.5, 1.5, 1, 0.6, 0.5, 0.4, 0.3, 0.3, 0.2, 0.2,
+                                        0.1, 0.1, 0.1, 0.1, 0.1]))
+STOREY_M = 3.0
+
+
+def storey_heights(labels: np.ndarray, n: int, rng: np.random.Generator, metres_per_unit: float, top: float = 1.0):
+    """One height per building from a storey distribution (:data:`STOREYS`, 3 m a storey), in domain
+    units: metres / ``metres_per_unit`` (the crop's side in metres), capped at ``top``. (M, M) float64."""
+    storeys, weight = STOREYS
+    draws = rng.choice(storeys, size=n, p=weight / weight.sum()) * STOREY_M / float(metres_per_unit)
+    draws = np.minimum(draws, top).astype(np.float32)
+    return np.concatenate([[np.float32(0)], draws]).astype(np.float64)[labels]
+
+
 def heights_from_mask(mask: np.ndarray, rng: np.random.Generator, low: float = 0.0, high: float = 1.0):
     """The paper's step: label buildings and give each a U(low, high) height. (heights, labels, n)."""
     labels, n = label_buildings(mask)
@@ -183,6 +199,7 @@ def sample_environment(
     source: str = "synthetic",
     crop_px: int | None = None,
     top: float = 1.0,
+    heights: str = "uniform",
 ) -> Environment:
     """Sample one 3D environment as the paper does, at the map scale of DESIGN.md.
 
@@ -194,6 +211,8 @@ def sample_environment(
     crop_px : source pixels (1 m each) per side of the crop; a multiple of ``size``; default
         ``2 * size`` (2 m per cell, the default profile's scale until calibration decides)
     top : the domain top, >= 1 since heights are drawn U(0, 1) as in the paper (default 1)
+    heights : "uniform" (the paper: U(0, 1) per building) or "storeys" (:func:`storey_heights`:
+        3 m storeys in domain units, the domain's side being ``crop_px`` metres)
 
     Returns
     -------
@@ -210,11 +229,18 @@ def sample_environment(
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), size, crop_px]))
     mask, meta = _source_mask(source, crop_px, rng, seed)
     cells = resample_mask(mask, size)
-    heights, labels, n = heights_from_mask(cells, rng)
+    if heights == "uniform":
+        h, labels, n = heights_from_mask(cells, rng)
+    elif heights == "storeys":
+        labels, n = label_buildings(cells)
+        h = storey_heights(labels, n, rng, metres_per_unit=crop_px, top=top)
+    else:
+        raise ReproError(f"heights must be 'uniform' or 'storeys', got {heights!r}")
     if n and not np.any(labels == 0):
         raise ReproError("the sampled map has no street cell; try another seed")
-    meta.update({"size": size, "crop_px": crop_px, "seed": int(seed), "metres_per_cell": crop_px / size})
-    return Environment(heights=heights, labels=labels, n_buildings=n, top=float(top), meta=meta)
+    meta.update({"size": size, "crop_px": crop_px, "seed": int(seed), "metres_per_cell": crop_px / size,
+                 "heights": heights})
+    return Environment(heights=h, labels=labels, n_buildings=n, top=float(top), meta=meta)
 
 
 def validate_heights(heights, top: float = 1.0, need_street: bool = True) -> np.ndarray:

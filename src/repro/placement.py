@@ -87,11 +87,13 @@ class Problem:
         candidates=None,
         table: bool | None = None,
         max_table_gib: float = 4.0,
+        model: str = "sweep",
     ) -> "Problem":
         """Check the inputs, pick candidates, build the table (or not) and the ceiling.
 
         ``table``: True forces the in-memory table, False the streamed path, None (default)
-        uses the table when it needs at most ``max_table_gib``.
+        uses the table when it needs at most ``max_table_gib``. ``model="r3"`` builds the table
+        with the R3 reference instead of the sweep (slow; the table path only).
         """
         h = _as_heights(heights)
         if int(k) != k or k < 1:
@@ -115,7 +117,9 @@ class Problem:
         t = time.perf_counter()
         need = table_nbytes(h.shape, len(cand)) / 2**30
         use_table = need <= max_table_gib if table is None else bool(table)
-        tab = total_viewshed(h, cand, sh) if use_table else None
+        if model != "sweep" and not use_table:
+            raise ReproError(f"the {model} visibility model needs the in-memory table (streamed is sweep only)")
+        tab = total_viewshed(h, cand, sh, model=model) if use_table else None
         timings["viewsheds_s"] = time.perf_counter() - t
         t = time.perf_counter()
         ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, sh, table=tab)

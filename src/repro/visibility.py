@@ -272,6 +272,22 @@ def _r3_target(heights, r0, c0, zo, r1, c1):
 
 
 @nb.njit(cache=True, parallel=True)
+def _total_r3(heights, cand, sensor_height, out):
+    n_rows, n_cols = heights.shape
+    for i in nb.prange(cand.shape[0]):
+        r0, c0 = cand[i, 0], cand[i, 1]
+        zo = heights[r0, c0] + sensor_height
+        for r1 in range(n_rows):
+            for c1 in range(n_cols):
+                h = heights[r1, c1]
+                if r1 == r0 and c1 == c0:
+                    out[i, r1, c1] = h
+                else:
+                    v = _r3_target(heights, r0, c0, zo, r1, c1)
+                    out[i, r1, c1] = v if v > h else h
+
+
+@nb.njit(cache=True, parallel=True)
 def _r3(heights, r0, c0, sensor_height, out):
     n_rows, n_cols = heights.shape
     zo = heights[r0, c0] + sensor_height
@@ -333,8 +349,9 @@ def _n_blocks(n: int) -> int:
     return max(1, min(n, 8 * nb.get_num_threads()))
 
 
-def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
-    """g of every candidate at once (sweep model), as a float32 table.
+def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndarray | None = None,
+                   model: str = "sweep") -> np.ndarray:
+    """g of every candidate at once, as a float32 table (``model``: "sweep", or "r3", O(M^3) each).
 
     Parameters
     ----------
@@ -362,8 +379,13 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
             ) from None
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ReproError(f"out must be a C-contiguous float32 array of shape {shape}")
+    if model not in ("sweep", "r3"):
+        raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
     if len(cand):
-        _total_sweep(h, cand, sh, out, _n_blocks(len(cand)))
+        if model == "sweep":
+            _total_sweep(h, cand, sh, out, _n_blocks(len(cand)))
+        else:
+            _total_r3(h, cand, sh, out)
     return out
 
 

@@ -1,0 +1,41 @@
+# The map-scale calibration: `snakemake -j2 calibration` (not part of `all`). Its report and its
+# claims file are written into the profile's reports_dir; the claims table picks them up.
+
+C = config["calibration"]
+CALIB_BATCHES = list(range(C["n_batches"]))
+
+
+rule calib_batch:
+    output:
+        summary=f"{RES}/calibration/crop{{crop}}/summary_{{batch}}.parquet",
+        traces=f"{RES}/calibration/crop{{crop}}/traces_{{batch}}.parquet",
+    wildcard_constraints:
+        crop=r"\d+",
+        batch=r"\d+",
+    params:
+        c=C,
+        methods=",".join(C["methods"]),
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: 1
+    log:
+        f"{RES}/logs/calib_{{crop}}_{{batch}}.log",
+    shell:
+        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.c[n_batches]} "
+        "--n-maps {params.c[n_maps]} --map-seed {params.c[map_seed]} --size {params.c[map_size]} "
+        "--crop-px {wildcards.crop} --source {params.c[source]} --methods {params.methods} --where street "
+        "--k {params.c[k]} --eps {params.c[eps]} --max-sensors {params.c[max_sensors]} "
+        "--summary {output.summary} --traces {output.traces} > {log} 2>&1"
+
+
+def calib_tables(kind):
+    return expand(f"{RES}/calibration/crop{{crop}}/{kind}_{{batch}}.parquet", crop=C["crops"], batch=CALIB_BATCHES)
+
+
+rule calibration:
+    input:
+        html=f"{REPORTS}/calibration.html",
+        claims=f"{RES}/claims/calibration.json",
+    output:
+        f"{REPORTS}/calibration.json",
+    shell:
+        "cp {input.claims} {output}"
