@@ -40,7 +40,7 @@ def test_dag_renders_every_report_on_the_ci_profile(tmp_path):
     # the calibration is its own target; once run, its inferred scale joins the claims table
     assert "inferred: crop_px" not in index
     for target in ("calibration", "all"):
-        r = subprocess.run(cmd + [target], capture_output=True, text=True, timeout=900)
+        r = subprocess.run([cmd[0], target] + cmd[1:], capture_output=True, text=True, timeout=900)
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     assert (reports / "calibration.html").exists()
     index = (reports / "index.html").read_text()
