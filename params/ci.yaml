@@ -27,7 +27,7 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   n_maps: 4
   map_size: 32
   map_seed: 2000
-  source: synthetic
+  masks: null                 # a folder of Massachusetts-style masks: calibrated beside the synthetic maps
   methods: [lazy, parallel, random]
   n_batches: 1                # per scale
   k: 3

@@ -28,7 +28,7 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   n_maps: 50
   map_size: 128
   map_seed: 2000
-  source: synthetic
+  masks: null                 # a folder of Massachusetts-style masks: calibrated beside the synthetic maps
   methods: [lazy, parallel, random]
   n_batches: 8                # per scale
   k: 3

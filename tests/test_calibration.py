@@ -26,6 +26,7 @@ def test_scale_statistics_and_coverage_at():
     s = cal.scale_statistics(summary, traces)
     assert s["maps"] == 4 and 0 < s["alg1_cov10"] <= 1 and s["alg1_n90"] >= 1
     assert set(summary["crop_px"]) == {64} and set(traces["crop_px"]) == {64}
+    assert set(summary["source"]) == {"synthetic"} and set(traces["source"]) == {"synthetic"}
     cov = cal.coverage_at(traces, "lazy", 2)
     t = traces[(traces["method"] == "lazy")]
     for m, v in cov.items():

@@ -38,10 +38,10 @@ def test_dag_renders_every_report_on_the_ci_profile(tmp_path):
         claims = json.loads((tmp_path / "results" / "ci" / "claims" / f"{name}.json").read_text())
         assert claims and all({"claim", "paper", "reproduced", "status", "report"} <= set(c) for c in claims)
     # the calibration is its own target; once run, its inferred scale joins the claims table
-    assert "inferred: crop_px" not in index
+    assert "inferred from the synthetic maps: crop_px" not in index
     for target in ("calibration", "all"):
         r = subprocess.run([cmd[0], target] + cmd[1:], capture_output=True, text=True, timeout=900)
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     assert (reports / "calibration.html").exists()
     index = (reports / "index.html").read_text()
-    assert "inferred: crop_px" in index and 'href="calibration.html"' in index
+    assert "inferred from the synthetic maps: crop_px" in index and 'href="calibration.html"' in index

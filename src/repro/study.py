@@ -74,7 +74,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             run_s = time.perf_counter() - t
             cov = np.asarray(r.coverage) if r.coverage else np.zeros((0, k))
             row = {"map": i, "map_seed": seeds_all[i], "method": method, "seed": s, "where": where,
-                   "size": int(size), "crop_px": int(crop_px),
+                   "size": int(size), "crop_px": int(crop_px), "source": "masks" if source.startswith("masks:") else source,
                    "n_sensors": r.n_sensors, "stop_reason": r.stop_reason, "final": float(cov[-1, -1]) if len(cov) else 0.0,
                    "ceiling": float(pr.ceiling[-1]), "building_fraction": env.building_fraction,
                    "n_buildings": env.n_buildings, "n_candidates": len(pr.candidates), "build_s": build_s,
@@ -85,6 +85,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             rows.append(row)
             for j, c in enumerate(cov):
                 trace_rows.append({"map": i, "method": method, "seed": s, "where": where, "crop_px": int(crop_px),
+                                   "source": row["source"],
                                    "step": j + 1,
                                    **{f"order{o + 1}": float(c[o]) for o in range(k)}})
         if progress is not None:
