@@ -54,11 +54,12 @@ def _git(*args: str, cwd=None) -> str | None:
 
 
 def stamp(profile: str, commit: str | None = None, cwd=None) -> dict:
-    """What every report states: the params profile, the commit (with +dirty when the tree has
-    uncommitted changes; 'unknown' outside a checkout) and the date (UTC)."""
+    """What every report states: the params profile, the commit (with +dirty when tracked files
+    other than the rendered reports have uncommitted changes; 'unknown' outside a checkout) and
+    the date (UTC)."""
     if commit is None:
         head = _git("rev-parse", "--short=12", "HEAD", cwd=cwd)
-        dirty = _git("status", "--porcelain", "--untracked-files=no", cwd=cwd)
+        dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)reports", cwd=cwd)
         commit = "unknown" if head is None else head + ("+dirty" if dirty else "")
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     return {"profile": profile, "commit": commit, "date": now}
