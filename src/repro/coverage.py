@@ -456,16 +456,13 @@ def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: f
     return _kmin(heights, candidates, k, top, sensor_height, table)
 
 
-def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
-                return_visible: bool = False):
+def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None):
     """Psi of every candidate at once: what the candidates can see at best (the ceiling).
 
-    Uses ``table`` when given (its rows must be the candidates' g), else the streamed kernel.
-    With ``return_visible`` also returns each candidate's visible volume (n,) float64, swept in
-    the same pass: V_1(x, {}), the first greedy step's gains.
+    Uses ``table`` when given (its rows must be the candidates' g), else the streamed kernel;
+    :func:`ceiling_pass` returns what the same pass learns about each candidate as well.
     """
-    psi, vis, _ = _kmin(heights, candidates, k, top, sensor_height, table)
-    return (psi, vis) if return_visible else psi
+    return _kmin(heights, candidates, k, top, sensor_height, table)[0]
 
 
 # --------------------------------------------------------------------------------------------

@@ -368,6 +368,8 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
     h = _as_heights(heights)
     cand = _as_candidates(h, candidates)
     sh = float(sensor_height)
+    if model not in ("sweep", "r3"):
+        raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
     shape = (len(cand),) + h.shape
     if out is None:
         try:
@@ -379,8 +381,6 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
             ) from None
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ReproError(f"out must be a C-contiguous float32 array of shape {shape}")
-    if model not in ("sweep", "r3"):
-        raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
     if len(cand):
         if model == "sweep":
             _total_sweep(h, cand, sh, out, _n_blocks(len(cand)))
