@@ -11,6 +11,7 @@ configfile: os.path.join(workflow.basedir, "params", "default.yaml")
 include: "rules/common.smk"
 include: "rules/study.smk"
 include: "rules/calibration.smk"
+include: "rules/surrogate.smk"
 include: "rules/reports.smk"
 
 

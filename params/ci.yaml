@@ -34,6 +34,31 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   eps: 0.01
   max_sensors: 200
   sensitivity_maps: 2
+surrogate:
+  map_size: 32
+  crop_px: 64
+  source: synthetic
+  target: 0.99
+  max_sensors: 200
+  val_fraction: 0.25
+  split_seed: 0
+  datasets:
+    d0: {eps: 0.0, n_maps: 4, map_seed: 5000}
+    deps: {eps: 0.05, n_maps: 3, map_seed: 6000}
+  plus_seed: 0
+  train:
+    model: {down_blocks: [1, 1, 1, 1, 1, 1], up_blocks: [1, 1, 1, 1, 1, 1], bottleneck_layers: 1, growth_rate: 4,
+            out_chans_first_conv: 8}
+    epochs: 2
+    batch_size: 8
+    lr: 0.001
+    seed: 0
+    val_eps: 0.01
+    max_train: null
+    channels_last: false
+    bf16: false
+  study_batches: 1
+  example_eps: 0.01
 notebooks:
   visibility:
     size_2d: 48

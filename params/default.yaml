@@ -35,6 +35,30 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   eps: 0.01
   max_sensors: 200
   sensitivity_maps: 6
+surrogate:                    # the learned gain (issue [5]); the paper's sizes are in params/paper.yaml
+  map_size: 128
+  crop_px: 256
+  source: synthetic
+  target: 0.99                # Algorithm 1 to 99% order 3 (or saturation, or max_sensors)
+  max_sensors: 200
+  val_fraction: 0.15          # validation maps (split by map)
+  split_seed: 0
+  datasets:                   # own map seeds, disjoint from the study's (1000..) and calibration's (2000..)
+    d0: {eps: 0.0, n_maps: 30, map_seed: 5000}
+    deps: {eps: 0.05, n_maps: 14, map_seed: 6000}   # the paper's D_eps / D_0 = 11,924 / 25,202
+  plus_seed: 0                # D_+ = D_eps + 12,773 / 25,202 of D_0 (the paper's proportion)
+  train:
+    model: reduced            # 'paper' (12.7 M parameters), 'reduced' (0.78 M) or a dict of TiramisuConfig fields
+    epochs: 4
+    batch_size: 8
+    lr: 0.001
+    seed: 0
+    val_eps: 0.01
+    max_train: 1200           # training samples per network, evenly spaced over the split (CPU budget)
+    channels_last: true
+    bf16: false
+  study_batches: 2            # greedy with each network on the study's maps
+  example_eps: 0.01
 notebooks:
   visibility:
     size_2d: 96

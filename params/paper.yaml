@@ -35,6 +35,30 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   eps: 0.01
   max_sensors: 200
   sensitivity_maps: 20
+surrogate:                    # the paper's sizes: D_0 25,202, D_eps 11,924, D_+ 24,697 samples (a GPU)
+  map_size: 128
+  crop_px: 256
+  source: synthetic
+  target: 0.99
+  max_sensors: 200
+  val_fraction: 0.1
+  split_seed: 0
+  datasets:                   # about 95 samples per map at this scale (measured on the default profile)
+    d0: {eps: 0.0, n_maps: 265, map_seed: 5000}
+    deps: {eps: 0.05, n_maps: 125, map_seed: 6000}
+  plus_seed: 0
+  train:
+    model: paper              # 12,702,628 parameters
+    epochs: 30
+    batch_size: 8
+    lr: 0.001
+    seed: 0
+    val_eps: 0.01
+    max_train: null
+    channels_last: true
+    bf16: true
+  study_batches: 8
+  example_eps: 0.01
 notebooks:
   visibility:
     size_2d: 128

@@ -119,11 +119,21 @@ def _cmd_place(args) -> int:
     from repro.placement import Problem, place
 
     h = load_heights(args.heights)
+    if (args.method == "surrogate") != (args.model is not None):
+        raise ReproError("--method surrogate needs --model PATH (a model.pt from python -m repro.surrogate train)"
+                         if args.model is None else "--model is only used with --method surrogate")
+    net = None
+    if args.model is not None:
+        from repro.surrogate.train import load_model
+
+        net = load_model(args.model, args.device)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = Problem.build(
             h, args.k, args.weights, args.top, args.sensor_height, "anywhere" if args.anywhere else "street",
-            table=None if args.memory == "auto" else args.memory == "table", max_table_gib=args.max_table_gib,
+            # the surrogate sweeps only the sensors it places: no table unless asked for
+            table=(False if net is not None else None) if args.memory == "auto" else args.memory == "table",
+            max_table_gib=args.max_table_gib,
         )
     for w in caught:
         print(f"repro: warning: {w.message}", file=sys.stderr)
@@ -132,6 +142,8 @@ def _cmd_place(args) -> int:
         kwargs["eps"] = args.eps
     if args.method == "stochastic":
         kwargs["sample_eps"] = args.sample_eps
+    if net is not None:
+        kwargs.update(model=net, gain=args.gain)
     with tqdm(total=args.max_sensors, desc=f"{args.method} placement", unit="sensor", disable=args.quiet or None,
               file=sys.stderr, leave=False) as bar:
         result = place(problem, args.method, progress=bar, **kwargs)
@@ -183,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--target", type=float, default=0.9, help="order-k coverage to reach, in (0, 1] (default 0.9)")
     pl.add_argument("--method", choices=METHODS, default="lazy",
                     help="greedy (Algorithm 1, brute force), lazy (the same sensors, faster; default), "
-                         "stochastic, parallel (Algorithm 2), random")
+                         "stochastic, parallel (Algorithm 2), random, surrogate (Algorithm 1 choosing by a "
+                         "trained network, --model)")
     pl.add_argument("--eps", type=float, default=0.01, help="choose among gains >= (1 - eps) max (default 0.01)")
     pl.add_argument("--weights", type=_weights_arg, default=None, help="w_1..w_k (default 1,1/2,1/4,...)")
     pl.add_argument("--max-sensors", type=_positive_int, default=200, help="stop after this many (default 200)")
@@ -195,6 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--memory", choices=["auto", "table", "streamed"], default="auto",
                     help="keep every viewshed in memory (table) or sweep on demand (streamed); auto: table if it fits")
     pl.add_argument("--max-table-gib", type=float, default=4.0, help="auto: the largest table kept (default 4 GiB)")
+    pl.add_argument("--model", default=None, help="surrogate: a trained network (model.pt)")
+    pl.add_argument("--gain", choices=["auto", "G", "V"], default="auto",
+                    help="surrogate: the network's G channel, or its V_i recombined with --weights (auto: G when "
+                         "the weights are the training ones)")
+    pl.add_argument("--device", default="auto", help="surrogate: torch device, auto (GPU if any), cpu or cuda")
     pl.add_argument("--quiet", action="store_true", help="no progress bar")
     pl.add_argument("--out", required=True, help="output result JSON")
     pl.set_defaults(func=_cmd_place)

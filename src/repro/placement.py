@@ -41,7 +41,7 @@ from repro.visibility import _as_candidates, _as_heights, candidate_cells, table
 
 __all__ = ["Problem", "Placement", "METHODS", "place", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
-METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
+METHODS = ("greedy", "lazy", "stochastic", "parallel", "random", "surrogate")
 
 # A stale gain bounds the fresh one exactly in real arithmetic; float32 row sums can break the
 # bound by rounding, so bounds are inflated by this much before pruning (it only costs evaluations).
@@ -485,6 +485,12 @@ def place(problem: Problem, method: str, **kwargs) -> Placement:
         "parallel": parallel_greedy,
         "random": random_placement,
     }
+    if method == "surrogate":  # Algorithm 1 with a trained network (needs torch; kwargs: model=PATH or Surrogate)
+        from repro.surrogate.greedy import surrogate_greedy
+
+        if "model" not in kwargs:
+            raise ReproError("method 'surrogate' needs a trained network: model=PATH (repro place --model PATH)")
+        return surrogate_greedy(problem, **kwargs)
     if method not in funcs:
         raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     return funcs[method](problem, **kwargs)

@@ -46,10 +46,23 @@ def needed(coverage: np.ndarray, threshold: float) -> int | None:
 
 def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic", methods=("lazy", "parallel",
               "random"), seeds=(0,), spread_methods=(), spread_seeds=(), where="street", k=3, eps=0.01,
-              target=0.9, thresholds=(0.7, 0.9), max_sensors=200, progress=None):
+              target=0.9, thresholds=(0.7, 0.9), max_sensors=200, models=None, table=True, progress=None):
     """Run ``methods`` (seed ``seeds``; ``spread_methods`` also with ``spread_seeds``) on the maps
-    ``map_indices`` of the study. Returns (summary, traces) DataFrames."""
+    ``map_indices`` of the study. Returns (summary, traces) DataFrames.
+
+    A method ``surrogate:NAME`` is Algorithm 1 choosing by the trained network ``models[NAME]`` (a
+    model.pt path); its rows carry the method name as given. ``table=False`` builds no viewshed
+    table (what the surrogate needs: it sweeps only the sensors it places)."""
     seeds_all = map_seeds(n_maps, map_seed)
+    nets = {}
+    for m in list(methods) + list(spread_methods):
+        if m.startswith("surrogate:"):
+            name = m.split(":", 1)[1]
+            if not models or name not in models:
+                raise ReproError(f"method {m!r} needs a model: models={{{name!r}: PATH}} (--models {name}=PATH)")
+            from repro.surrogate.train import load_model
+
+            nets[m] = load_model(models[name])
     rows, trace_rows = [], []
     for i in map_indices:
         if not 0 <= i < n_maps:
@@ -57,7 +70,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
         env = study_map(seeds_all[i], size, crop_px, source)
         t = time.perf_counter()
         try:
-            pr = Problem.build(env.heights, k, where=where)
+            pr = Problem.build(env.heights, k, where=where, table=None if table else False)
         except ReproError as err:  # a map without street cells: recorded, not fatal
             rows.append({"map": i, "map_seed": seeds_all[i], "method": "none", "where": where, "size": int(size),
                          "crop_px": int(crop_px), "error": str(err)})
@@ -69,8 +82,10 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             kw = {"target": target, "max_sensors": max_sensors, "seed": s}
             if method != "random":
                 kw["eps"] = eps
+            if method in nets:
+                kw["model"] = nets[method]
             t = time.perf_counter()
-            r = place(pr, method, **kw)
+            r = place(pr, "surrogate" if method in nets else method, **kw)
             run_s = time.perf_counter() - t
             cov = np.asarray(r.coverage) if r.coverage else np.zeros((0, k))
             row = {"map": i, "map_seed": seeds_all[i], "method": method, "seed": s, "where": where,
@@ -163,6 +178,8 @@ def _main(argv=None) -> int:
     b.add_argument("--target", type=float, default=0.9)
     b.add_argument("--thresholds", default="0.7,0.9")
     b.add_argument("--max-sensors", type=int, default=200)
+    b.add_argument("--models", default="", help="NAME=PATH,... for methods surrogate:NAME")
+    b.add_argument("--table", choices=["auto", "no"], default="auto", help="no: never build the viewshed table")
     b.add_argument("--summary", required=True)
     b.add_argument("--traces", required=True)
     a = ap.parse_args(argv)
@@ -173,7 +190,8 @@ def _main(argv=None) -> int:
             idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
             methods=a.methods.split(","), seeds=ints(a.seeds), spread_methods=[m for m in a.spread_methods.split(",") if m],
             spread_seeds=ints(a.spread_seeds), where=a.where, k=a.k, eps=a.eps, target=a.target,
-            thresholds=[float(v) for v in a.thresholds.split(",")], max_sensors=a.max_sensors, progress=bar)
+            thresholds=[float(v) for v in a.thresholds.split(",")], max_sensors=a.max_sensors,
+            models=dict(v.split("=", 1) for v in a.models.split(",") if v), table=a.table != "no", progress=bar)
     Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
     write_tables(summary, traces, a.summary, a.traces)
     return 0

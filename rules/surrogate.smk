@@ -1,0 +1,103 @@
+# The learned gain: datasets D_0 and D_eps (Algorithm 1 runs), D_+ (a view on both), one network
+# per dataset, and greedy with each network on the study's maps. Each step resumes: a dataset keeps
+# its chunks and manifest, a training run its checkpoint (neither is a declared output, so a
+# failed job leaves them for the next run).
+
+N = config["surrogate"]
+NETS = ["d0", "deps", "dplus"]
+SUR_BATCHES = list(range(N["study_batches"]))
+
+
+rule surrogate_data:
+    output:
+        f"{RES}/surrogate/data/{{ds}}.done",
+    wildcard_constraints:
+        ds="d0|deps",
+    params:
+        n=N,
+        d=lambda wildcards: N["datasets"][wildcards.ds],
+        folder=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: 1
+    log:
+        f"{RES}/logs/surrogate_data_{{ds}}.log",
+    shell:
+        "{params.env} python -m repro.surrogate data --out {params.folder} --name {wildcards.ds} "
+        "--eps {params.d[eps]} --n-maps {params.d[n_maps]} --map-seed {params.d[map_seed]} "
+        "--size {params.n[map_size]} --crop-px {params.n[crop_px]} --source {params.n[source]} "
+        "--val-fraction {params.n[val_fraction]} --split-seed {params.n[split_seed]} --target {params.n[target]} "
+        "--max-sensors {params.n[max_sensors]} > {log} 2>&1 && cp {params.folder}/manifest.json {output}"
+
+
+rule surrogate_plus:
+    input:
+        d0=f"{RES}/surrogate/data/d0.done",
+        deps=f"{RES}/surrogate/data/deps.done",
+    output:
+        f"{RES}/surrogate/data/dplus.done",
+    params:
+        n=N,
+        folder=f"{RES}/surrogate/data",
+    log:
+        f"{RES}/logs/surrogate_plus.log",
+    shell:
+        "python -m repro.surrogate plus --out {params.folder}/dplus --d0 {params.folder}/d0 --deps {params.folder}/deps "
+        "--seed {params.n[plus_seed]} > {log} 2>&1 && cp {params.folder}/dplus/manifest.json {output}"
+
+
+rule surrogate_train:
+    input:
+        f"{RES}/surrogate/data/{{ds}}.done",
+    output:
+        f"{RES}/surrogate/nets/{{ds}}/model.pt",
+    wildcard_constraints:
+        ds="|".join(NETS),
+    params:
+        t=N["train"],
+        config=shlex.quote(json.dumps(N["train"]["model"]) if isinstance(N["train"]["model"], dict)
+                           else N["train"]["model"]),
+        max_train=f"--max-train {N['train']['max_train']}" if N["train"].get("max_train") else "",
+        flags=(" --channels-last" if N["train"].get("channels_last") else "") + (" --bf16" if N["train"].get("bf16") else ""),
+        data=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
+        folder=lambda wildcards: f"{RES}/surrogate/nets/{wildcards.ds}",
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: config["threads"]
+    log:
+        f"{RES}/logs/surrogate_train_{{ds}}.log",
+    shell:
+        "{params.env} python -m repro.surrogate train --data {params.data} --out {params.folder} "
+        "--config {params.config} --epochs {params.t[epochs]} --batch-size {params.t[batch_size]} --lr {params.t[lr]} "
+        "--seed {params.t[seed]} --val-eps {params.t[val_eps]} {params.max_train}{params.flags} > {log} 2>&1"
+
+
+def surrogate_models():
+    return expand(f"{RES}/surrogate/nets/{{ds}}/model.pt", ds=NETS)
+
+
+rule surrogate_study:
+    input:
+        models=surrogate_models(),
+    output:
+        summary=f"{RES}/study/street/surrogate_summary_{{batch}}.parquet",
+        traces=f"{RES}/study/street/surrogate_traces_{{batch}}.parquet",
+    wildcard_constraints:
+        batch=r"\d+",
+    params:
+        s=S,
+        methods=",".join(f"surrogate:{ds}" for ds in NETS),
+        models=lambda wildcards, input: ",".join(f"{ds}={m}" for ds, m in zip(NETS, input.models)),
+        env=lambda wildcards, threads: threads_env(threads),
+    threads: 1
+    log:
+        f"{RES}/logs/surrogate_study_{{batch}}.log",
+    shell:
+        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {N[study_batches]} "
+        "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "
+        "--crop-px {params.s[crop_px]} --source {params.s[source]} --methods {params.methods} "
+        "--models {params.models} --table no --where street "
+        "--k {params.s[k]} --eps {params.s[eps]} --max-sensors {params.s[max_sensors]} "
+        "--summary {output.summary} --traces {output.traces} > {log} 2>&1"
+
+
+def surrogate_tables(kind):
+    return expand(f"{RES}/study/street/surrogate_{kind}_{{batch}}.parquet", batch=SUR_BATCHES)

@@ -1,0 +1,337 @@
+"""Training the FC-DenseNet on a gain dataset, and loading the trained network.
+
+Targets are normalized per channel by their root mean square over the masked (candidate) cells
+of the training split; the loss is the mean squared error over those cells only; the optimizer
+is Adam. Inputs are the height map and Psi_1..3 divided by ``top`` (1 in the paper's maps), padded
+to a multiple of 64 with ``top`` (walls of full height, which hide nothing inside the map and
+are never candidates). Every epoch ends with a checkpoint (model, optimizer, history, the torch
+random state), written atomically; a run that finds a checkpoint with the same setup resumes
+after its epoch and gives the same bits as an uninterrupted run (CPU). The shuffling of epoch e
+takes seed (seed, e).
+
+Validation metrics, per epoch, on the validation maps: the loss; per channel the relative RMSE
+(RMSE / RMS of the target); and the greedy-relevant ones: how often the network's argmax over the
+candidates lies in the true (1 - eps) choice set of G_3, and the ratio G_3(argmax) / max G_3
+(the fraction of the best exact gain the network's pick gets), both for the G channel and for
+the V channels recombined with the label weights.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from repro.errors import ReproError
+from repro.surrogate.data import LABEL_WEIGHTS, SampleRef, load_manifest, sample_refs
+from repro.surrogate.model import FCDenseNet, TiramisuConfig, n_parameters
+
+__all__ = ["pad_to", "GainSamples", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
+           "pick_device"]
+
+
+def pick_device(device: str | None = None) -> torch.device:
+    """``None``/'auto': the GPU when there is one, else the CPU."""
+    if device in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ReproError(f"device {device!r} asked for but torch sees no GPU; use --device cpu or auto")
+    return torch.device(device)
+
+
+def pad_to(shape: tuple[int, int], levels: int) -> tuple[int, int]:
+    """The padded (rows, cols): each side rounded up to a multiple of ``levels``."""
+    return tuple(-(-int(s) // levels) * levels for s in shape)
+
+
+def _pad(a: np.ndarray, shape, value) -> np.ndarray:
+    M, N = a.shape[-2:]
+    if (M, N) == tuple(shape):
+        return a
+    pad = [(0, 0)] * (a.ndim - 2) + [(0, shape[0] - M), (0, shape[1] - N)]
+    return np.pad(a, pad, constant_values=value)
+
+
+class GainSamples:
+    """Samples of a dataset split as padded float32 arrays, read from memory-mapped chunks."""
+
+    def __init__(self, refs: list[SampleRef], levels: int):
+        if not refs:
+            raise ReproError("the dataset split has no samples")
+        self.refs = refs
+        self.levels = levels
+        self._mm: dict[str, np.ndarray] = {}
+        first = self._arr(refs[0].x)
+        self.shape = tuple(first.shape[-2:])
+        self.padded = pad_to(self.shape, levels)
+
+    def __len__(self) -> int:
+        return len(self.refs)
+
+    def _arr(self, path: str) -> np.ndarray:
+        a = self._mm.get(path)
+        if a is None:
+            a = self._mm[path] = np.load(path, mmap_mode="r")
+        return a
+
+    def get(self, idx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Samples ``idx``: x (B, 4, H, W), y (B, 4, H, W), mask (B, H, W) float32, padded."""
+        xs, ys, ms = [], [], []
+        for i in idx:
+            r = self.refs[int(i)]
+            xs.append(_pad(np.asarray(self._arr(r.x)[r.row], dtype=np.float32), self.padded, 1.0))
+            ys.append(_pad(np.asarray(self._arr(r.y)[r.row], dtype=np.float32), self.padded, 0.0))
+            ms.append(_pad(np.asarray(self._arr(r.mask)[r.row], dtype=np.float32), self.padded, 0.0))
+        return np.stack(xs), np.stack(ys), np.stack(ms)
+
+
+def target_scales(samples: GainSamples, max_samples: int = 512) -> np.ndarray:
+    """Per-channel RMS of the targets over masked cells (evenly spaced samples); float64 (C,)."""
+    idx = np.unique(np.linspace(0, len(samples) - 1, min(len(samples), max_samples)).round().astype(int))
+    sq, cnt = None, 0.0
+    for i0 in range(0, len(idx), 32):
+        _, y, m = samples.get(idx[i0:i0 + 32])
+        s = (y.astype(np.float64) ** 2 * m[:, None]).sum(axis=(0, 2, 3))
+        sq = s if sq is None else sq + s
+        cnt += float(m.sum())
+    scales = np.sqrt(sq / max(cnt, 1.0))
+    return np.where(scales > 0, scales, 1.0)
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over the cells where ``mask`` is 1, all channels. pred/target (B, C, H, W)."""
+    m = mask[:, None]
+    return ((pred - target) ** 2 * m).sum() / (m.sum() * pred.shape[1]).clamp_min(1.0)
+
+
+def _setup_key(setup: dict) -> str:
+    return json.dumps(setup, sort_keys=True)
+
+
+def _save_atomic(obj, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _forward(model, x, device, channels_last, bf16):
+    x = x.to(device)
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    if bf16:
+        with torch.autocast(device_type=device.type, dtype=torch.bfloat16):
+            return model(x).float()
+    return model(x)
+
+
+@torch.no_grad()
+def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, batch_size: int = 8,
+             channels_last: bool = False, bf16: bool = False, weights=LABEL_WEIGHTS) -> dict:
+    """Validation metrics (see the module docstring) of ``model`` on ``samples``."""
+    model.eval()
+    sc = torch.as_tensor(np.asarray(scales), dtype=torch.float32)
+    C = len(sc)
+    loss_sum, n_cells = 0.0, 0.0
+    se = np.zeros(C)
+    ss = np.zeros(C)
+    hits = {"G": [], "V": []}
+    ratio = {"G": [], "V": []}
+    w = torch.as_tensor(np.asarray(weights, dtype=np.float32))
+    for i0 in range(0, len(samples), batch_size):
+        x, y, m = (torch.from_numpy(a) for a in samples.get(range(i0, min(i0 + batch_size, len(samples)))))
+        yn = y / sc[None, :, None, None]
+        pred = _forward(model, x, device, channels_last, bf16).float().cpu()
+        mm = m[:, None]
+        loss_sum += float((((pred - yn) ** 2) * mm).sum())
+        n_cells += float(m.sum()) * C
+        se += (((pred - yn) ** 2) * mm).sum(dim=(0, 2, 3)).double().numpy()
+        ss += ((yn ** 2) * mm).sum(dim=(0, 2, 3)).double().numpy()
+        p = pred * sc[None, :, None, None]
+        pg = {"G": p[:, 0], "V": (p[:, 1:] * w[None, :, None, None]).sum(1)}
+        for b in range(len(x)):
+            on = m[b] > 0
+            g_true = y[b, 0][on]
+            best = float(g_true.max()) if on.any() else 0.0
+            if best <= 0:
+                continue
+            for key, g_hat in pg.items():
+                a = int(torch.argmax(g_hat[b][on]))
+                hits[key].append(float(g_true[a]) >= (1 - eps) * best)
+                ratio[key].append(float(g_true[a]) / best)
+    rel = np.sqrt(se / np.where(ss > 0, ss, 1.0))
+    out = {"loss": loss_sum / max(n_cells, 1.0)}
+    for c, name in enumerate(["G3"] + [f"V{i + 1}" for i in range(C - 1)]):
+        out[f"rel_rmse_{name}"] = float(rel[c])
+    for key in ("G", "V"):
+        out[f"argmax_in_set_{key}"] = float(np.mean(hits[key])) if hits[key] else float("nan")
+        out[f"gain_ratio_{key}"] = float(np.mean(ratio[key])) if ratio[key] else float("nan")
+    out["n_scored"] = len(hits["G"])
+    return out
+
+
+def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: int = 8, lr: float = 1e-3,
+          seed: int = 0, val_eps: float = 0.01, device: str | None = None, channels_last: bool = False,
+          bf16: bool = False, max_train: int | None = None, progress: bool = True, log=print) -> dict:
+    """Train a network on ``dataset`` (a dataset folder or manifest); write ``out_dir/model.pt``.
+
+    ``max_train``: use at most this many training samples (evenly spaced over the split).
+    Resumes from ``out_dir/checkpoint.pt`` when its setup matches. Returns the model file's dict.
+    """
+    from tqdm import tqdm
+
+    if int(epochs) != epochs or epochs < 1:
+        raise ReproError(f"epochs must be a whole number >= 1, got {epochs!r}")
+    if int(batch_size) != batch_size or batch_size < 1:
+        raise ReproError(f"batch size must be a whole number >= 1, got {batch_size!r}")
+    if not lr > 0:
+        raise ReproError(f"learning rate must be > 0, got {lr!r}")
+    man = load_manifest(dataset)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    levels = 2 ** len(config.down_blocks)
+    train_refs = sample_refs(man, "train")
+    if max_train is not None and len(train_refs) > max_train:
+        keep = np.unique(np.linspace(0, len(train_refs) - 1, int(max_train)).round().astype(int))
+        train_refs = [train_refs[i] for i in keep]
+    tr = GainSamples(train_refs, levels)
+    if len(tr) < 2:
+        raise ReproError(f"dataset {man.name} has {len(tr)} training sample; training needs at least 2")
+    va = GainSamples(sample_refs(man, "val"), levels)
+    train_maps = {r.map_key for r in tr.refs}
+    if train_maps & {r.map_key for r in va.refs}:
+        raise ReproError(f"dataset {man.name}: a map is in both splits; rebuild it")
+    dev = pick_device(device)
+    setup = {"dataset": man.name, "n_train": len(tr), "n_val": len(va), "config": config.to_dict(),
+             "epochs": int(epochs), "batch_size": int(batch_size), "lr": float(lr), "seed": int(seed),
+             "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16)}
+    torch.manual_seed(seed)
+    model = FCDenseNet(config).to(dev)
+    if channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    ck_path = out / "checkpoint.pt"
+    history, start = [], 0
+    scales = None
+    if ck_path.exists():
+        ck = torch.load(ck_path, map_location=dev, weights_only=False)
+        if ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
+            raise ReproError(f"the checkpoint in {str(out)!r} was made with another setup; remove it or use "
+                             "another output folder")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        history, start, scales = ck["history"], ck["epoch"] + 1, np.asarray(ck["scales"])
+        torch.set_rng_state(ck["torch_rng"])
+        log(f"resuming {man.name} after epoch {start} of {epochs}")
+    if scales is None:
+        scales = target_scales(tr)
+    sc = torch.as_tensor(scales, dtype=torch.float32, device=dev)[None, :, None, None]
+    log(f"{man.name}: {len(tr)} training samples ({len(train_maps)} maps), {len(va)} validation "
+        f"({len({r.map_key for r in va.refs})} maps), {n_parameters(model):,} parameters, device {dev}")
+    for epoch in range(start, int(epochs)):
+        model.train()
+        order = np.random.default_rng([seed, epoch]).permutation(len(tr))
+        t0 = time.perf_counter()
+        total, nb = 0.0, 0
+        # near-equal batches (never one of a single sample: batch norm needs two)
+        parts = np.array_split(order, -(-len(order) // batch_size))
+        bar = tqdm(parts, desc=f"{man.name} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
+                   leave=False, mininterval=0.5 if sys.stderr.isatty() else 30)
+        for part in bar:
+            x, y, m = (torch.from_numpy(a) for a in tr.get(part))
+            y, m = y.to(dev), m.to(dev)
+            pred = _forward(model, x, dev, channels_last, bf16).float()
+            loss = masked_mse(pred, y / sc, m)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.detach())
+            nb += 1
+            bar.set_postfix_str(f"loss {total / nb:.4f}")
+        train_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        val = evaluate(model, va, scales, dev, val_eps, batch_size, channels_last, bf16)
+        row = {"epoch": epoch + 1, "train_loss": total / max(nb, 1), "train_s": train_s,
+               "val_s": time.perf_counter() - t1, **{f"val_{k}": v for k, v in val.items()}}
+        history.append(row)
+        log(f"{man.name} epoch {epoch + 1}: train loss {row['train_loss']:.4f}, val loss {val['loss']:.4f}, "
+            f"argmax in choice set {val['argmax_in_set_G']:.2f}, gain ratio {val['gain_ratio_G']:.3f} "
+            f"({train_s:.0f} s)")
+        _save_atomic({"setup_key": _setup_key({k: v for k, v in setup.items() if k != "epochs"}),
+                      "model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
+                      "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state()},
+                     ck_path)
+    result = {"config": config.to_dict(), "state": {k: v.cpu() for k, v in model.state_dict().items()},
+              "scales": list(map(float, scales)), "k": config.n_classes - 1, "label_weights": list(LABEL_WEIGHTS),
+              "levels": levels, "history": history, "setup": setup, "map_shape": list(tr.shape),
+              "n_parameters": n_parameters(model)}
+    _save_atomic(result, out / "model.pt")
+    with open(out / ".history.json.tmp", "w") as f:
+        json.dump({"setup": setup, "history": history}, f, indent=1)
+    os.replace(out / ".history.json.tmp", out / "history.json")
+    return result
+
+
+class Surrogate:
+    """A trained network as a gain function: :meth:`predict` gives G_k and V_1..V_k on a map."""
+
+    def __init__(self, model: FCDenseNet, scales, k: int, label_weights, meta: dict, device: torch.device,
+                 channels_last: bool = False, bf16: bool = False):
+        self.model = model.eval()
+        self.scales = np.asarray(scales, dtype=np.float64)
+        self.k = int(k)
+        self.label_weights = np.asarray(label_weights, dtype=np.float64)
+        self.meta = meta
+        self.device = device
+        self.levels = 2 ** len(model.config.down_blocks)
+        self.channels_last = channels_last
+        self.bf16 = bf16
+
+    @classmethod
+    def load(cls, path, device: str | None = None, channels_last: bool = False, bf16: bool = False) -> "Surrogate":
+        return load_model(path, device, channels_last, bf16)
+
+    @torch.no_grad()
+    def predict(self, heights: np.ndarray, psi: np.ndarray, top: float = 1.0) -> np.ndarray:
+        """Predicted [G_k, V_1..V_k] on every cell: (1 + k, M, N) float64, domain volume units.
+
+        heights (M, N); psi (k, M, N) float32 (the current Psi_1..k); ``top`` scales the inputs
+        to the training maps' [0, 1] and the predicted volumes back."""
+        M, N = heights.shape
+        if psi.shape != (self.k, M, N):
+            raise ReproError(f"the network predicts order {self.k}; Psi must be ({self.k}, {M}, {N}), got {psi.shape}")
+        x = np.empty((1, 1 + self.k, M, N), dtype=np.float32)
+        x[0, 0] = heights / top
+        x[0, 1:] = psi / top
+        shape = pad_to((M, N), self.levels)
+        xt = torch.from_numpy(_pad(x, shape, 1.0))
+        pred = _forward(self.model, xt, self.device, self.channels_last, self.bf16).float().cpu().numpy()[0]
+        return pred[:, :M, :N].astype(np.float64) * self.scales[:, None, None] * top
+
+
+def load_model(path, device: str | None = None, channels_last: bool = False, bf16: bool = False) -> Surrogate:
+    """Load ``model.pt`` written by :func:`train` as a :class:`Surrogate`."""
+    p = Path(path)
+    if not p.is_file():
+        raise ReproError(f"no model file at {str(p)!r}; train one first (python -m repro.surrogate train)")
+    dev = pick_device(device)
+    try:
+        d = torch.load(p, map_location=dev, weights_only=False)
+        config = TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()})
+        model = FCDenseNet(config)
+        model.load_state_dict(d["state"])
+    except Exception as err:  # noqa: BLE001 - a wrong or damaged file, whatever torch raises
+        raise ReproError(f"{str(p)!r} is not a model written by repro's training ({type(err).__name__}: {err})"[:300]) from None
+    model = model.to(dev)
+    if channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    meta = {k: v for k, v in d.items() if k != "state"}
+    return Surrogate(model, d["scales"], d["k"], d["label_weights"], meta, dev, channels_last, bf16)
