@@ -54,6 +54,7 @@ surrogate:
     lr: 0.001
     seed: 0
     val_eps: 0.01
+    norm: sample              # targets over each sample's RMS G_3 first (rankings unchanged), or global
     max_train: null
     channels_last: false
     bf16: false
@@ -90,3 +91,8 @@ notebooks:
     alpha: 0.05
   calibration:
     alpha: 0.05
+  geometry:
+    n_samples: 40              # X: samples drawn uniformly from each dataset
+    n_boot: 50                 # bootstrap resamples for the intervals
+    seed: 0
+    labels_view: true

@@ -54,6 +54,7 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     lr: 0.001
     seed: 0
     val_eps: 0.01
+    norm: sample              # targets over each sample's RMS G_3 first (rankings unchanged), or global
     max_train: 1200           # training samples per network, evenly spaced over the split (CPU budget)
     channels_last: true
     bf16: false
@@ -90,3 +91,8 @@ notebooks:
     alpha: 0.05
   calibration:
     alpha: 0.05
+  geometry:
+    n_samples: 1000              # X: samples drawn uniformly from each dataset
+    n_boot: 200                 # bootstrap resamples for the intervals
+    seed: 0
+    labels_view: true

@@ -54,6 +54,7 @@ surrogate:                    # the paper's sizes: D_0 25,202, D_eps 11,924, D_+
     lr: 0.001
     seed: 0
     val_eps: 0.01
+    norm: sample              # targets over each sample's RMS G_3 first (rankings unchanged), or global
     max_train: null
     channels_last: true
     bf16: true
@@ -80,3 +81,8 @@ notebooks:
     alpha: 0.05
   calibration:
     alpha: 0.05
+  geometry:
+    n_samples: 5000              # X: samples drawn uniformly from each dataset
+    n_boot: 200                 # bootstrap resamples for the intervals
+    seed: 0
+    labels_view: true

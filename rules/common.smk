@@ -10,7 +10,7 @@ RES = f"results/{PROFILE}"
 REPORTS = config["reports_dir"]
 NOTEBOOKS = os.path.join(workflow.basedir, "notebooks")
 COMMIT = stamp(PROFILE, cwd=workflow.basedir)["commit"]
-ANALYSES = ["visibility", "bounds", "examples", "study"]
+ANALYSES = ["visibility", "bounds", "examples", "study", "surrogate", "geometry"]
 
 
 def nb_params(name, **extra):

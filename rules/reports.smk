@@ -17,9 +17,16 @@ def analysis_inputs(wildcards):
     extra = {}
     if wildcards.name == "examples":
         extra["examples"] = rules.example_map.output
-    if wildcards.name == "study":
-        extra["summary"] = study_tables("summary")
-        extra["traces"] = study_tables("traces")
+    if wildcards.name in ("study", "surrogate"):  # the study's tables joined by greedy with each network
+        extra["summary"] = study_tables("summary") + surrogate_tables("summary")
+        extra["traces"] = study_tables("traces") + surrogate_tables("traces")
+    if wildcards.name in ("surrogate", "geometry"):
+        extra["data"] = expand(f"{RES}/surrogate/data/{{ds}}.done", ds=NETS)
+        extra["models"] = surrogate_models()
+    if wildcards.name == "surrogate":
+        extra["examples"] = rules.example_map.output
+    if wildcards.name == "geometry":
+        extra["summary"] = surrogate_tables("summary")
     if wildcards.name == "calibration":
         extra["summary"] = calib_tables("summary")
         extra["traces"] = calib_tables("traces")
@@ -33,6 +40,15 @@ def analysis_params(wildcards, input, output):
     if wildcards.name == "study":
         extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
                      **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors")})
+    if wildcards.name == "surrogate":
+        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces), map_path=str(input.examples),
+                     data_dirs={ds: f"{RES}/surrogate/data/{ds}" for ds in NETS},
+                     model_paths=dict(zip(NETS, map(str, input.models))), example_eps=N["example_eps"],
+                     timing_size=N["map_size"], surrogate=N,
+                     **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors", "eps")})
+    if wildcards.name == "geometry":
+        extra.update(summary_paths=list(input.summary), data_dirs={ds: f"{RES}/surrogate/data/{ds}" for ds in NETS},
+                     model_paths=dict(zip(NETS, map(str, input.models))), max_sensors=S["max_sensors"])
     if wildcards.name == "calibration":
         extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
                      **{key: C[key] for key in ("crops", "n_maps", "map_size", "map_seed", "max_sensors",
@@ -52,7 +68,8 @@ rule analysis:
         p=analysis_params,
         timeout=config["timeout"],
         env=lambda wildcards, threads: threads_env(threads),
-    threads: lambda wildcards: config["threads"] if wildcards.name in ("examples", "calibration") else 1
+    # the surrogate report times kernels: it gets the machine to itself
+    threads: lambda wildcards: config["threads"] if wildcards.name in ("examples", "calibration", "surrogate", "geometry") else 1
     log:
         f"{RES}/logs/{{name}}.log",
     shell:

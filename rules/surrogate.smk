@@ -14,7 +14,7 @@ rule surrogate_data:
     wildcard_constraints:
         ds="d0|deps",
     params:
-        n=N,
+        n={key: N[key] for key in ("map_size", "crop_px", "source", "val_fraction", "split_seed", "target", "max_sensors")},
         d=lambda wildcards: N["datasets"][wildcards.ds],
         folder=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
         env=lambda wildcards, threads: threads_env(threads),
@@ -36,13 +36,13 @@ rule surrogate_plus:
     output:
         f"{RES}/surrogate/data/dplus.done",
     params:
-        n=N,
+        seed=N["plus_seed"],
         folder=f"{RES}/surrogate/data",
     log:
         f"{RES}/logs/surrogate_plus.log",
     shell:
         "python -m repro.surrogate plus --out {params.folder}/dplus --d0 {params.folder}/d0 --deps {params.folder}/deps "
-        "--seed {params.n[plus_seed]} > {log} 2>&1 && cp {params.folder}/dplus/manifest.json {output}"
+        "--seed {params.seed} > {log} 2>&1 && cp {params.folder}/dplus/manifest.json {output}"
 
 
 rule surrogate_train:
@@ -67,7 +67,9 @@ rule surrogate_train:
     shell:
         "{params.env} python -m repro.surrogate train --data {params.data} --out {params.folder} "
         "--config {params.config} --epochs {params.t[epochs]} --batch-size {params.t[batch_size]} --lr {params.t[lr]} "
-        "--seed {params.t[seed]} --val-eps {params.t[val_eps]} {params.max_train}{params.flags} > {log} 2>&1"
+        "--seed {params.t[seed]} --val-eps {params.t[val_eps]} --norm {params.t[norm]} --restart-if-changed "
+        "{params.max_train}{params.flags} "
+        "> {log} 2>&1"
 
 
 def surrogate_models():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ANALYSES = ["visibility", "bounds", "examples", "study"]
+ANALYSES = ["visibility", "bounds", "examples", "study", "surrogate", "geometry"]
 
 
 @pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake not installed")
@@ -27,8 +27,13 @@ def test_dag_renders_every_report_on_the_ci_profile(tmp_path):
     for name in ANALYSES:
         assert f'href="{name}.html"' in index
     assert "profile <b>ci</b>" in index
-    rows = re.findall(r"<tr class=([\w-]+)>", index)
-    assert len(rows) >= 15 and "reproduced" in rows and "not-yet" in rows
+    rows = re.findall(r"<tr class=([\w-]+)[ >]", index)
+    assert len(rows) >= 19 and "reproduced" in rows and "not-yet" not in rows  # every analysis ran
+    # the surrogate's and the geometry's claims are in; the networks joined the study's plots
+    for cid in ("surrogate-dplus", "surrogate-example", "timing", "geometry"):
+        row = re.search(rf"<tr class=([\w-]+) id={cid}>", index)
+        assert row and row.group(1) != "not-yet", cid
+    assert "G^theta[D_+]" in (reports / "study.html").read_text()
     # the committed default reports are not touched by a CI-profile run
     assert not (tmp_path / "reports").exists()
     # claims files are JSON lists with the expected fields

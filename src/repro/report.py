@@ -127,7 +127,8 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
         cls = r["status"].replace(" ", "-")
         note = f"<br><small>{e(r['note'])}</small>" if r.get("note") else ""
         link = f'<a href="{e(r["report"])}">{e(r["report"].removesuffix(".html"))}</a>' if r.get("report") else ""
-        body.append(f"<tr class={cls}><td class=claim>{e(r['claim'])}</td><td>{e(r['paper'])}</td>"
+        rid = f" id={e(r['id'])}" if r.get("id") else ""
+        body.append(f"<tr class={cls}{rid}><td class=claim>{e(r['claim'])}</td><td>{e(r['paper'])}</td>"
                     f"<td>{e(r['reproduced'])}{note}</td><td>{e(r['status'])}</td><td>{link}</td></tr>")
     body.append("</table>")
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>{e(title)}</title><style>{_CSS}</style></head>"

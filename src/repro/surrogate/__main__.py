@@ -60,6 +60,10 @@ def main(argv=None) -> int:
     t.add_argument("--device", default="auto")
     t.add_argument("--channels-last", action="store_true")
     t.add_argument("--bf16", action="store_true")
+    t.add_argument("--restart-if-changed", action="store_true",
+                   help="discard a checkpoint made with another setup instead of stopping")
+    t.add_argument("--norm", choices=["sample", "global"], default="sample",
+                   help="targets over each sample's RMS G_3 first (sample, default) or not (global)")
     a = ap.parse_args(argv)
     try:
         if a.cmd == "data":
@@ -84,7 +88,7 @@ def main(argv=None) -> int:
 
             train(a.data, a.out, config=_config(a.config), epochs=a.epochs, batch_size=a.batch_size, lr=a.lr,
                   seed=a.seed, val_eps=a.val_eps, device=a.device, channels_last=a.channels_last, bf16=a.bf16,
-                  max_train=a.max_train)
+                  max_train=a.max_train, norm=a.norm, restart_if_changed=a.restart_if_changed)
     except ReproError as err:
         print(f"python -m repro.surrogate: error: {err}", file=sys.stderr)
         return 2

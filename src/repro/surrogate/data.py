@@ -283,7 +283,8 @@ def compose_plus(out_dir, d0_dir, deps_dir, fraction: float = PLUS_FRACTION, see
                 chunks.append({**c, "files": files, "source": src.name, "indices": [int(v) for v in idx]})
     man = Manifest(out / "manifest.json", {
         "format": FORMAT, "name": name, "kind": "view", "complete": True, "chunks": chunks,
-        "params": {"sources": [de.name, d0.name], "fraction_of_d0": float(fraction), "seed": int(seed),
+        "params": {"sources": [de.name, d0.name], "eps": [de.data["params"]["eps"], d0.data["params"]["eps"]],
+                   "fraction_of_d0": float(fraction), "seed": int(seed),
                    "paper_fraction": PLUS_FRACTION}})
     man.save()
     return man

@@ -1,8 +1,13 @@
 """Training the FC-DenseNet on a gain dataset, and loading the trained network.
 
-Targets are normalized per channel by their root mean square over the masked (candidate) cells
-of the training split; the loss is the mean squared error over those cells only; the optimizer
-is Adam. Inputs are the height map and Psi_1..3 divided by ``top`` (1 in the paper's maps), padded
+Targets are normalized in two steps. With ``norm="sample"`` (the default) each sample's four
+channels are first divided by one number, the RMS of its G_3 over its candidate cells: gains
+shrink by orders of magnitude as coverage grows, and without this the late iterations (most of
+the samples) weigh nothing in the loss; one factor for all channels changes no ranking and no
+recombination of the V_i, which is all that greedy uses. Then each channel is divided by its RMS
+over the masked cells of the training split. ``norm="global"`` skips the first step, so that
+predictions are volumes. The loss is the mean squared error over the candidate cells only; the
+optimizer is Adam. Inputs are the height map and Psi_1..3 divided by ``top`` (1 in the paper's maps), padded
 to a multiple of 64 with ``top`` (walls of full height, which hide nothing inside the map and
 are never candidates). Every epoch ends with a checkpoint (model, optimizer, history, the torch
 random state), written atomically; a run that finds a checkpoint with the same setup resumes
@@ -31,7 +36,7 @@ from repro.errors import ReproError
 from repro.surrogate.data import LABEL_WEIGHTS, SampleRef, load_manifest, sample_refs
 from repro.surrogate.model import FCDenseNet, TiramisuConfig, n_parameters
 
-__all__ = ["pad_to", "GainSamples", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
+__all__ = ["pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
            "pick_device"]
 
 
@@ -90,13 +95,32 @@ class GainSamples:
         return np.stack(xs), np.stack(ys), np.stack(ms)
 
 
-def target_scales(samples: GainSamples, max_samples: int = 512) -> np.ndarray:
-    """Per-channel RMS of the targets over masked cells (evenly spaced samples); float64 (C,)."""
+NORMS = ("sample", "global")
+
+
+def sample_scale(y, m):
+    """Per-sample factor of ``norm="sample"``: the RMS of G_3 (channel 0) over the masked cells, 1
+    where that is 0. y (B, C, H, W), m (B, H, W), numpy or torch; returns shape (B, 1, 1, 1)."""
+    if isinstance(y, torch.Tensor):
+        ms = (y[:, 0] ** 2 * m).sum(dim=(1, 2)) / m.sum(dim=(1, 2)).clamp_min(1.0)
+        r = ms.sqrt()
+        return torch.where(r > 0, r, torch.ones_like(r))[:, None, None, None]
+    ms = (y[:, 0].astype(np.float64) ** 2 * m).sum(axis=(1, 2)) / np.maximum(m.sum(axis=(1, 2)), 1.0)
+    r = np.sqrt(ms)
+    return np.where(r > 0, r, 1.0)[:, None, None, None]
+
+
+def target_scales(samples: GainSamples, max_samples: int = 512, norm: str = "sample") -> np.ndarray:
+    """Per-channel RMS of the targets over masked cells (evenly spaced samples; after the per-sample
+    factor when ``norm="sample"``); float64 (C,)."""
     idx = np.unique(np.linspace(0, len(samples) - 1, min(len(samples), max_samples)).round().astype(int))
     sq, cnt = None, 0.0
     for i0 in range(0, len(idx), 32):
         _, y, m = samples.get(idx[i0:i0 + 32])
-        s = (y.astype(np.float64) ** 2 * m[:, None]).sum(axis=(0, 2, 3))
+        y = y.astype(np.float64)
+        if norm == "sample":
+            y = y / sample_scale(y, m)
+        s = (y ** 2 * m[:, None]).sum(axis=(0, 2, 3))
         sq = s if sq is None else sq + s
         cnt += float(m.sum())
     scales = np.sqrt(sq / max(cnt, 1.0))
@@ -133,9 +157,21 @@ def _forward(model, x, device, channels_last, bf16):
     return model(x)
 
 
+def choice_metrics(g_hat: np.ndarray, g_true: np.ndarray, mask: np.ndarray, eps: float):
+    """For one sample: (is the predicted argmax over the masked cells in the true (1 - eps) choice
+    set, G_true(argmax) / max G_true); None when no masked cell has a positive true gain."""
+    on = mask > 0
+    t = g_true[on]
+    if t.size == 0 or t.max() <= 0:
+        return None
+    a = int(np.argmax(g_hat[on]))
+    best = float(t.max())
+    return bool(t[a] >= (1 - eps) * best), float(t[a]) / best
+
+
 @torch.no_grad()
 def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, batch_size: int = 8,
-             channels_last: bool = False, bf16: bool = False, weights=LABEL_WEIGHTS) -> dict:
+             channels_last: bool = False, bf16: bool = False, weights=LABEL_WEIGHTS, norm: str = "sample") -> dict:
     """Validation metrics (see the module docstring) of ``model`` on ``samples``."""
     model.eval()
     sc = torch.as_tensor(np.asarray(scales), dtype=torch.float32)
@@ -148,7 +184,7 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
     w = torch.as_tensor(np.asarray(weights, dtype=np.float32))
     for i0 in range(0, len(samples), batch_size):
         x, y, m = (torch.from_numpy(a) for a in samples.get(range(i0, min(i0 + batch_size, len(samples)))))
-        yn = y / sc[None, :, None, None]
+        yn = y / sc[None, :, None, None] / (sample_scale(y, m) if norm == "sample" else 1.0)
         pred = _forward(model, x, device, channels_last, bf16).float().cpu()
         mm = m[:, None]
         loss_sum += float((((pred - yn) ** 2) * mm).sum())
@@ -158,15 +194,11 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
         p = pred * sc[None, :, None, None]
         pg = {"G": p[:, 0], "V": (p[:, 1:] * w[None, :, None, None]).sum(1)}
         for b in range(len(x)):
-            on = m[b] > 0
-            g_true = y[b, 0][on]
-            best = float(g_true.max()) if on.any() else 0.0
-            if best <= 0:
-                continue
             for key, g_hat in pg.items():
-                a = int(torch.argmax(g_hat[b][on]))
-                hits[key].append(float(g_true[a]) >= (1 - eps) * best)
-                ratio[key].append(float(g_true[a]) / best)
+                r = choice_metrics(g_hat[b].numpy(), y[b, 0].numpy(), m[b].numpy(), eps)
+                if r is not None:
+                    hits[key].append(r[0])
+                    ratio[key].append(r[1])
     rel = np.sqrt(se / np.where(ss > 0, ss, 1.0))
     out = {"loss": loss_sum / max(n_cells, 1.0)}
     for c, name in enumerate(["G3"] + [f"V{i + 1}" for i in range(C - 1)]):
@@ -180,11 +212,14 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
 
 def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: int = 8, lr: float = 1e-3,
           seed: int = 0, val_eps: float = 0.01, device: str | None = None, channels_last: bool = False,
-          bf16: bool = False, max_train: int | None = None, progress: bool = True, log=print) -> dict:
+          bf16: bool = False, max_train: int | None = None, norm: str = "sample", restart_if_changed: bool = False,
+          progress: bool = True, log=print) -> dict:
     """Train a network on ``dataset`` (a dataset folder or manifest); write ``out_dir/model.pt``.
 
     ``max_train``: use at most this many training samples (evenly spaced over the split).
-    Resumes from ``out_dir/checkpoint.pt`` when its setup matches. Returns the model file's dict.
+    Resumes from ``out_dir/checkpoint.pt`` when its setup matches (the number of epochs may grow);
+    a checkpoint of another setup is an error, or with ``restart_if_changed`` is discarded.
+    Returns the model file's dict.
     """
     from tqdm import tqdm
 
@@ -194,6 +229,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         raise ReproError(f"batch size must be a whole number >= 1, got {batch_size!r}")
     if not lr > 0:
         raise ReproError(f"learning rate must be > 0, got {lr!r}")
+    if norm not in NORMS:
+        raise ReproError(f"norm must be one of {NORMS}, got {norm!r}")
     man = load_manifest(dataset)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -212,7 +249,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     dev = pick_device(device)
     setup = {"dataset": man.name, "n_train": len(tr), "n_val": len(va), "config": config.to_dict(),
              "epochs": int(epochs), "batch_size": int(batch_size), "lr": float(lr), "seed": int(seed),
-             "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16)}
+             "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16), "norm": norm}
     torch.manual_seed(seed)
     model = FCDenseNet(config).to(dev)
     if channels_last:
@@ -221,18 +258,21 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     ck_path = out / "checkpoint.pt"
     history, start = [], 0
     scales = None
-    if ck_path.exists():
-        ck = torch.load(ck_path, map_location=dev, weights_only=False)
-        if ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
-            raise ReproError(f"the checkpoint in {str(out)!r} was made with another setup; remove it or use "
-                             "another output folder")
+    ck = torch.load(ck_path, map_location=dev, weights_only=False) if ck_path.exists() else None
+    if ck is not None and ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
+        if not restart_if_changed:
+            raise ReproError(f"the checkpoint in {str(out)!r} was made with another setup; remove it, use "
+                             "another output folder, or pass --restart-if-changed")
+        log(f"the checkpoint in {out} was made with another setup: starting afresh")
+        ck = None
+    if ck is not None:
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         history, start, scales = ck["history"], ck["epoch"] + 1, np.asarray(ck["scales"])
         torch.set_rng_state(ck["torch_rng"])
         log(f"resuming {man.name} after epoch {start} of {epochs}")
     if scales is None:
-        scales = target_scales(tr)
+        scales = target_scales(tr, norm=norm)
     sc = torch.as_tensor(scales, dtype=torch.float32, device=dev)[None, :, None, None]
     log(f"{man.name}: {len(tr)} training samples ({len(train_maps)} maps), {len(va)} validation "
         f"({len({r.map_key for r in va.refs})} maps), {n_parameters(model):,} parameters, device {dev}")
@@ -249,7 +289,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
             x, y, m = (torch.from_numpy(a) for a in tr.get(part))
             y, m = y.to(dev), m.to(dev)
             pred = _forward(model, x, dev, channels_last, bf16).float()
-            loss = masked_mse(pred, y / sc, m)
+            loss = masked_mse(pred, y / sc / (sample_scale(y, m) if norm == "sample" else 1.0), m)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -258,7 +298,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
             bar.set_postfix_str(f"loss {total / nb:.4f}")
         train_s = time.perf_counter() - t0
         t1 = time.perf_counter()
-        val = evaluate(model, va, scales, dev, val_eps, batch_size, channels_last, bf16)
+        val = evaluate(model, va, scales, dev, val_eps, batch_size, channels_last, bf16, norm=norm)
         row = {"epoch": epoch + 1, "train_loss": total / max(nb, 1), "train_s": train_s,
                "val_s": time.perf_counter() - t1, **{f"val_{k}": v for k, v in val.items()}}
         history.append(row)
@@ -271,7 +311,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
                      ck_path)
     result = {"config": config.to_dict(), "state": {k: v.cpu() for k, v in model.state_dict().items()},
               "scales": list(map(float, scales)), "k": config.n_classes - 1, "label_weights": list(LABEL_WEIGHTS),
-              "levels": levels, "history": history, "setup": setup, "map_shape": list(tr.shape),
+              "levels": levels, "history": history, "setup": setup, "map_shape": list(tr.shape), "norm": norm,
               "n_parameters": n_parameters(model)}
     _save_atomic(result, out / "model.pt")
     with open(out / ".history.json.tmp", "w") as f:
@@ -301,10 +341,12 @@ class Surrogate:
 
     @torch.no_grad()
     def predict(self, heights: np.ndarray, psi: np.ndarray, top: float = 1.0) -> np.ndarray:
-        """Predicted [G_k, V_1..V_k] on every cell: (1 + k, M, N) float64, domain volume units.
+        """Predicted [G_k, V_1..V_k] on every cell: (1 + k, M, N) float64.
 
-        heights (M, N); psi (k, M, N) float32 (the current Psi_1..k); ``top`` scales the inputs
-        to the training maps' [0, 1] and the predicted volumes back."""
+        Domain volume units for a network trained with ``norm="global"``; with ``norm="sample"``
+        relative units (the volumes over one unknown factor per call, common to all channels,
+        which is all a ranking needs). heights (M, N); psi (k, M, N) float32 (the current
+        Psi_1..k); ``top`` scales the inputs to the training maps' [0, 1] and the outputs back."""
         M, N = heights.shape
         if psi.shape != (self.k, M, N):
             raise ReproError(f"the network predicts order {self.k}; Psi must be ({self.k}, {M}, {N}), got {psi.shape}")

@@ -1,0 +1,76 @@
+"""Tables for the surrogate report: datasets, training histories, a common validation set."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pandas as pd
+
+from repro.surrogate.data import PAPER_SIZES, Manifest, sample_refs
+
+__all__ = ["dataset_table", "history_frame", "common_validation_refs", "tiny_pipeline"]
+
+
+def dataset_table(manifests: dict[str, Manifest]) -> pd.DataFrame:
+    """One row per dataset: eps, maps and samples per split, samples per map, stop reasons, the paper's size."""
+    rows = []
+    for name, man in manifests.items():
+        per_map = Counter()
+        stops = Counter()
+        for c in man.chunks():
+            per_map[(c.get("source", name), c["map_seed"])] += len(c["indices"]) if "indices" in c else c["n"]
+            stops[c["stop_reason"]] += 1
+        eps = man.data["params"]["eps"]
+        eps = " and ".join(str(v) for v in sorted(set(eps))) if isinstance(eps, list) else str(eps)
+        rows.append({"dataset": name, "eps": eps, "maps (train)": man.n_maps("train"), "maps (val)": man.n_maps("val"),
+                     "samples (train)": man.n_samples("train"), "samples (val)": man.n_samples("val"),
+                     "samples per map (median)": float(np.median(list(per_map.values()))) if per_map else 0.0,
+                     "runs: target / saturated / max_sensors": " / ".join(str(stops.get(s, 0)) for s in
+                                                                        ("target", "saturated", "max_sensors")),
+                     "paper size": PAPER_SIZES.get(name, np.nan)})
+    return pd.DataFrame(rows).set_index("dataset")
+
+
+def history_frame(models: dict) -> pd.DataFrame:
+    """Training histories of loaded models (``name -> Surrogate``) as one long table."""
+    rows = []
+    for name, net in models.items():
+        for r in net.meta["history"]:
+            rows.append({"network": name, **r})
+    return pd.DataFrame(rows)
+
+
+def common_validation_refs(manifests: dict[str, Manifest], names=("d0", "deps")):
+    """The validation samples of the greedy datasets together (D_+'s are a subset of them):
+    every network is scored on the same maps, none of which it trained on."""
+    refs = []
+    for n in names:
+        refs.extend(sample_refs(manifests[n], "val"))
+    return refs
+
+
+def tiny_pipeline(folder, size: int = 32, crop_px: int = 64, maps: tuple = (4, 3), epochs: int = 1, seed: int = 0):
+    """Datasets and networks at toy scale in ``folder`` (for the notebook's in-place run): returns
+    (dataset folders, model paths), keyed d0 / deps / dplus."""
+    from pathlib import Path
+
+    from repro.surrogate.data import build_dataset, compose_plus
+    from repro.surrogate.model import TiramisuConfig
+    from repro.surrogate.train import train
+
+    root = Path(folder)
+    tiny = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
+                          out_chans_first_conv=8)
+    data = {}
+    for (name, eps, base), n in zip((("d0", 0.0, 5000), ("deps", 0.05, 6000)), maps):
+        build_dataset(root / name, name=name, eps=eps, n_maps=n, map_seed=base, size=size, crop_px=crop_px,
+                      val_fraction=0.3)
+        data[name] = str(root / name)
+    compose_plus(root / "dplus", root / "d0", root / "deps")
+    data["dplus"] = str(root / "dplus")
+    models = {}
+    for name in ("d0", "deps", "dplus"):
+        train(data[name], root / f"net_{name}", config=tiny, epochs=epochs, seed=seed, progress=False, log=lambda s: None)
+        models[name] = str(root / f"net_{name}" / "model.pt")
+    return data, models
