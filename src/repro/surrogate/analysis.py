@@ -9,7 +9,7 @@ import pandas as pd
 
 from repro.surrogate.data import PAPER_SIZES, Manifest, sample_refs
 
-__all__ = ["dataset_table", "history_frame", "common_validation_refs", "tiny_pipeline"]
+__all__ = ["dataset_table", "history_frame", "common_validation_refs", "tiny_pipeline", "random_pick_metrics"]
 
 
 def dataset_table(manifests: dict[str, Manifest]) -> pd.DataFrame:
@@ -74,3 +74,18 @@ def tiny_pipeline(folder, size: int = 32, crop_px: int = 64, maps: tuple = (4, 3
         train(data[name], root / f"net_{name}", config=tiny, epochs=epochs, seed=seed, progress=False, log=lambda s: None)
         models[name] = str(root / f"net_{name}" / "model.pt")
     return data, models
+
+
+def random_pick_metrics(samples, eps: float = 0.01) -> dict:
+    """The choice metrics of a uniformly random pick among the masked cells (expected values), on
+    ``samples`` (a :class:`repro.surrogate.train.GainSamples`): the floor a network must beat."""
+    hits, ratio = [], []
+    for i in range(len(samples)):
+        _, y, m = samples.get([i])
+        t = y[0, 0][m[0] > 0].astype(np.float64)
+        if t.size == 0 or t.max() <= 0:
+            continue
+        hits.append(float((t >= (1 - eps) * t.max()).mean()))
+        ratio.append(float(t.mean() / t.max()))
+    return {"argmax_in_set_G": float(np.mean(hits)) if hits else float("nan"),
+            "gain_ratio_G": float(np.mean(ratio)) if ratio else float("nan"), "n_scored": len(hits)}

@@ -213,7 +213,7 @@ def build_dataset(out_dir, *, name: str, eps: float, n_maps: int, map_seed: int,
     else:
         man = Manifest(mpath, {"format": FORMAT, "name": name, "kind": "greedy", "params": params, "chunks": [],
                                "complete": False})
-    have = {c["map"] for c in man.data["chunks"]}
+    have = {c["map"] for c in man.data["chunks"]} | {c["map"] for c in man.data.get("skipped", [])}
     seeds = map_seeds(n_maps, map_seed)
     for i in range(n_maps):
         if i in have:

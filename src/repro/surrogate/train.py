@@ -336,7 +336,7 @@ class Surrogate:
         self.bf16 = bf16
 
     @classmethod
-    def load(cls, path, device: str | None = None, channels_last: bool = False, bf16: bool = False) -> "Surrogate":
+    def load(cls, path, device: str | None = None, channels_last: bool | None = None, bf16: bool = False) -> "Surrogate":
         return load_model(path, device, channels_last, bf16)
 
     @torch.no_grad()
@@ -359,8 +359,9 @@ class Surrogate:
         return pred[:, :M, :N].astype(np.float64) * self.scales[:, None, None] * top
 
 
-def load_model(path, device: str | None = None, channels_last: bool = False, bf16: bool = False) -> Surrogate:
-    """Load ``model.pt`` written by :func:`train` as a :class:`Surrogate`."""
+def load_model(path, device: str | None = None, channels_last: bool | None = None, bf16: bool = False) -> Surrogate:
+    """Load ``model.pt`` written by :func:`train` as a :class:`Surrogate` (``channels_last``: by
+    default the layout it was trained in)."""
     p = Path(path)
     if not p.is_file():
         raise ReproError(f"no model file at {str(p)!r}; train one first (python -m repro.surrogate train)")
@@ -373,6 +374,8 @@ def load_model(path, device: str | None = None, channels_last: bool = False, bf1
     except Exception as err:  # noqa: BLE001 - a wrong or damaged file, whatever torch raises
         raise ReproError(f"{str(p)!r} is not a model written by repro's training ({type(err).__name__}: {err})"[:300]) from None
     model = model.to(dev)
+    if channels_last is None:
+        channels_last = bool(d.get("setup", {}).get("channels_last", False))
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
     meta = {k: v for k, v in d.items() if k != "state"}
