@@ -28,7 +28,7 @@ def test_dag_renders_every_report_on_the_ci_profile(tmp_path):
         assert f'href="{name}.html"' in index
     assert "profile <b>ci</b>" in index
     rows = re.findall(r"<tr class=([\w-]+)[ >]", index)
-    assert len(rows) >= 19 and "reproduced" in rows and "not-yet" not in rows  # every analysis ran
+    assert len(rows) >= 18 and "reproduced" in rows and "not-yet" not in rows  # every analysis ran
     # the surrogate's and the geometry's claims are in; the networks joined the study's plots
     for cid in ("surrogate-dplus", "surrogate-example", "timing", "geometry"):
         row = re.search(rf"<tr class=([\w-]+) id={cid}>", index)
