@@ -11,10 +11,11 @@ from repro import coverage as cv
 from repro.cli import main as cli
 from repro.errors import ReproError
 from repro.placement import Problem, place
-from repro.surrogate.data import (PLUS_FRACTION, _run, build_dataset, compose_plus, greedy_samples, load_manifest,
-                                  sample_refs, split_maps)
+from repro.surrogate.data import (PLUS_FRACTION, MemmapCache, _run, build_dataset, compose_plus, greedy_samples,
+                                  load_manifest, sample_refs, split_maps)
 from repro.surrogate.model import TiramisuConfig
-from repro.surrogate.train import GainSamples, Surrogate, choice_metrics, load_model, masked_mse, pad_to, sample_scale, train
+from repro.surrogate.train import (GainSamples, Surrogate, choice_metrics, load_model, masked_mse, pad_to, pick_device,
+                                   sample_scale, train)
 
 from conftest import blocky_map
 
@@ -215,3 +216,63 @@ def test_choice_metrics_and_sample_scale():
     s = sample_scale(y, mm)
     assert s.shape == (2, 1, 1, 1) and np.isclose(s[0, 0, 0, 0], np.sqrt(12.5)) and s[1, 0, 0, 0] == 1.0
     assert torch.allclose(sample_scale(torch.from_numpy(y), torch.from_numpy(mm)), torch.from_numpy(s))
+
+
+def test_views_and_datasets_refuse_what_would_mislead(datasets, tmp_path):
+    # D_0 and D_eps on the same maps: a map could train one network and validate another
+    build_dataset(tmp_path / "twin", name="twin", eps=0.05, n_maps=2, map_seed=5000, **DATA)
+    with pytest.raises(ReproError, match="share"):
+        compose_plus(tmp_path / "p", datasets / "d0", tmp_path / "twin")
+    build_dataset(tmp_path / "big", name="big", eps=0.05, n_maps=2, map_seed=7000, size=32, crop_px=64,
+                  val_fraction=0.3)
+    with pytest.raises(ReproError, match="differ in size"):
+        compose_plus(tmp_path / "p", datasets / "d0", tmp_path / "big")
+    with pytest.raises(ReproError):
+        build_dataset(tmp_path / "zero", name="z", eps=0.0, n_maps=2, map_seed=1, max_sensors=0, **DATA)
+    # a view whose source was rebuilt is stale
+    shutil.copytree(datasets / "d0", tmp_path / "d0")
+    shutil.copytree(datasets / "deps", tmp_path / "deps")
+    compose_plus(tmp_path / "dplus", tmp_path / "d0", tmp_path / "deps")
+    load_manifest(tmp_path / "dplus")
+    shutil.rmtree(tmp_path / "d0")
+    build_dataset(tmp_path / "d0", name="d0", eps=0.0, n_maps=3, map_seed=5000, **DATA)
+    with pytest.raises(ReproError, match="stale"):
+        load_manifest(tmp_path / "dplus")
+    with pytest.raises(ReproError, match="device"):
+        pick_device("gpu")
+
+
+def test_checkpoint_of_other_samples_or_more_epochs_is_not_resumed(datasets, tmp_path):
+    train(datasets / "dplus", tmp_path / "n", config=TINY, epochs=2, seed=0, progress=False, log=str)
+    with pytest.raises(ReproError, match="past the 1"):
+        train(datasets / "dplus", tmp_path / "n", config=TINY, epochs=1, seed=0, progress=False, log=str)
+    # the same counts, other samples (D_+ drawn with another seed): another setup
+    compose_plus(datasets / "dplus_s2", datasets / "d0", datasets / "deps", seed=2)
+    with pytest.raises(ReproError, match="another setup"):
+        train(datasets / "dplus_s2", tmp_path / "n", config=TINY, epochs=2, seed=0, progress=False, log=str)
+    r = train(datasets / "dplus_s2", tmp_path / "n", config=TINY, epochs=2, seed=0, restart_if_changed=True,
+              progress=False, log=str)
+    assert len(r["history"]) == 2 and r["setup"]["dataset_digest"] == load_manifest(datasets / "dplus_s2").digest()
+
+
+def test_memmap_cache_closes_the_least_recent(tmp_path):
+    paths = []
+    for i in range(5):
+        paths.append(str(tmp_path / f"a{i}.npy"))
+        np.save(paths[-1], np.full(3, i))
+    c = MemmapCache(size=2)
+    for p in paths:
+        assert c(p)[0] == int(p[-5])
+    assert len(c._mm) == 2 and list(c._mm) == paths[-2:]
+
+
+def test_study_cli_one_line_errors(tmp_path, capsys):
+    from repro.study import _main
+
+    out = ["--summary", str(tmp_path / "s.parquet"), "--traces", str(tmp_path / "t.parquet")]
+    assert _main(["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "1", "--size", "24", "--crop-px", "48",
+                  "--methods", "surrogate:x", "--models", "x"] + out) == 2
+    assert "NAME=PATH" in capsys.readouterr().err
+    assert _main(["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "1", "--size", "24", "--crop-px", "48",
+                  "--methods", "surrogate:x"] + out) == 2
+    assert not (tmp_path / "s.parquet").exists()

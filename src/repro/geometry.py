@@ -10,8 +10,9 @@ Memory: the frame is never formed. With ``F`` the D_+ samples (centred by their 
 any other samples, the Gram matrix ``F F^T = U S^2 U^T`` gives the frame's directions
 ``F^T U S^-1``, and the projections of ``Y`` are ``(Y - mu) F^T U S^-1``: two n x n products
 accumulated one channel at a time from the memory-mapped chunks. Peak memory is about
-``n * M * N * 4`` bytes (one channel of the samples) plus the n x n matrices: 1.6 GB + 4.9 GB at
-the paper's 24,697 samples of 128^2, which fits a 24 GiB machine.
+``max(2 n^2 * 8 + n * M * N * 12, 3 n^2 * 8)`` bytes (the Gram matrix, one product, one channel of
+the samples in float32 and float64; then the eigendecomposition's workspace): about 15 GB at the
+paper's n = 24,697 samples of 128^2, which fits a 24 GiB machine.
 
 "Fuller", measured: the share of the projected variance beyond the paper's index (tail energy)
 and the effective rank (the exponential of the entropy of the normalized variances; Roy &
@@ -25,7 +26,7 @@ import time
 import numpy as np
 
 from repro.errors import ReproError
-from repro.surrogate.data import SampleRef
+from repro.surrogate.data import MemmapCache, SampleRef
 
 __all__ = ["channel_block", "Frame", "build_frame", "project", "spectrum", "tail_energy", "effective_rank",
            "bootstrap", "PAPER_START", "PAPER_RANK"]
@@ -36,13 +37,7 @@ PAPER_RANK = 24697  # of D_+'s samples
 
 class _Reader:
     def __init__(self):
-        self._mm = {}
-
-    def arr(self, path):
-        a = self._mm.get(path)
-        if a is None:
-            a = self._mm[path] = np.load(path, mmap_mode="r")
-        return a
+        self.arr = MemmapCache()
 
 
 def channel_block(refs: list[SampleRef], channel: int, what: str = "x", reader: _Reader | None = None) -> np.ndarray:
@@ -86,8 +81,12 @@ def build_frame(refs: list[SampleRef], what: str = "x", rtol: float = 1e-6) -> F
         B -= mu
         G += B @ B.T
         means.append(mu)
+        del B
     t1 = time.perf_counter()
-    lam, U = np.linalg.eigh(G)
+    from scipy.linalg import eigh
+
+    lam, U = eigh(G, overwrite_a=True, check_finite=False)
+    del G
     order = np.argsort(lam)[::-1]
     lam, U = np.clip(lam[order], 0, None), U[:, order]
     s = np.sqrt(lam)

@@ -8,6 +8,7 @@ the coverage attained), and ``traces``, the order-1..k coverage after every sens
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -156,8 +157,6 @@ def _main(argv=None) -> int:
     """``python -m repro.study batch ...``: one batch of the study into two parquet files."""
     import argparse
 
-    from tqdm import tqdm
-
     ap = argparse.ArgumentParser(prog="python -m repro.study")
     sub = ap.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("batch")
@@ -183,7 +182,25 @@ def _main(argv=None) -> int:
     b.add_argument("--summary", required=True)
     b.add_argument("--traces", required=True)
     a = ap.parse_args(argv)
+    try:
+        return _batch(a)
+    except ReproError as err:
+        print(f"python -m repro.study: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _batch(a) -> int:
+    from tqdm import tqdm
+
     ints = lambda s: [int(v) for v in s.split(",") if v]  # noqa: E731
+    if not 0 <= a.batch < a.n_batches:
+        raise ReproError(f"--batch must be in 0..{a.n_batches - 1}, got {a.batch}")
+    models = {}
+    for item in (v for v in a.models.split(",") if v):
+        if "=" not in item:
+            raise ReproError(f"--models takes NAME=PATH,..., got {item!r}")
+        name, path = item.split("=", 1)
+        models[name] = path
     idx = batches(a.n_maps, a.n_batches)[a.batch]
     with tqdm(total=len(idx), desc=f"study batch {a.batch} ({a.where})", unit="map") as bar:
         summary, traces = run_batch(
@@ -191,7 +208,7 @@ def _main(argv=None) -> int:
             methods=a.methods.split(","), seeds=ints(a.seeds), spread_methods=[m for m in a.spread_methods.split(",") if m],
             spread_seeds=ints(a.spread_seeds), where=a.where, k=a.k, eps=a.eps, target=a.target,
             thresholds=[float(v) for v in a.thresholds.split(",")], max_sensors=a.max_sensors,
-            models=dict(v.split("=", 1) for v in a.models.split(",") if v), table=a.table != "no", progress=bar)
+            models=models, table=a.table != "no", progress=bar)
     Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
     write_tables(summary, traces, a.summary, a.traces)
     return 0

@@ -35,7 +35,7 @@ from repro.errors import ReproError
 from repro.io import atomic_path
 
 __all__ = ["LABEL_WEIGHTS", "PAPER_SIZES", "PLUS_FRACTION", "greedy_samples", "build_dataset", "compose_plus",
-           "Manifest", "load_manifest", "split_maps", "SampleRef", "sample_refs"]
+           "Manifest", "load_manifest", "split_maps", "SampleRef", "sample_refs", "MemmapCache", "chunks_digest"]
 
 LABEL_WEIGHTS = (1.0, 0.5, 0.25)
 # the paper's sizes: D_0, D_eps, D_+ (of which 12,773 from D_0)
@@ -129,6 +129,35 @@ def split_maps(n_maps: int, val_fraction: float, seed: int) -> np.ndarray:
     return val
 
 
+class MemmapCache:
+    """Memory maps of chunk files, at most ``size`` open at once (least recently used closed first:
+    each open map holds a file descriptor, and the paper's D_+ spans over a thousand files)."""
+
+    def __init__(self, size: int = 128):
+        from collections import OrderedDict
+
+        self.size = int(size)
+        self._mm = OrderedDict()
+
+    def __call__(self, path: str) -> np.ndarray:
+        a = self._mm.get(path)
+        if a is None:
+            a = self._mm[path] = np.load(path, mmap_mode="r")
+            while len(self._mm) > self.size:
+                self._mm.popitem(last=False)
+        else:
+            self._mm.move_to_end(path)
+        return a
+
+
+def chunks_digest(chunks: list[dict]) -> str:
+    """SHA-256 of what defines a dataset's samples: each chunk's map, split, files' checksums and
+    (for a view) the rows it takes."""
+    key = [[c.get("source"), c["map_seed"], c["split"], sorted((k, f["sha256"]) for k, f in c["files"].items()),
+            c.get("indices")] for c in chunks]
+    return hashlib.sha256(json.dumps(key).encode()).hexdigest()
+
+
 @dataclass
 class Manifest:
     """A dataset's manifest (``manifest.json``): its parameters and chunks."""
@@ -151,7 +180,10 @@ class Manifest:
         return int(sum(len(c["indices"]) if "indices" in c else c["n"] for c in self.chunks(split)))
 
     def n_maps(self, split: str | None = None) -> int:
-        return len({(c.get("source", self.name), c["map_seed"]) for c in self.chunks(split)})
+        return len({c["map_seed"] for c in self.chunks(split)})
+
+    def digest(self) -> str:
+        return chunks_digest(self.data["chunks"])
 
     def save(self) -> None:
         with atomic_path(self.path) as tmp:
@@ -171,6 +203,15 @@ def load_manifest(path) -> Manifest:
         raise ReproError(f"dataset manifest {str(p)!r} is not valid JSON ({err}); rebuild it") from None
     if data.get("format") != FORMAT:
         raise ReproError(f"dataset manifest {str(p)!r} has format {data.get('format')!r}, expected {FORMAT}; rebuild it")
+    for name, src in data.get("params", {}).get("source_manifests", {}).items():  # a view: are its sources unchanged?
+        sp = p.parent / src["path"]
+        try:
+            cur = chunks_digest(json.loads(sp.read_text())["chunks"])
+        except (OSError, json.JSONDecodeError, KeyError):
+            cur = None
+        if cur != src["digest"]:
+            raise ReproError(f"the view {str(p.parent)!r} is stale: its source {name!r} ({str(sp)!r}) was rebuilt or "
+                             "removed since; compose it again (python -m repro.surrogate plus)")
     return Manifest(p, data)
 
 
@@ -199,8 +240,11 @@ def build_dataset(out_dir, *, name: str, eps: float, n_maps: int, map_seed: int,
               "crop_px": int(crop_px), "source": source, "val_fraction": float(val_fraction),
               "split_seed": int(split_seed), "k": int(k), "target": float(target), "max_sensors": int(max_sensors),
               "label_weights": list(LABEL_WEIGHTS), "where": "street"}
-    if not 0 <= eps < 1:
-        raise ReproError(f"eps must be in [0, 1), got {eps!r}")
+    from repro.placement import _check_run
+
+    _check_run(target, max_sensors, eps)
+    if int(size) != size or size < 2 or int(crop_px) != crop_px or crop_px < size:
+        raise ReproError(f"maps need size >= 2 and crop_px >= size (whole numbers), got {size!r} and {crop_px!r}")
     val = split_maps(n_maps, val_fraction, split_seed)
     mpath = out / "manifest.json"
     if mpath.exists():
@@ -263,6 +307,14 @@ def compose_plus(out_dir, d0_dir, deps_dir, fraction: float = PLUS_FRACTION, see
             raise ReproError(f"dataset {str(m.root)!r} is not complete; finish building it first")
     if not 0 <= fraction <= 1:
         raise ReproError(f"fraction must be in [0, 1], got {fraction!r}")
+    same = ("size", "crop_px", "source", "k", "target", "max_sensors", "label_weights", "where")
+    diff = [k for k in same if d0.data["params"].get(k) != de.data["params"].get(k)]
+    if diff:
+        raise ReproError(f"D_0 and D_eps differ in {', '.join(diff)}; build both with the same map parameters")
+    shared = {c["map_seed"] for c in d0.chunks()} & {c["map_seed"] for c in de.chunks()}
+    if shared:
+        raise ReproError(f"D_0 and D_eps share {len(shared)} map seeds (e.g. {min(shared)}): a map could train one "
+                         "network and validate it; give them disjoint map_seed ranges")
     rng = np.random.default_rng(seed)
     chunks = []
     for src, take in ((de, None), (d0, fraction)):
@@ -284,6 +336,8 @@ def compose_plus(out_dir, d0_dir, deps_dir, fraction: float = PLUS_FRACTION, see
     man = Manifest(out / "manifest.json", {
         "format": FORMAT, "name": name, "kind": "view", "complete": True, "chunks": chunks,
         "params": {"sources": [de.name, d0.name], "eps": [de.data["params"]["eps"], d0.data["params"]["eps"]],
+                   "source_manifests": {m.name: {"path": os.path.relpath(m.path, out), "digest": m.digest()}
+                                        for m in (de, d0)},
                    "fraction_of_d0": float(fraction), "seed": int(seed),
                    "paper_fraction": PLUS_FRACTION}})
     man.save()
@@ -307,6 +361,6 @@ def sample_refs(manifest: Manifest, split: str | None = None) -> list[SampleRef]
     for c in manifest.chunks(split):
         paths = {key: str((manifest.root / f["path"]).resolve()) for key, f in c["files"].items()}
         rows = c["indices"] if "indices" in c else range(c["n"])
-        key = (c.get("source", manifest.name), c["map_seed"])
+        key = ("map", c["map_seed"])  # a map is its seed (every source samples maps the same way)
         refs.extend(SampleRef(paths["x"], paths["y"], paths["mask"], int(r), key) for r in rows)
     return refs

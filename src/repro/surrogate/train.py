@@ -7,9 +7,9 @@ the samples) weigh nothing in the loss; one factor for all channels changes no r
 recombination of the V_i, which is all that greedy uses. Then each channel is divided by its RMS
 over the masked cells of the training split. ``norm="global"`` skips the first step, so that
 predictions are volumes. The loss is the mean squared error over the candidate cells only; the
-optimizer is Adam. Inputs are the height map and Psi_1..3 divided by ``top`` (1 in the paper's maps), padded
-to a multiple of 64 with ``top`` (walls of full height, which hide nothing inside the map and
-are never candidates). Every epoch ends with a checkpoint (model, optimizer, history, the torch
+optimizer is Adam. Inputs are the height map and Psi_1..3 (datasets are built with the domain top 1, the paper's;
+:meth:`Surrogate.predict` divides a map's values by its ``top`` to match), padded to a multiple
+of 64 with 1 (walls of full height, which hide nothing inside the map and are never candidates). Every epoch ends with a checkpoint (model, optimizer, history, the torch
 random state), written atomically; a run that finds a checkpoint with the same setup resumes
 after its epoch and gives the same bits as an uninterrupted run (CPU). The shuffling of epoch e
 takes seed (seed, e).
@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from repro.errors import ReproError
-from repro.surrogate.data import LABEL_WEIGHTS, SampleRef, load_manifest, sample_refs
+from repro.surrogate.data import LABEL_WEIGHTS, MemmapCache, SampleRef, load_manifest, sample_refs
 from repro.surrogate.model import FCDenseNet, TiramisuConfig, n_parameters
 
 __all__ = ["pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
@@ -44,9 +44,13 @@ def pick_device(device: str | None = None) -> torch.device:
     """``None``/'auto': the GPU when there is one, else the CPU."""
     if device in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
+    try:
+        dev = torch.device(device)
+    except RuntimeError:
+        raise ReproError(f"unknown torch device {device!r}; use auto, cpu, cuda or cuda:N") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
         raise ReproError(f"device {device!r} asked for but torch sees no GPU; use --device cpu or auto")
-    return torch.device(device)
+    return dev
 
 
 def pad_to(shape: tuple[int, int], levels: int) -> tuple[int, int]:
@@ -70,19 +74,13 @@ class GainSamples:
             raise ReproError("the dataset split has no samples")
         self.refs = refs
         self.levels = levels
-        self._mm: dict[str, np.ndarray] = {}
+        self._arr = MemmapCache()
         first = self._arr(refs[0].x)
         self.shape = tuple(first.shape[-2:])
         self.padded = pad_to(self.shape, levels)
 
     def __len__(self) -> int:
         return len(self.refs)
-
-    def _arr(self, path: str) -> np.ndarray:
-        a = self._mm.get(path)
-        if a is None:
-            a = self._mm[path] = np.load(path, mmap_mode="r")
-        return a
 
     def get(self, idx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Samples ``idx``: x (B, 4, H, W), y (B, 4, H, W), mask (B, H, W) float32, padded."""
@@ -247,7 +245,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     if train_maps & {r.map_key for r in va.refs}:
         raise ReproError(f"dataset {man.name}: a map is in both splits; rebuild it")
     dev = pick_device(device)
-    setup = {"dataset": man.name, "n_train": len(tr), "n_val": len(va), "config": config.to_dict(),
+    setup = {"dataset": man.name, "dataset_digest": man.digest(), "n_train": len(tr), "n_val": len(va),
+             "config": config.to_dict(),
              "epochs": int(epochs), "batch_size": int(batch_size), "lr": float(lr), "seed": int(seed),
              "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16), "norm": norm}
     torch.manual_seed(seed)
@@ -269,7 +268,12 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         history, start, scales = ck["history"], ck["epoch"] + 1, np.asarray(ck["scales"])
-        torch.set_rng_state(ck["torch_rng"])
+        if start > epochs:
+            raise ReproError(f"the checkpoint in {str(out)!r} is at epoch {start}, past the {epochs} asked for; ask "
+                             f"for at least {start} epochs or use another output folder")
+        torch.set_rng_state(ck["torch_rng"].cpu())
+        if ck.get("cuda_rng") is not None and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all([t.cpu() for t in ck["cuda_rng"]])
         log(f"resuming {man.name} after epoch {start} of {epochs}")
     if scales is None:
         scales = target_scales(tr, norm=norm)
@@ -283,6 +287,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         total, nb = 0.0, 0
         # near-equal batches (never one of a single sample: batch norm needs two)
         parts = np.array_split(order, -(-len(order) // batch_size))
+        if len(parts) > 1 and len(parts[-1]) == 1:
+            parts = parts[:-2] + [np.concatenate(parts[-2:])]
         bar = tqdm(parts, desc=f"{man.name} epoch {epoch + 1}/{epochs}", unit="batch", disable=not progress,
                    leave=False, mininterval=0.5 if sys.stderr.isatty() else 30)
         for part in bar:
@@ -307,7 +313,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
             f"({train_s:.0f} s)")
         _save_atomic({"setup_key": _setup_key({k: v for k, v in setup.items() if k != "epochs"}),
                       "model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
-                      "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state()},
+                      "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state(),
+                      "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None},
                      ck_path)
     result = {"config": config.to_dict(), "state": {k: v.cpu() for k, v in model.state_dict().items()},
               "scales": list(map(float, scales)), "k": config.n_classes - 1, "label_weights": list(LABEL_WEIGHTS),
