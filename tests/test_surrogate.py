@@ -11,7 +11,7 @@ from repro import coverage as cv
 from repro.cli import main as cli
 from repro.errors import ReproError
 from repro.placement import Problem, place
-from repro.surrogate.data import (PLUS_FRACTION, MemmapCache, _run, build_dataset, compose_plus, greedy_samples,
+from repro.surrogate.data import (PLUS_FRACTION, MemmapCache, build_dataset, compose_plus, greedy_samples,
                                   load_manifest, sample_refs, split_maps)
 from repro.surrogate.model import TiramisuConfig
 from repro.surrogate.train import (GainSamples, Surrogate, choice_metrics, load_model, masked_mse, pad_to, pick_device,
@@ -35,7 +35,7 @@ def datasets(tmp_path_factory):
 
 def test_samples_hold_the_exact_gains_of_each_iteration():
     h = blocky_map(24, seed=5)
-    x, y, mask, info = _run(greedy_samples(h, 0.0, seed=0, target=0.99, max_sensors=30))
+    x, y, mask, info = greedy_samples(h, 0.0, seed=0, target=0.99, max_sensors=30)
     pr = Problem.build(h, 3, table=True)
     cand = pr.candidates
     extra = 1 if info["stop_reason"] == "saturated" else 0

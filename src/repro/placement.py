@@ -259,13 +259,16 @@ def _choose(G: np.ndarray, pool: np.ndarray, eps: float, rng: np.random.Generato
 
 
 def greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
-           incremental: bool = True, progress=None) -> Placement:
+           incremental: bool = True, progress=None, observer=None) -> Placement:
     """Algorithm 1 by brute force: every candidate's exact G_k, every step.
 
     ``incremental`` (default) reuses each candidate's partial sums over the rows of Psi that the
     last sensor left unchanged; ``incremental=False`` recomputes every row, the textbook cost.
-    Both give the same bits."""
-    return _greedy(problem, eps, target, max_sensors, seed, "greedy" if incremental else "greedy_full", progress)
+    Both give the same bits. ``observer(state, pool, V)``, if given, sees every step before the
+    choice: the GainState, the candidates not yet chosen and their exact V_1..V_k (the training
+    data of the learned gain are these)."""
+    return _greedy(problem, eps, target, max_sensors, seed, "greedy" if incremental else "greedy_full", progress,
+                   observer=observer)
 
 
 def lazy_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200, seed: int = 0,
@@ -274,7 +277,7 @@ def lazy_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, max_se
     return _greedy(problem, eps, target, max_sensors, seed, "lazy", progress, batch=batch)
 
 
-def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None, sample=None):
+def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None, sample=None, observer=None):
     _check_run(target, max_sensors, eps)
     st = problem.state()
     w = problem.weights
@@ -295,7 +298,10 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
     for _ in range(int(max_sensors)):
         if mode in ("greedy", "greedy_full"):
             pool = np.flatnonzero(~chosen)
-            G = st.evaluate(pool, full=mode == "greedy_full") @ w
+            V = st.evaluate(pool, full=mode == "greedy_full")
+            if observer is not None:
+                observer(st, pool, V)
+            G = V @ w
         else:
             pool = np.flatnonzero(~chosen)
             if mode == "stochastic":  # the same (1 - eps) rule, within a random sample, lazily

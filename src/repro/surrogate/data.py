@@ -30,7 +30,6 @@ from pathlib import Path
 
 import numpy as np
 
-from repro import coverage as cv
 from repro.errors import ReproError
 from repro.io import atomic_path
 
@@ -46,66 +45,38 @@ FORMAT = 1
 
 def greedy_samples(heights, eps: float, seed: int, k: int = 3, target: float = 0.99, max_sensors: int = 200,
                    where: str = "street", weights=LABEL_WEIGHTS):
-    """Run Algorithm 1 (exact gain, every candidate every step) and yield one sample per iteration.
+    """Run Algorithm 1 (exact gain, every candidate every step; :func:`repro.placement.greedy`) and
+    keep one sample per iteration, taken before the choice; the last sample of a saturated run
+    (every gain 0) is kept.
 
-    Yields ``(x, y, mask)`` as described in the module docstring, before each choice; the last
-    sample of a saturated run (every gain 0) is kept. The generator returns (``StopIteration.value``)
-    a dict with the sensors, the coverage after each, the stop reason and the ceiling.
+    Returns ``(x, y, mask, info)``: x and y (n, 1 + k, M, N) float32, mask (n, M, N) uint8 as in the
+    module docstring, and info: the sensors, the coverage after each, the stop reason, the ceiling.
     """
-    from repro.placement import Problem, _choose
+    from repro.placement import Problem, greedy
 
     problem = Problem.build(heights, k, weights, where=where)
-    st = problem.state()
     cand = problem.candidates
-    n = len(cand)
     w = problem.weights
-    rng = np.random.default_rng(seed)
-    chosen = np.zeros(n, dtype=bool)
     h32 = problem.heights.astype(np.float32)
     M, N = h32.shape
-    info = {"sensors": [], "stop_reason": "max_sensors", "coverage": [], "ceiling": [float(v) for v in problem.ceiling]}
-    for _ in range(int(max_sensors)):
-        pool = np.flatnonzero(~chosen)
-        V = st.evaluate(pool)  # (len(pool), k) exact
-        G = V @ w
+    xs, ys, ms = [], [], []
+
+    def keep(st, pool, V):
         x = np.empty((1 + k, M, N), dtype=np.float32)
         x[0] = h32
         x[1:] = st.psi
         y = np.zeros((1 + k, M, N), dtype=np.float32)
         rr, cc = cand[pool, 0], cand[pool, 1]
-        y[0, rr, cc] = G
-        for i in range(k):
-            y[1 + i, rr, cc] = V[:, i]
+        y[0, rr, cc] = V @ w
+        y[1:, rr, cc] = V.T
         mask = np.zeros((M, N), dtype=np.uint8)
         mask[rr, cc] = 1
-        yield x, y, mask
-        if len(pool) == 0 or G.max() <= 0:
-            info["stop_reason"] = "saturated"
-            break
-        xi, _ = _choose(G, pool, eps, rng)
-        chosen[xi] = True
-        st.add(xi)
-        frac = st.fractions()
-        info["sensors"].append([int(v) for v in cand[xi]])
-        info["coverage"].append([float(v) for v in frac])
-        if frac[-1] >= target:
-            info["stop_reason"] = "target"
-            break
-    return info
-
-
-def _run(gen):
-    """Collect a :func:`greedy_samples` run: (x, y, mask) stacked, and its info dict."""
-    xs, ys, ms = [], [], []
-    while True:
-        try:
-            x, y, m = next(gen)
-        except StopIteration as stop:
-            info = stop.value
-            break
         xs.append(x)
         ys.append(y)
-        ms.append(m)
+        ms.append(mask)
+
+    r = greedy(problem, eps=eps, target=target, max_sensors=max_sensors, seed=seed, observer=keep)
+    info = {"sensors": r.sensors, "stop_reason": r.stop_reason, "coverage": r.coverage, "ceiling": r.ceiling}
     return np.stack(xs), np.stack(ys), np.stack(ms), info
 
 
@@ -271,7 +242,7 @@ def build_dataset(out_dir, *, name: str, eps: float, n_maps: int, map_seed: int,
             if progress is not None:
                 progress.update(1)
             continue
-        x, y, mask, info = _run(greedy_samples(env.heights, eps, seeds[i], k, target, max_sensors))
+        x, y, mask, info = greedy_samples(env.heights, eps, seeds[i], k, target, max_sensors)
         files = {}
         for key, arr in (("x", x), ("y", y), ("mask", mask)):
             rel = f"map{i:05d}.{key}.npy"
