@@ -24,29 +24,8 @@ from _common import dense_map, machine, timeit  # noqa: E402
 import torch  # noqa: E402
 
 from repro.surrogate.model import PAPER, REDUCED, FCDenseNet  # noqa: E402
-from repro.surrogate.timing import exact_gain_times  # noqa: E402
+from repro.surrogate.timing import exact_gain_times, forward_times  # noqa: E402
 from repro.surrogate.train import masked_mse  # noqa: E402
-
-
-def forward(config, size, device, batch, layout, repeats):
-    torch.manual_seed(0)
-    model = FCDenseNet(config).to(device).eval()
-    x = torch.rand(batch, 4, size, size, device=device)
-    if layout != "fp32":
-        model = model.to(memory_format=torch.channels_last)
-        x = x.contiguous(memory_format=torch.channels_last)
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-
-    @torch.no_grad()
-    def run():
-        if layout == "cl+bf16":
-            with torch.autocast(device_type=device.type, dtype=torch.bfloat16):
-                model(x)
-        else:
-            model(x)
-        sync()
-
-    return timeit(run, repeats)[0] / batch
 
 
 def train_step(config, size, device, batch, channels_last, repeats):
@@ -89,8 +68,9 @@ def main() -> None:
     for dev in devices:
         for name, cfg in (("paper", PAPER), ("reduced", REDUCED)):
             for batch in (1, 8):
+                times = forward_times(cfg, a.size, dev.type, a.repeats, batch, ("fp32", "cl", "cl+bf16"))
                 for layout in ("fp32", "cl", "cl+bf16"):
-                    t = forward(cfg, a.size, dev, batch, layout, a.repeats)
+                    t = times[layout.replace("+", "_") + "_s"]
                     print(f"forward {name:7s} {dev.type} batch {batch} {layout:8s}: {t:.4f} s per sample "
                           f"(exact streamed / this = {base / t:.1f}x)  [paper: 0.08 s on a V100]")
         for name, cfg in (("paper", PAPER), ("reduced", REDUCED)):

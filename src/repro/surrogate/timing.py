@@ -56,28 +56,35 @@ def exact_gain_times(heights, k: int = 3, n_sensors: int = 10, repeats: int = 3,
 
 @torch.no_grad()
 def forward_times(config: TiramisuConfig, size: int = 128, device: str = "cpu", repeats: int = 5,
-                  batch: int = 1) -> dict:
+                  batch: int = 1, layouts=("fp32", "cl+bf16")) -> dict:
     """Seconds per sample of a forward pass (eval mode) on a ``size``^2 map (padded to a multiple of
-    64 as in use): float32, and channels_last + bf16 autocast."""
+    64 as in use), per layout: 'fp32', 'cl' (channels_last) and 'cl+bf16' (channels_last and
+    bfloat16 autocast); keys ``fp32_s``, ``cl_s``, ``cl_bf16_s``."""
+    from repro.surrogate.train import pad_to
+
     dev = torch.device(device)
     torch.manual_seed(0)
     model = FCDenseNet(config).to(dev).eval()
-    side = -(-int(size) // 2 ** len(config.down_blocks)) * 2 ** len(config.down_blocks)
+    side = pad_to((size, size), 2 ** len(config.down_blocks))[0]
     x = torch.rand(batch, config.in_channels, side, side, device=dev)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+    out = {}
+    if set(layouts) - {"fp32", "cl", "cl+bf16"}:
+        raise ValueError(f"unknown layouts {sorted(set(layouts) - {'fp32', 'cl', 'cl+bf16'})}")
+    # fp32 first: converting to channels_last changes the model in place
+    for layout in [v for v in ("fp32", "cl", "cl+bf16") if v in layouts]:
+        m, xx = model, x
+        if layout != "fp32":
+            m = model.to(memory_format=torch.channels_last)
+            xx = x.contiguous(memory_format=torch.channels_last)
 
-    def fp32():
-        model(x)
-        sync()
+        def run(m=m, xx=xx, bf16=layout == "cl+bf16"):
+            if bf16:
+                with torch.autocast(device_type=dev.type, dtype=torch.bfloat16):
+                    m(xx)
+            else:
+                m(xx)
+            sync()
 
-    out = {"fp32_s": median_time(fp32, repeats) / batch}
-    model_cl = model.to(memory_format=torch.channels_last)
-    xc = x.contiguous(memory_format=torch.channels_last)
-
-    def bf16():
-        with torch.autocast(device_type=dev.type, dtype=torch.bfloat16):
-            model_cl(xc)
-        sync()
-
-    out["cl_bf16_s"] = median_time(bf16, repeats) / batch
+        out[layout.replace("+", "_") + "_s"] = median_time(run, repeats) / batch
     return out
