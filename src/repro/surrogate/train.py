@@ -185,9 +185,10 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
         yn = y / sc[None, :, None, None] / (sample_scale(y, m) if norm == "sample" else 1.0)
         pred = _forward(model, x, device, channels_last, bf16).float().cpu()
         mm = m[:, None]
-        loss_sum += float((((pred - yn) ** 2) * mm).sum())
+        err = (((pred - yn) ** 2) * mm).sum(dim=(0, 2, 3)).double().numpy()
+        loss_sum += float(err.sum())
         n_cells += float(m.sum()) * C
-        se += (((pred - yn) ** 2) * mm).sum(dim=(0, 2, 3)).double().numpy()
+        se += err
         ss += ((yn ** 2) * mm).sum(dim=(0, 2, 3)).double().numpy()
         p = pred * sc[None, :, None, None]
         pg = {"G": p[:, 0], "V": (p[:, 1:] * w[None, :, None, None]).sum(1)}
