@@ -5,7 +5,14 @@
 
 import os
 
+from snakemake.utils import validate
+
 configfile: os.path.join(workflow.basedir, "params", "default.yaml")
+
+
+# the merged profile (default.yaml plus any --configfile / --config) against its schema: a misspelt
+# or mistyped key fails here, naming the key, before any rule runs
+validate(config, os.path.join(workflow.basedir, "schemas", "config.schema.yaml"))
 
 
 include: "rules/common.smk"

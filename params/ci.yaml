@@ -58,6 +58,7 @@ surrogate:
     max_train: null
     channels_last: false
     bf16: false
+  torch_threads: 1
   study_batches: 1
   example_eps: 0.01
 notebooks:

@@ -58,6 +58,8 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     max_train: 1200           # training samples per network, evenly spaced over the split (CPU budget)
     channels_last: true
     bf16: false
+  torch_threads: 2  # torch threads of training and inference, fixed whatever -j gives a rule: the
+                              # networks' bits depend on it (see repro.surrogate.train)
   study_batches: 2            # greedy with each network on the study's maps
   example_eps: 0.01
 notebooks:

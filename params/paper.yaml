@@ -58,6 +58,7 @@ surrogate:                    # the paper's sizes: D_0 25,202, D_eps 11,924, D_+
     max_train: null
     channels_last: true
     bf16: true
+  torch_threads: 16
   study_batches: 8
   example_eps: 0.01
 notebooks:

@@ -11,6 +11,7 @@ rule calib_batch:
     output:
         summary=f"{RES}/calibration/{{src}}/crop{{crop}}/summary_{{batch}}.parquet",
         traces=f"{RES}/calibration/{{src}}/crop{{crop}}/traces_{{batch}}.parquet",
+        timings=f"{RES}/calibration/{{src}}/crop{{crop}}/timings_{{batch}}.parquet",  # beside the summary
     wildcard_constraints:
         src="synthetic|masks",
         crop=r"\d+",

@@ -20,4 +20,7 @@ def nb_params(name, **extra):
 
 
 def threads_env(threads):
-    return f"NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads}"
+    """The rule's threads for numba and BLAS; torch's are the profile's own (surrogate.torch_threads,
+    whatever -j gives the rule), since a network's bits depend on them."""
+    return (f"NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
+            f"REPRO_TORCH_THREADS={config['surrogate']['torch_threads']}")

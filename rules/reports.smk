@@ -20,6 +20,7 @@ def analysis_inputs(wildcards):
     if wildcards.name in ("study", "surrogate"):  # the study's tables joined by greedy with each network
         extra["summary"] = study_tables("summary") + surrogate_tables("summary")
         extra["traces"] = study_tables("traces") + surrogate_tables("traces")
+        extra["timings"] = study_tables("timings") + surrogate_tables("timings")  # joined by study.load_summary
     if wildcards.name in ("surrogate", "geometry"):
         extra["data"] = expand(f"{RES}/surrogate/data/{{ds}}.done", ds=NETS)
         extra["models"] = surrogate_models()
@@ -30,6 +31,7 @@ def analysis_inputs(wildcards):
     if wildcards.name == "calibration":
         extra["summary"] = calib_tables("summary")
         extra["traces"] = calib_tables("traces")
+        extra["timings"] = calib_tables("timings")
     return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **extra}
 
 
@@ -107,4 +109,4 @@ rule index:
         f"{RES}/logs/index.log",
     shell:
         "python -m repro.report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
-        "--commit {COMMIT} --note {params.note:q} --out {output} > {log} 2>&1"
+        "--commit {COMMIT} --note {params.note:q} --results-dir {RES} --out {output} > {log} 2>&1"

@@ -8,6 +8,7 @@ rule study_batch:
     output:
         summary=f"{RES}/study/{{where}}/summary_{{batch}}.parquet",
         traces=f"{RES}/study/{{where}}/traces_{{batch}}.parquet",
+        timings=f"{RES}/study/{{where}}/timings_{{batch}}.parquet",  # written beside the summary
     wildcard_constraints:
         where="street|anywhere",
         batch=r"\d+",

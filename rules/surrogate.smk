@@ -82,6 +82,7 @@ rule surrogate_study:
     output:
         summary=f"{RES}/study/street/surrogate_summary_{{batch}}.parquet",
         traces=f"{RES}/study/street/surrogate_traces_{{batch}}.parquet",
+        timings=f"{RES}/study/street/surrogate_timings_{{batch}}.parquet",  # beside the summary
     wildcard_constraints:
         batch=r"\d+",
     params:

@@ -22,7 +22,7 @@ def test_distance_is_zero_at_the_paper():
 
 
 def test_scale_statistics_and_coverage_at():
-    summary, traces = study.run_batch(range(4), n_maps=4, map_seed=2000, size=32, crop_px=64)
+    summary, traces, _ = study.run_batch(range(4), n_maps=4, map_seed=2000, size=32, crop_px=64)
     s = cal.scale_statistics(summary, traces)
     assert s["maps"] == 4 and 0 < s["alg1_cov10"] <= 1 and s["alg1_n90"] >= 1
     assert set(summary["crop_px"]) == {64} and set(traces["crop_px"]) == {64}

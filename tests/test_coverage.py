@@ -1,5 +1,8 @@
 """The objective: Psi, A_i, f_k, V_i, G_k against brute force, and the paper's propositions."""
 
+import contextlib
+
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -140,6 +143,33 @@ def test_parameter_errors():
 # --------------------------------------------------------------------------------------------
 
 E_RANDOM = np.random.default_rng(42).uniform(0.0, 1.3, (14, 6, 6)).clip(max=1.0)
+G_RANDOM = E_RANDOM.astype(np.float32)  # the same values as every kernel sees them (float32 g)
+E_ROUNDED = G_RANDOM.astype(np.float64)
+U32 = 2.0**-24
+
+
+@contextlib.contextmanager
+def one_thread():
+    """Many tiny kernel calls: one numba thread spares the parallel launch (the bits do not
+    depend on the thread count)."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def kernel_f_and_gain(table, subset, z, weights):
+    """f_k(subset) and G_k(z, subset) by the production code: psi_of, objective, gains_from_table."""
+    psi = cv.psi_of(table[list(subset)], len(weights), shape=table.shape[1:])
+    g = float(cv.gains_from_table(table, psi, idx=[z])[0] @ np.asarray(weights, dtype=float))
+    return cv.objective(psi, weights), g
+
+
+def rounding(table, *gains):
+    """What float32 row sums can move a gain: (N + 1) u relative, per gain (plus 1e-12)."""
+    return (table.shape[2] + 1) * U32 * sum(abs(g) for g in gains) + 1e-12
 
 
 @settings(max_examples=300, deadline=None)
@@ -150,37 +180,46 @@ E_RANDOM = np.random.default_rng(42).uniform(0.0, 1.3, (14, 6, 6)).clip(max=1.0)
     w=st.lists(st.floats(0, 4), min_size=1, max_size=4).map(lambda v: sorted(v, reverse=True)),
 )
 def test_monotone_and_submodular_for_any_g(a, extra, z, w):
-    """For ANY g (random values, not viewsheds) and non-increasing w: f(A) <= f(B) and
-    G(z, A) >= G(z, B) for A within B: zero violations beyond float64 rounding."""
+    """For ANY g (random values, not viewsheds) and non-increasing w, the production kernels give
+    f(A) <= f(B) and G(z, A) >= G(z, B) for A within B (z may lie in B: a second sensor with the
+    same g), with zero violations beyond their float rounding; the float64 reference agrees."""
     A, B = sorted(a), sorted(a | extra)
-    fA, fB = f_reference(E_RANDOM, A, w), f_reference(E_RANDOM, B, w)
+    with one_thread():
+        (fA, gA), (fB, gB) = kernel_f_and_gain(G_RANDOM, A, z, w), kernel_f_and_gain(G_RANDOM, B, z, w)
     assert fA <= fB + 1e-12
-    gA = f_reference(E_RANDOM, A + [z], w) - fA
-    gB = f_reference(E_RANDOM, B + [z], w) - fB
-    assert gA >= gB - 1e-12
+    assert gA >= gB - rounding(G_RANDOM, gA, gB)
+    # cross-check: production and the float64 reference agree to float rounding
+    assert fA == pytest.approx(f_reference(E_ROUNDED, A, w), rel=1e-12, abs=1e-12)
+    ref_gA = f_reference(E_ROUNDED, A + [z], w) - f_reference(E_ROUNDED, A, w)
+    assert abs(gA - ref_gA) <= rounding(G_RANDOM, ref_gA)
 
 
-def _violations(E, weights, trials, rng):
+def _violations(table, weights, trials, rng):
+    """Submodularity violations of the production gain kernel on random A within B, z outside B;
+    also checks each kernel gain against the float64 reference."""
     count = 0
-    n = E.shape[0]
+    n = table.shape[0]
+    E = np.minimum(table.astype(np.float64), 1.0)
     for _ in range(trials):
         B = rng.choice(n, int(rng.integers(1, 9)), replace=False)
         A = B[: int(rng.integers(0, len(B)))]
-        z = int(rng.integers(n))
-        gA = f_reference(E, list(A) + [z], weights) - f_reference(E, list(A), weights)
-        gB = f_reference(E, list(B) + [z], weights) - f_reference(E, list(B), weights)
-        count += gA < gB - 1e-12
+        z = int(rng.choice(np.setdiff1d(np.arange(n), B)))
+        gA, gB = kernel_f_and_gain(table, A, z, weights)[1], kernel_f_and_gain(table, B, z, weights)[1]
+        count += gA < gB - rounding(table, gA, gB)
+        ref_gB = f_reference(E, list(B) + [z], weights) - f_reference(E, list(B), weights)
+        assert abs(gB - ref_gB) <= rounding(table, ref_gB)
     return count
 
 
 def test_submodularity_on_real_viewsheds_and_its_failure_with_increasing_weights(map32):
     cells, table = _table(map32)
     rng = np.random.default_rng(3)
-    E = np.minimum(table[rng.choice(len(cells), 40, replace=False)].astype(np.float64), 1.0)
-    assert _violations(E, [1.0, 0.5, 0.25], 300, np.random.default_rng(0)) == 0
-    assert _violations(E, [1.0, 1.0, 1.0], 300, np.random.default_rng(0)) == 0
-    # increasing weights: the proposition's condition fails and so does submodularity
-    assert _violations(E, [0.25, 0.5, 1.0], 300, np.random.default_rng(0)) > 0
+    T = np.ascontiguousarray(table[rng.choice(len(cells), 40, replace=False)])
+    with one_thread():
+        assert _violations(T, [1.0, 0.5, 0.25], 200, np.random.default_rng(0)) == 0
+        assert _violations(T, [1.0, 1.0, 1.0], 200, np.random.default_rng(0)) == 0
+        # increasing weights: the proposition's condition fails and so does submodularity
+        assert _violations(T, [0.25, 0.5, 1.0], 200, np.random.default_rng(0)) > 0
 
 
 def test_kernel_gains_obey_submodularity(map32):
@@ -196,3 +235,132 @@ def test_kernel_gains_obey_submodularity(map32):
         GB = cv.gains_from_table(table, cv.psi_of(table[B], 3)) @ w
         worst = max(worst, float(np.max(GB - GA)))
     assert worst <= 1e-6 * cv.free_volume(map32)
+
+
+# --------------------------------------------------------------------------------------------
+# GainState's shortcuts (row caches, unchanged tiles) against full evaluations
+# --------------------------------------------------------------------------------------------
+
+
+def _walled_map(size=36, seed=2):
+    """Blocks split into rooms by walls up to the top, with one door: many candidates see only
+    their own room (part of the map), so the unchanged-tiles shortcut has work to do."""
+    h = blocky_map(size, seed)
+    h[:, size // 3] = 1.0
+    h[2 * size // 3, :] = 1.0
+    h[5:7, size // 3] = 0.0  # a door between the two upper rooms
+    return h
+
+
+@pytest.fixture(scope="module")
+def walled():
+    h = _walled_map()
+    cells, table = _table(h)
+    tiles = cv.ceiling_pass(h, cells, 3, table=table)[2]
+    return h, cells, table, tiles
+
+
+def _random_access(make, table, seed, steps=36, k=3):
+    """Drive a GainState through a seeded random sequence of evaluations (random subsets in random
+    order, the same candidates again, full evaluations, candidates left alone for half the run)
+    and additions; every evaluation must equal a full one on the same Psi bit for bit, and the
+    state must equal a fresh one that replays the additions. Returns how many evaluations the
+    tile shortcut skipped and how many row sums the row cache reused."""
+    st = make()
+    rng = np.random.default_rng(seed)
+    n = len(st.candidates)
+    ids = np.arange(n)
+    held = rng.choice(n, n // 4, replace=False)  # not evaluated in the first half
+    early = np.setdiff1d(ids, held)
+    added, last = [], None
+    skipped = reused = 0
+    for step in range(steps):
+        a = rng.uniform()
+        if a < 0.3 and len(added) < 10:
+            x = int(rng.choice(np.setdiff1d(ids, added)))
+            st.add(x, st.g(x) if rng.uniform() < 0.5 else None)
+            added.append(x)
+            continue
+        if a < 0.45 and last is not None:
+            idx = last  # the same candidates again, nothing added in between or not
+        else:
+            pool = early if step < steps // 2 else ids
+            idx = rng.choice(pool, int(rng.integers(1, len(pool) + 1)), replace=False)
+        full = bool(rng.uniform() < 0.1)
+        if st.cache_rows and not full:
+            since = st.since[idx]
+            if len(st.tiles):
+                skipped += sum(not cv._stale(st.tiles, int(i), st.tile_stamp, int(s)) for i, s in zip(idx, since))
+            reused += int(sum(np.sum(st.stamp <= s) for s in since if s >= 0))
+        got = st.evaluate(idx, full=full)
+        assert np.array_equal(got, cv.gains_from_table(table, st.psi, idx=idx)), (step, full)
+        last = idx
+    assert len(added) >= 5
+    assert np.array_equal(st.psi, cv.psi_of(table[added], k))
+    fresh = make()
+    for x in added:
+        fresh.add(x)
+    assert np.array_equal(st.psi, fresh.psi)
+    assert np.array_equal(st.evaluate(ids), fresh.evaluate(ids, full=True))
+    assert np.array_equal(st.fractions(), fresh.fractions())
+    return skipped, reused
+
+
+VARIANTS = {
+    "table, tiles": dict(table=True, tiles=True),
+    "streamed, tiles": dict(table=False, tiles=True),
+    "table, rows only": dict(table=True, tiles=False),
+    "no row cache": dict(table=True, tiles=True, cache_rows=False),
+    "streamed, no row cache": dict(table=False, tiles=False, cache_rows=False),
+}
+
+
+def _maker(walled, table=True, tiles=True, cache_rows=True, cls=cv.GainState):
+    h, cells, tab, til = walled
+    return lambda: cls(h, cells, 3, table=tab if table else None, tiles=til if tiles else None,
+                       cache_rows=cache_rows)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gain_state_shortcuts_equal_full_evaluation(walled, variant, seed):
+    opts = VARIANTS[variant]
+    skipped, reused = _random_access(_maker(walled, **opts), walled[2], seed)
+    if opts.get("cache_rows", True):
+        assert reused > 0  # the row cache was used
+        if opts["tiles"]:
+            assert skipped > 0  # and the tile shortcut skipped candidates that see nothing new
+    else:
+        assert skipped == reused == 0
+
+
+def test_walled_map_confines_candidates(walled):
+    """The map does what the shortcut test needs: candidates that see only part of it."""
+    h, cells, table, tiles = walled
+    seen_tiles = np.array([sum(bin(int(w)).count("1") for w in row) for row in tiles])
+    n_tiles = len(cv.GainState(h, cells, 3, table=table, tiles=tiles).tile_stamp)
+    assert np.mean(seen_tiles < n_tiles / 2) > 0.3
+
+
+class _ForgetsTiles(cv.GainState):
+    """A stale-cache bug: additions do not mark the tiles they change."""
+
+    def add(self, i, g=None):
+        keep = self.tile_stamp.copy()
+        super().add(i, g)
+        self.tile_stamp[:] = keep
+
+
+class _ForgetsRows(cv.GainState):
+    """A stale-cache bug: additions do not mark the rows they change."""
+
+    def add(self, i, g=None):
+        keep = self.stamp.copy()
+        super().add(i, g)
+        self.stamp[:] = keep
+
+
+@pytest.mark.parametrize("cls, tiles", [(_ForgetsTiles, True), (_ForgetsRows, False)])
+def test_random_access_catches_stale_caches(walled, cls, tiles):
+    with pytest.raises(AssertionError):
+        _random_access(_maker(walled, tiles=tiles, cls=cls), walled[2], 0)

@@ -86,22 +86,52 @@ def test_stopping_rules(problems):
     assert len(set(map(tuple, full.sensors))) == full.n_sensors  # no location twice
 
 
+def _round_robin(seqs):
+    """Algorithm 2's processing order: the j-th pick of every sequence, for j = 0, 1, ..."""
+    return [s[j] for j in range(max(map(len, seqs))) for s in seqs if j < len(s)]
+
+
+def _union(picks, stop_after=None):
+    """Replay the union: (distinct locations in order, duplicates, picks processed). A duplicate is
+    a pick already in the union; with ``stop_after`` the replay stops right after the pick that
+    brings the union to that many locations (where a run that stops at its target breaks)."""
+    union, dup = [], 0
+    for pos, c in enumerate(picks):
+        if c in union:
+            dup += 1
+            continue
+        union.append(c)
+        if len(union) == stop_after:
+            return union, dup, pos + 1
+    return union, dup, len(picks)
+
+
+def _check_parallel_accounting(pr, seed):
+    r = place(pr, "parallel", eps=0.01, seed=seed, target=0.9)
+    paper = place(pr, "parallel", eps=0.01, seed=seed, target=0.9, stop_at_target=False)
+    assert len(r.extra["sequences"]) == len(paper.extra["sequences"]) == 3
+    # the paper's termination: every sequence runs to its goal; the union lists them round-robin
+    full = _round_robin(paper.extra["sequences"])
+    union, dup, _ = _union(full)
+    assert paper.sensors == union and paper.extra["duplicates"] == dup
+    assert all(s in ("goal", "saturated") for s in paper.extra["sequence_stop"])
+    # stopping at the target breaks mid-round, right after the pick that reached it: the same
+    # sequences (their seeds do not depend on the union), cut there, and only the duplicates before it
+    assert r.stop_reason == "target" and r.final()[-1] >= 0.9 > r.coverage[-2][-1]
+    union, dup, used = _union(full, stop_after=r.n_sensors)
+    assert r.sensors == union and r.extra["duplicates"] == dup
+    assert _round_robin(r.extra["sequences"]) == full[:used]
+    assert paper.sensors[: r.n_sensors] == r.sensors
+    return r, paper
+
+
 def test_parallel_greedy(problems):
     pr = problems[1]
-    r = place(pr, "parallel", eps=0.01, seed=3, target=0.9)
-    seqs = r.extra["sequences"]
-    assert len(seqs) == 3
-    # round-robin listing: first of each sequence, then the second of each, ...
-    rr = [c for j in range(max(map(len, seqs))) for s in seqs if j < len(s) for c in [s[j]]]
-    dedup = []
-    for c in rr:
-        if c not in dedup:
-            dedup.append(c)
-    assert r.sensors == dedup[: r.n_sensors]
-    assert r.extra["duplicates"] == len(rr) - len(dedup) or r.stop_reason == "target"
+    r, paper = _check_parallel_accounting(pr, 3)
+    assert paper.extra["duplicates"] > 0  # the sequences meet: duplicates are counted once
     # each sequence is a single-coverage greedy run: replay the longest one, each sensor after
     # the random first must be within (1 - eps) of the best G_1 given its own predecessors
-    seq = max(seqs, key=len)
+    seq = max(r.extra["sequences"], key=len)
     assert len(seq) >= 3
     st = pr.state(k=1)
     index = {tuple(c): i for i, c in enumerate(pr.candidates.tolist())}
@@ -110,10 +140,12 @@ def test_parallel_greedy(problems):
         G1 = st.evaluate(np.arange(len(pr.candidates)))[:, 0]
         assert G1[index[tuple(cell)]] >= 0.99 * G1.max()
         st.add(index[tuple(cell)])
-    assert r.stop_reason == "target" and r.final()[-1] >= 0.9
-    paper = place(pr, "parallel", eps=0.01, seed=3, target=0.9, stop_at_target=False)
-    assert paper.sensors[: r.n_sensors] == r.sensors
-    assert all(s in ("goal", "saturated") for s in paper.extra["sequence_stop"])
+
+
+def test_parallel_duplicates_before_the_target(problems):
+    """A run that stops at the target with duplicates before its last sensor."""
+    r, _ = _check_parallel_accounting(problems[0], 3)
+    assert r.extra["duplicates"] > 0
 
 
 def test_random_placement(problems):
@@ -127,13 +159,32 @@ def test_random_placement(problems):
     assert np.allclose(cv.coverage_fractions(psi, pr.heights), a.final(), rtol=1e-12)
 
 
+def _close_to(counts, reference):
+    """Sensors for the target within 3 of the reference's on every run, and within 15% in total."""
+    return all(c <= r + 3 for c, r in zip(counts, reference)) and sum(counts) <= 1.15 * sum(reference)
+
+
 def test_stochastic_is_seeded_and_close(problems):
     pr = problems[2]
     a = place(pr, "stochastic", seed=0)
     assert a.sensors == place(pr, "stochastic", seed=0).sensors
-    assert a.parameters["sample_size"] < len(pr.candidates)
+    assert a.sensors != place(pr, "stochastic", seed=1).sensors
+    assert a.parameters["sample_size"] < len(pr.candidates) / 20
     assert a.n_evaluations < place(pr, "lazy", seed=0).n_evaluations
-    assert a.stop_reason == "target"
+    # close to exact greedy: on every map and seed it reaches the target with about greedy's count
+    # (measured: at most 2 more, 4% more in total); random placement needs 1.8x in total
+    lazy, sto, rand = [], [], []
+    for pr in problems:
+        n_lazy = place(pr, "lazy", seed=0).n_sensors
+        for seed in range(3):
+            b = place(pr, "stochastic", seed=seed)
+            assert b.stop_reason == "target" and b.final()[-1] >= 0.9
+            assert b.sensors_needed(0.9) == b.n_sensors
+            lazy.append(n_lazy)
+            sto.append(b.n_sensors)
+            rand.append(place(pr, "random", seed=seed).n_sensors)
+    assert _close_to(sto, lazy), (sto, lazy)
+    assert not _close_to(rand, lazy), (rand, lazy)  # the bound tells greedy from random placement
 
 
 def test_result_json_round_trip(problems, tmp_path):

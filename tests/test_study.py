@@ -28,7 +28,7 @@ def tiny():
 
 
 def test_run_batch_tables(tiny):
-    summary, traces = tiny
+    summary, traces, timings = tiny
     assert set(summary["method"]) == {"lazy", "parallel", "random"}
     assert len(summary) == 3 * 3 + 3  # three methods, plus random with a second seed, on three maps
     for _, row in summary.iterrows():
@@ -38,10 +38,26 @@ def test_run_batch_tables(tiny):
         if not pd.isna(row["n90"]):
             assert t["order3"].iloc[row["n90"] - 1] >= 0.9 and (row["n90"] == 1 or t["order3"].iloc[row["n90"] - 2] < 0.9)
         assert row["n70"] <= row["n90"]
-    again, _ = study.run_batch(range(3), n_maps=3, map_seed=1000, size=32, crop_px=64, spread_methods=["random"],
-                               spread_seeds=[1])
-    cols = ["map", "method", "seed", "n70", "n90", "final"]
-    assert summary[cols].equals(again[cols])  # same seeds, same study
+    again, again_traces, again_timings = study.run_batch(range(3), n_maps=3, map_seed=1000, size=32, crop_px=64,
+                                                         spread_methods=["random"], spread_seeds=[1])
+    assert summary.equals(again) and traces.equals(again_traces)  # same seeds, same study, every column
+    assert not {"build_s", "run_s"} & set(summary)  # what varies between runs lives apart
+    assert len(timings) == len(summary) and (timings["run_s"] > 0).all()
+
+
+def test_tables_are_the_same_bytes_on_a_rerun_and_timings_join_back(tiny, tmp_path):
+    summary, traces, timings = tiny
+    study.write_tables(summary, traces, tmp_path / "summary_0.parquet", tmp_path / "traces_0.parquet", timings)
+    assert (tmp_path / "timings_0.parquet").exists()
+    again = study.run_batch(range(3), n_maps=3, map_seed=1000, size=32, crop_px=64, spread_methods=["random"],
+                            spread_seeds=[1])
+    (tmp_path / "b").mkdir()
+    study.write_tables(*again[:2], tmp_path / "b" / "summary_0.parquet", tmp_path / "b" / "traces_0.parquet", again[2])
+    for name in ("summary_0.parquet", "traces_0.parquet"):
+        assert (tmp_path / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    joined = study.load_summary([tmp_path / "summary_0.parquet"])
+    assert len(joined) == len(summary) and joined["run_s"].notna().all()
+    assert study.timings_path("x/surrogate_summary_1.parquet").name == "surrogate_timings_1.parquet"
 
 
 def test_paired_tests():

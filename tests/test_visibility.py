@@ -261,15 +261,49 @@ def test_visibility_2d_corner_blocks_and_symmetry():
         visibility_2d(obst, tuple(np.argwhere(obst)[0]))
 
 
-def test_sweep_vs_r3_accounting(map32):
+def _voxels_seen(g, h, top, levels):
+    """Voxel centres z in column (r, c) seen by a sensor with horizon g: z > g and z > h."""
+    z = (np.arange(levels) + 0.5) * top / levels
+    return (z[None, None, :] > g[:, :, None]) & (z[None, None, :] > h[:, :, None])
+
+
+def test_sweep_vs_r3_accounting_against_voxel_counts(map32):
+    """Each sensor's volumes, recomputed independently by counting voxels of both viewsheds."""
     from repro.visibility import sweep_vs_r3
 
     cells = candidate_cells(map32)[::40]
-    acc = sweep_vs_r3(map32, cells, 0.0)
-    assert np.allclose(acc["sweep"] - acc["r3"], acc["gained"] - acc["lost"], atol=1e-12)
-    assert np.all(acc["gained"] >= 0) and np.all(acc["lost"] >= 0)
+    top, levels = 1.0, 4000
+    acc = sweep_vs_r3(map32, cells, 0.0, top)
+    vox = (1.0 / 32) ** 2 * top / levels
+    tol = map32.size * vox  # each set is one interval per column: at most one voxel off per column
+    for j, s in enumerate(cells):
+        S = _voxels_seen(viewshed(map32, s), map32, top, levels)
+        R = _voxels_seen(viewshed_r3(map32, s), map32, top, levels)
+        assert abs(acc["sweep"][j] - vox * S.sum()) <= tol
+        assert abs(acc["r3"][j] - vox * R.sum()) <= tol
+        assert abs(acc["gained"][j] - vox * (S & ~R).sum()) <= tol  # seen by the sweep, hidden in R3
+        assert abs(acc["lost"][j] - vox * (R & ~S).sum()) <= tol  # seen in R3, hidden by the sweep
     # on an urban map the two models disagree for most sensors, and the sweep is the more
     # conservative one (its interpolated horizons carry the highest parent outward)
-    assert np.mean(acc["lost"] + acc["gained"] > 0) > 0.5
-    assert acc["lost"].sum() > acc["gained"].sum()
-    assert np.all(acc["sweep"] <= 1.0) and np.all(acc["r3"] <= 1.0)
+    assert np.mean(acc["lost"] + acc["gained"] > 4 * tol) > 0.5
+    assert acc["lost"].sum() > 2 * acc["gained"].sum()
+
+
+@pytest.mark.parametrize("row", [7, 0, 23])
+def test_sweep_vs_r3_wall_shadow(row):
+    """A wall of height H across the map, d cells east of the sensor: behind it the horizon is the
+    plane z = H (c - c_s) / d in both models (the shadow reaches the top at c_s + d top / H), so
+    the visible volume is known in closed form and neither model gains or loses anything."""
+    from repro.visibility import sweep_vs_r3
+
+    m, cw, cs, H = 24, 14, 10, 0.5
+    h = np.zeros((m, m))
+    h[:, cw] = H
+    d = cw - cs
+    per_row = cw * 1.0 + (1.0 - H) + sum(max(0.0, 1.0 - H * (c - cs) / d) for c in range(cw + 1, m))
+    expect = per_row * m / m**2  # 14 + 0.5 + (0.375 + 0.25 + 0.125) per row
+    assert per_row == pytest.approx(15.25)
+    acc = sweep_vs_r3(h, np.array([[row, cs]]))
+    assert acc["sweep"][0] == pytest.approx(expect, abs=1e-12)
+    assert acc["r3"][0] == pytest.approx(expect, abs=1e-12)
+    assert acc["gained"][0] == pytest.approx(0, abs=1e-12) and acc["lost"][0] == pytest.approx(0, abs=1e-12)

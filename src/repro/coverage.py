@@ -62,7 +62,11 @@ def cell_area(shape: tuple[int, int]) -> float:
 
 def default_weights(k: int) -> np.ndarray:
     """The paper's weights ``w_i = 2^-(i-1)``: (1, 1/2, 1/4) for k = 3."""
-    if int(k) != k or k < 1:
+    try:
+        ok = not isinstance(k, bool) and int(k) == k and k >= 1
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
         raise ReproError(f"k (the order of coverage) must be an integer >= 1, got {k!r}")
     return 0.5 ** np.arange(int(k), dtype=np.float64)
 
@@ -73,9 +77,12 @@ def check_weights(weights, k: int | None = None) -> np.ndarray:
     Non-increasing weights make f_k submodular (the paper's Proposition 2); others are allowed
     here (the bound checks need them) and callers that rely on the bound warn about them.
     """
-    w = np.asarray(weights, dtype=np.float64).ravel()
+    try:
+        w = np.asarray(weights, dtype=np.float64).ravel()
+    except (TypeError, ValueError, OverflowError):
+        raise ReproError(f"weights must be a list of numbers (one per order), got {weights!r}"[:200]) from None
     if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ReproError(f"weights must be finite numbers >= 0, got {list(np.asarray(weights).ravel())}")
+        raise ReproError(f"weights must be finite numbers >= 0, got {[float(v) for v in w]}"[:200])
     if k is not None and w.size != k:
         raise ReproError(f"need {k} weights (one per order 1..{k}), got {w.size}")
     return w
@@ -83,8 +90,11 @@ def check_weights(weights, k: int | None = None) -> np.ndarray:
 
 def check_top(heights: np.ndarray, top: float) -> np.float32:
     """The domain top as float32; every obstacle must fit below it."""
-    t = float(top)
-    if not np.isfinite(t) or t <= 0:
+    try:
+        t = float(top)
+    except (TypeError, ValueError):
+        raise ReproError(f"top must be a finite number > 0, got {top!r}") from None
+    if not np.isfinite(t) or t <= 0 or t > float(np.finfo(np.float32).max):
         raise ReproError(f"top must be a finite number > 0, got {top!r}")
     hmax = float(np.max(heights))
     if hmax > t:
@@ -95,11 +105,18 @@ def check_top(heights: np.ndarray, top: float) -> np.float32:
 
 
 def free_volume(heights, top: float = 1.0) -> float:
-    """V_free = dx^2 * sum(top - heights), heights rounded to float32 like every g."""
+    """V_free = dx^2 * sum(top - heights), heights rounded to float32 like every g.
+
+    A map whose every column reaches the top has none, and no coverage fraction: an error."""
     h = _as_heights(heights)
     t = check_top(h, top)
     h32 = h.astype(np.float32).astype(np.float64)
-    return cell_area(h.shape) * float(np.sum(np.float64(t) - h32))
+    v = cell_area(h.shape) * float(np.sum(np.float64(t) - h32))
+    if not v > 0:
+        raise ReproError(
+            f"the map has no free volume: every column reaches the top ({float(t):g}); lower the heights or raise --top"
+        )
+    return v
 
 
 def empty_psi(shape: tuple[int, int], k: int, top: float = 1.0) -> np.ndarray:

@@ -37,6 +37,8 @@ __all__ = [
     "building_heights",
     "heights_from_mask",
     "sample_environment",
+    "check_map_scale",
+    "MAX_MAP_SIZE",
     "validate_heights",
     "random_obstacles_2d",
 ]
@@ -118,7 +120,8 @@ def crop_mask(mask: np.ndarray, size: int, rng: np.random.Generator) -> tuple[np
     """A uniformly random ``size`` x ``size`` crop; returns (crop, (row0, col0))."""
     h, w = mask.shape
     if size > h or size > w:
-        raise ReproError(f"a crop of {size} px does not fit in a {h} x {w} mask; lower crop_px or use larger masks")
+        raise ReproError(f"a crop of {size} px does not fit in a {h} x {w} mask; lower crop_px (--crop-px) or use "
+                         "larger masks")
     r0 = int(rng.integers(0, h - size + 1))
     c0 = int(rng.integers(0, w - size + 1))
     return mask[r0 : r0 + size, c0 : c0 + size].copy(), (r0, c0)
@@ -193,6 +196,44 @@ def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int)
     raise ReproError(f"unknown environment source {source!r}; use 'synthetic' or 'masks:DIR'")
 
 
+# The largest map side sample_environment makes (a 4096 x 4096 float64 map is 128 MiB).
+MAX_MAP_SIZE = 4096
+
+
+def _whole(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def check_map_scale(size, crop_px=None, source: str = "synthetic", names=("size", "crop_px")) -> int:
+    """Check a map's side ``size`` and its crop ``crop_px`` (None: 2 x size) for ``source``; returns
+    crop_px. The synthetic source draws crops of :data:`repro.synthetic.MIN_SIZE` ..
+    :data:`repro.synthetic.MAX_SIZE` px, so with the default crop the side is half that range.
+    ``names`` are what the messages call the two (the command line passes its option names)."""
+    from repro.synthetic import MAX_SIZE, MIN_SIZE
+
+    sname, cname = names
+    synthetic = source == "synthetic"
+    if not _whole(size):
+        raise ReproError(f"{sname} must be a whole number of cells, got {size!r}")
+    if crop_px is not None and not _whole(crop_px):
+        raise ReproError(f"{cname} must be a whole number of pixels, got {crop_px!r}")
+    size = int(size)
+    if synthetic and crop_px is None:
+        lo, hi = -(-MIN_SIZE // 2), MAX_SIZE // 2
+        if not lo <= size <= hi:
+            raise ReproError(f"{sname} must be between {lo} and {hi} cells for the synthetic source ({cname} "
+                             f"defaults to 2 x {sname} and synthetic crops are {MIN_SIZE}..{MAX_SIZE} px), got {size}")
+    elif not 2 <= size <= MAX_MAP_SIZE:
+        raise ReproError(f"{sname} must be between 2 and {MAX_MAP_SIZE} cells, got {size}")
+    crop_px = 2 * size if crop_px is None else int(crop_px)
+    if synthetic and not MIN_SIZE <= crop_px <= MAX_SIZE:
+        raise ReproError(f"{cname} must be between {MIN_SIZE} and {MAX_SIZE} px for the synthetic source, "
+                         f"got {crop_px}")
+    if crop_px < size or crop_px % size:
+        raise ReproError(f"{cname} ({crop_px}) must be a multiple of {sname} ({size}): n x {sname} px, n >= 1")
+    return crop_px
+
+
 def sample_environment(
     size: int = 128,
     seed: int = 0,
@@ -221,9 +262,13 @@ def sample_environment(
     size = int(size)
     if size < 2:
         raise ReproError(f"map size must be >= 2 cells, got {size}")
-    crop_px = 2 * size if crop_px is None else int(crop_px)
-    if crop_px < size or crop_px % size:
-        raise ReproError(f"crop_px ({crop_px}) must be a positive multiple of the map size ({size})")
+    crop_px = check_map_scale(size, None if crop_px is None else int(crop_px), source)
+    try:
+        seed_ok = not isinstance(seed, bool) and int(seed) == seed and seed >= 0
+    except (TypeError, ValueError, OverflowError):
+        seed_ok = False
+    if not seed_ok:
+        raise ReproError(f"seed must be a whole number >= 0, got {seed!r}")
     if not (np.isfinite(top) and top >= 1.0):
         raise ReproError(f"top must be >= 1 (building heights are drawn U(0, 1)), got {top!r}")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), size, crop_px]))

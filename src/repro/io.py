@@ -1,4 +1,9 @@
-"""Files: height maps in, results out. Every output is written to a temporary name and renamed."""
+"""Files: height maps in, results out. Every output is written to a temporary name and renamed.
+
+Every problem with a path or a file's content is a :class:`ReproError` with one line that names
+the file: a missing or unreadable input, a damaged ``.npy``, malformed JSON, an output folder
+that is missing or cannot be written.
+"""
 
 from __future__ import annotations
 
@@ -11,24 +16,98 @@ import numpy as np
 
 from repro.errors import ReproError
 
-__all__ = ["atomic_path", "save_npy", "save_json", "load_heights", "load_sensors"]
+__all__ = ["atomic_path", "check_output", "made_dirs", "save_npy", "save_json", "sha256_file", "load_heights", "load_json",
+           "load_sensors", "input_file"]
+
+
+def _tmp_name(dest: Path) -> Path:
+    return dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
+
+
+def _probe(tmp: Path, dest: Path) -> None:
+    """Create ``tmp`` (empty): the test that ``dest``'s folder can be written, which also holds for
+    root, whom a read-only permission does not stop (a read-only file system does)."""
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    except OSError as err:
+        raise ReproError(
+            f"cannot write {str(dest)!r}: {err.strerror or type(err).__name__} in folder {str(dest.parent)!r}; "
+            "choose a folder you can write to"
+        ) from None
+    os.close(fd)
+
+
+def check_output(path, what: str = "output") -> Path:
+    """Check, before any work, that ``path`` can be written: not a folder, its folder exists and
+    takes a new file. Leaves nothing behind. Returns ``Path(path)``."""
+    dest = Path(path)
+    if str(path) == "" or dest.name in ("", ".", ".."):
+        raise ReproError(f"{what} {str(path)!r} is not a file name")
+    if dest.is_dir():
+        raise ReproError(f"{what} {str(dest)!r} is a folder; give a file name")
+    parent = dest.parent
+    if not parent.exists():
+        raise ReproError(f"{what} folder {str(parent)!r} does not exist; create it first")
+    if not parent.is_dir():
+        raise ReproError(f"{what} folder {str(parent)!r} is a file, not a folder")
+    tmp = _tmp_name(dest)
+    _probe(tmp, dest)
+    tmp.unlink()
+    return dest
 
 
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds.
+
+    The temporary file is created (empty) before the block runs, so an output folder that cannot
+    be written is a :class:`ReproError` up front; it never outlives the block."""
     dest = Path(path)
     if dest.is_dir():
         raise ReproError(f"output {str(dest)!r} is a folder; give a file name")
     if not dest.parent.exists():
         raise ReproError(f"output folder {str(dest.parent)!r} does not exist; create it first")
-    tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
+    if not dest.parent.is_dir():
+        raise ReproError(f"output folder {str(dest.parent)!r} is a file, not a folder")
+    tmp = _tmp_name(dest)
+    _probe(tmp, dest)
     try:
         yield tmp
         os.replace(tmp, dest)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+@contextmanager
+def made_dirs(*paths):
+    """Create the missing folders ``paths`` (and their parents); if the block fails, remove again
+    those it created that are still empty, so a failed run leaves no trace."""
+    created = []
+    try:
+        for p in paths:
+            missing = []
+            q = Path(p)
+            while not q.exists() and q != q.parent:
+                missing.append(q)
+                q = q.parent
+            for m in reversed(missing):
+                try:
+                    m.mkdir()
+                except FileExistsError:
+                    continue
+                except OSError as err:
+                    raise ReproError(f"cannot create folder {str(m)!r}: {err.strerror or type(err).__name__}; "
+                                     "choose a folder you can write to") from None
+                created.append(m)
+        yield
+    except BaseException:
+        for m in reversed(created):
+            try:
+                m.rmdir()
+            except OSError:
+                pass
+        raise
 
 
 def save_npy(path, array: np.ndarray) -> None:
@@ -38,6 +117,17 @@ def save_npy(path, array: np.ndarray) -> None:
             np.save(f, array)
 
 
+def sha256_file(path) -> str:
+    """SHA-256 of a file's bytes, as hex (read in 4 MiB blocks)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def save_json(path, obj) -> None:
     """Write ``obj`` as indented JSON atomically."""
     text = json.dumps(obj, indent=1)
@@ -45,22 +135,73 @@ def save_json(path, obj) -> None:
         tmp.write_text(text + "\n")
 
 
+def input_file(path, what: str) -> Path:
+    """``Path(path)`` if it is a readable regular file, else a one-line :class:`ReproError`."""
+    p = Path(path)
+    try:
+        if not p.exists():
+            raise ReproError(f"{what} {str(p)!r} does not exist")
+        if p.is_dir():
+            raise ReproError(f"{what} {str(p)!r} is a folder, not a file")
+        if not p.is_file():
+            raise ReproError(f"{what} {str(p)!r} is not a regular file")
+    except OSError as err:
+        raise ReproError(f"cannot access {what} {str(p)!r}: {err.strerror or type(err).__name__}") from None
+    return p
+
+
+def _short(err: BaseException) -> str:
+    msg = " ".join(str(err).split())
+    return f"{type(err).__name__}: {msg[:120]}" if msg else type(err).__name__
+
+
 def load_heights(path) -> np.ndarray:
     """Read a 2D .npy height map (float, >= 0, 0 = street) as float64; checks its values."""
     from repro.visibility import _as_heights
 
-    p = Path(path)
-    if not p.is_file():
-        raise ReproError(f"height map {str(p)!r} does not exist")
+    p = input_file(path, "height map")
     if p.suffix.lower() != ".npy":
         raise ReproError(
             f"{str(p)!r} is not a .npy height map; convert a footprint mask with 'repro map --source masks:{p}'"
         )
     try:
-        arr = np.load(p, allow_pickle=False)
-    except (ValueError, OSError) as err:
-        raise ReproError(f"cannot read {str(p)!r} as a .npy array ({err.__class__.__name__})") from None
+        if p.stat().st_size == 0:
+            raise ReproError(f"cannot read {str(p)!r} as a .npy array: the file is empty (0 bytes)")
+        with open(p, "rb") as f:
+            arr = np.load(f, allow_pickle=False)
+            if not isinstance(arr, np.ndarray):  # an .npz archive under a .npy name
+                raise ReproError(f"cannot read {str(p)!r} as a .npy array: it is an .npz archive; save one array")
+    except ReproError:
+        raise
+    except PermissionError as err:
+        raise ReproError(f"cannot read {str(p)!r}: {err.strerror}") from None
+    except Exception as err:  # noqa: BLE001 - a damaged file: whatever numpy raises (EOFError, ValueError, ...)
+        raise ReproError(f"cannot read {str(p)!r} as a .npy array ({_short(err)})") from None
+    if arr.dtype.kind not in "biuf":
+        raise ReproError(f"heights in {str(p)!r} must be real numbers, got dtype {arr.dtype}")
     return _as_heights(arr)
+
+
+def load_json(path, what: str = "JSON file"):
+    """Parse the JSON file ``path``; a missing, unreadable or malformed file is a one-line error."""
+    p = input_file(path, what)
+    try:
+        return json.loads(p.read_text())
+    except ReproError:
+        raise
+    except OSError as err:
+        raise ReproError(f"cannot read {what} {str(p)!r}: {err.strerror or type(err).__name__}") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as err:  # JSONDecodeError is a ValueError
+        raise ReproError(f"{str(p)!r} is not valid JSON ({type(err).__name__})") from None
+
+
+def _integral(v) -> bool:
+    """A JSON whole number: an int (not a bool) or a float with no fraction, of sane size."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    if isinstance(v, float) and not (np.isfinite(v) and v == round(v)):
+        return False
+    return abs(v) < 2**62
 
 
 def load_sensors(path) -> tuple[np.ndarray, dict]:
@@ -68,23 +209,15 @@ def load_sensors(path) -> tuple[np.ndarray, dict]:
 
     Returns ((n, 2) int64, the whole object or {} for a bare list).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise ReproError(f"sensor file {str(p)!r} does not exist")
-    try:
-        obj = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ReproError(f"{str(p)!r} is not valid JSON ({err.__class__.__name__})") from None
+    obj = load_json(path, "sensor file")
+    p = str(Path(path))
     meta = obj if isinstance(obj, dict) else {}
     sensors = obj.get("sensors") if isinstance(obj, dict) else obj
     if sensors is None:
-        raise ReproError(f"{str(p)!r} has no 'sensors' list; expected {{\"sensors\": [[row, col], ...]}}")
-    try:
-        arr = np.asarray(sensors, dtype=np.float64) if len(sensors) else np.zeros((0, 2))
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.ndim != 2 or arr.shape[1] != 2:
-        raise ReproError(f"'sensors' in {str(p)!r} must be a list of [row, col] pairs")
-    if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
-        raise ReproError(f"'sensors' in {str(p)!r} must be integer [row, col] pairs")
-    return arr.astype(np.int64), meta
+        raise ReproError(f"{p!r} has no 'sensors' list; expected {{\"sensors\": [[row, col], ...]}}")
+    if not isinstance(sensors, list) or not all(isinstance(s, list) and len(s) == 2 for s in sensors):
+        raise ReproError(f"'sensors' in {p!r} must be a list of [row, col] pairs")
+    if not all(_integral(v) for s in sensors for v in s):
+        raise ReproError(f"'sensors' in {p!r} must be integer [row, col] pairs")
+    arr = np.array([[int(v) for v in s] for s in sensors], dtype=np.int64).reshape(-1, 2)
+    return arr, meta

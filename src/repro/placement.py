@@ -39,13 +39,38 @@ from repro import coverage as cv
 from repro.errors import ReproError
 from repro.visibility import _as_candidates, _as_heights, candidate_cells, table_nbytes, total_viewshed
 
-__all__ = ["Problem", "Placement", "METHODS", "place", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
+__all__ = ["Problem", "Placement", "METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
 METHODS = ("greedy", "lazy", "stochastic", "parallel", "random", "surrogate")
 
-# A stale gain bounds the fresh one exactly in real arithmetic; float32 row sums can break the
-# bound by rounding, so bounds are inflated by this much before pruning (it only costs evaluations).
-_BOUND_SLACK = 1e-5
+
+def bound_slack(n_cols: int) -> float:
+    """How much a stale gain is inflated before it prunes a candidate (lazy evaluation).
+
+    In real arithmetic a stale G_k bounds the fresh one (f_k is submodular). The kernels sum each
+    map row in float32 (:func:`repro.coverage._row_sums`): ``n_cols`` non-negative terms, each
+    rounded once, then summed in any order, so a computed row sum is within ``gamma = n u / (1 - n u)``
+    (``u = 2^-24``, ``n = n_cols + 1``) of the exact one, relatively (Higham, Accuracy and
+    Stability, 4.2); rows are added in float64 and weighted in float64 (``~1e-12``). A stale value
+    computed low by gamma and a fresh one high by gamma give ``fresh <= stale (1 + gamma) / (1 - gamma)``,
+    so the slack is ``2 gamma / (1 - gamma)`` plus 1e-12: 1.5e-5 at 128 columns, 6.1e-5 at 512.
+    With it the lazy choice set is provably the brute-force one; a larger slack only costs evaluations.
+    """
+    n = int(n_cols) + 1
+    u = 2.0**-24
+    if n * u >= 0.5:
+        raise ReproError(f"maps of {n_cols} columns are too wide for float32 row sums")
+    gamma = n * u / (1.0 - n * u)
+    return 2.0 * gamma / (1.0 - gamma) + 1e-12
+
+
+def choice_threshold(best: float, eps: float) -> float:
+    """The (1 - eps) rule, one definition for every method: candidates with a gain >= this value
+    are the choice set. ``(1 - eps) * best`` for a best gain >= 0 (the paper's rule, as exact gains
+    are); for a negative best (a network's prediction can be) ``(1 + eps) * best``, the same
+    relative band below it."""
+    b = float(best)
+    return (1.0 - eps) * b if b >= 0 else (1.0 + eps) * b
 
 
 # --------------------------------------------------------------------------------------------
@@ -247,10 +272,10 @@ def _check_run(target: float, max_sensors: int, eps: float) -> None:
 
 def _choose(G: np.ndarray, pool: np.ndarray, eps: float, rng: np.random.Generator) -> tuple[int, float]:
     """Uniform among ``pool`` (sorted candidate ids) with G >= (1 - eps) * max; (candidate, G)."""
-    best = G.max()
-    members = pool[G >= (1.0 - eps) * best]
+    best = float(G.max())
+    members = pool[G >= choice_threshold(best, eps)]
     pick = int(members[rng.integers(len(members))])
-    return pick, float(best)
+    return pick, best
 
 
 # --------------------------------------------------------------------------------------------
@@ -303,10 +328,16 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
                 observer(st, pool, V)
             G = V @ w
         else:
-            pool = np.flatnonzero(~chosen)
+            remaining = np.flatnonzero(~chosen)
+            pool = remaining
             if mode == "stochastic":  # the same (1 - eps) rule, within a random sample, lazily
-                pool = np.sort(rng.choice(pool, size=min(sample, len(pool)), replace=False))
+                pool = np.sort(rng.choice(remaining, size=min(sample, len(remaining)), replace=False))
             pool, G = _lazy_choice_set(st, w, bound, pool, eps, batch)
+            if mode == "stochastic" and (len(pool) == 0 or G.max() <= 0) and len(remaining) > sample:
+                # nothing in the sample gains: saturation is a property of every candidate left, so
+                # the step falls back to the whole pool (lazily: one evaluation of each non-zero bound)
+                pool, G = _lazy_choice_set(st, w, bound, remaining, eps, batch)
+                params["full_pool_steps"] = params.get("full_pool_steps", 0) + 1
         if len(pool) == 0 or G.max() <= 0:
             reason = "saturated"
             break
@@ -328,11 +359,14 @@ def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch):
     order = pool[np.argsort(-bound[pool], kind="stable")]
     fresh_ids, fresh_G = [], []
     best = -np.inf
+    slack = bound_slack(st.heights.shape[1])
     for pos in range(0, len(order), batch):
         nxt = order[pos : pos + batch]
         if fresh_ids:
             # bounds are sorted, so once one falls short of the bar every later one does too
-            keep = bound[nxt] * (1 + _BOUND_SLACK) >= (1.0 - eps) * best
+            keep = bound[nxt] * (1 + slack) >= choice_threshold(best, eps)
+            if best <= 0:  # a zero bound stays zero (monotone): it cannot lift the best above 0
+                keep &= bound[nxt] > 0
             nxt = nxt[keep]
             if len(nxt) == 0:
                 break

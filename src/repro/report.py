@@ -17,7 +17,8 @@ from pathlib import Path
 
 from repro.io import atomic_path
 
-__all__ = ["STATUSES", "stamp", "claim", "write_claims", "read_claims", "render_index", "status_within", "PENDING"]
+__all__ = ["STATUSES", "stamp", "claim", "write_claims", "read_claims", "varying_path", "VARYING", "results_files",
+           "file_digests", "results_digest", "render_index", "status_within", "PENDING"]
 
 STATUSES = ("reproduced", "differs", "not reproduced", "not yet", "assumption")
 
@@ -65,12 +66,17 @@ def stamp(profile: str, commit: str | None = None, cwd=None) -> dict:
     return {"profile": profile, "commit": commit, "date": now}
 
 
-def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report: str, note: str = "") -> dict:
-    """One row of the claims table."""
+def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report: str, note: str = "",
+          varies: bool = False) -> dict:
+    """One row of the claims table. ``varies``: the row's values are measurements that change from
+    run to run (timings); :func:`write_claims` keeps such rows in a file of their own."""
     if status not in STATUSES:
         raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
-    return {"id": id, "claim": claim, "paper": paper, "reproduced": reproduced, "status": status,
-            "report": report, "note": note}
+    row = {"id": id, "claim": claim, "paper": paper, "reproduced": reproduced, "status": status,
+           "report": report, "note": note}
+    if varies:
+        row["varies"] = True
+    return row
 
 
 def status_within(reproduced: float, paper: float, rel: float | None = None, abs_: float | None = None) -> str:
@@ -83,16 +89,88 @@ def status_within(reproduced: float, paper: float, rel: float | None = None, abs
     return "reproduced" if ok else "differs"
 
 
+def varying_path(path) -> Path:
+    """Where the run-to-run varying rows of a claims file live: ``x.json`` -> ``x.varying.json``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.varying{p.suffix}")
+
+
 def write_claims(path, rows: list[dict]) -> None:
+    """Write claim rows atomically: the rows that repeat bit for bit to ``path``, those flagged
+    ``varies`` (timings) to :func:`varying_path` (removed when there are none)."""
+    fixed = [r for r in rows if not r.get("varies")]
+    varying = [r for r in rows if r.get("varies")]
     with atomic_path(path) as tmp:
-        Path(tmp).write_text(json.dumps(rows, indent=1) + "\n")
+        Path(tmp).write_text(json.dumps(fixed, indent=1) + "\n")
+    vp = varying_path(path)
+    if varying:
+        with atomic_path(vp) as tmp:
+            Path(tmp).write_text(json.dumps(varying, indent=1) + "\n")
+    elif vp.exists():
+        vp.unlink()
 
 
 def read_claims(paths) -> list[dict]:
+    """The rows of claims files, each followed by its varying rows (when it has any)."""
     rows = []
     for p in paths:
-        rows.extend(json.loads(Path(p).read_text()))
+        for q in (Path(p), varying_path(p)):
+            if q == Path(p) or q.exists():
+                rows.extend(json.loads(q.read_text()))
     return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# The results digest: what two runs of the same profile must agree on, byte for byte
+# ---------------------------------------------------------------------------------------------
+
+# files under results/<profile>/ that legitimately differ between two runs (README, "Repeatability")
+VARYING = (
+    "notebooks/*",          # executed notebooks: outputs with dates, timings, the commit
+    "logs/*",               # rule logs: progress bars, timings
+    "reports/*",            # rendered HTML (the ci profile's reports_dir): stamps with dates
+    "*timings*.parquet",    # seconds per map and method (study, calibration, network study)
+    "*/timings.json",       # seconds per training epoch, and the machine
+    "*.varying.json",       # claim rows that are measurements of time
+    ".*",                   # temporary files of an interrupted write
+    "*/.*",
+)
+
+
+def results_files(root) -> list[Path]:
+    """The files under ``root`` that enter the digest: every file except :data:`VARYING`, sorted."""
+    from fnmatch import fnmatch
+
+    root = Path(root)
+    out = []
+    for p in sorted(root.rglob("*")):
+        if not p.is_file():
+            continue
+        rel = p.relative_to(root).as_posix()
+        if any(fnmatch(rel, pat) for pat in VARYING):
+            continue
+        out.append(p)
+    return out
+
+
+def file_digests(root) -> dict[str, str]:
+    """SHA-256 of every results file under ``root``, keyed by its path relative to ``root``."""
+    from repro.io import sha256_file
+
+    root = Path(root)
+    return {p.relative_to(root).as_posix(): sha256_file(p) for p in results_files(root)}
+
+
+def results_digest(root) -> dict:
+    """One SHA-256 over the results files' relative paths and contents (:func:`file_digests`), with
+    the per-file digests: two runs of the same profile must give the same value."""
+    import hashlib
+
+    files = file_digests(root)
+    h = hashlib.sha256()
+    for rel, d in files.items():
+        h.update(f"{rel}\0{d}\n".encode())
+    return {"digest": h.hexdigest(), "n_files": len(files), "files": files}
 
 
 _CSS = """
@@ -105,8 +183,9 @@ th{background:#f3f3f3;text-align:left}td.claim{font-style:italic;max-width:28em}
 
 
 def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title: str = "Claims table",
-                 notes: list[str] | None = None) -> None:
-    """Write the claims table as one HTML page (atomically)."""
+                 notes: list[str] | None = None, digest: dict | None = None) -> None:
+    """Write the claims table as one HTML page (atomically); ``digest`` (from :func:`results_digest`)
+    is printed with its per-file list."""
     have = {r["id"] for r in rows}
     rows = list(rows) + [dict(r, reproduced="", status="not yet", note="analysis not run yet")
                          for r in PENDING if r["id"] not in have]
@@ -131,15 +210,55 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
         body.append(f"<tr class={cls}{rid}><td class=claim>{e(r['claim'])}</td><td>{e(r['paper'])}</td>"
                     f"<td>{e(r['reproduced'])}{note}</td><td>{e(r['status'])}</td><td>{link}</td></tr>")
     body.append("</table>")
+    if digest is not None:
+        body.append(f"<p class=digest>results digest (SHA-256 of {digest['n_files']} results files, "
+                    f"timings, logs and rendered pages excluded): <code>{e(digest['digest'])}</code></p>")
+        body.append("<details><summary>per file</summary><pre>" + "\n".join(
+            f"{e(d)}  {e(rel)}" for rel, d in digest["files"].items()) + "</pre></details>")
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>{e(title)}</title><style>{_CSS}</style></head>"
             f"<body>{''.join(body)}</body></html>\n")
     with atomic_path(out) as tmp:
         Path(tmp).write_text(page)
 
 
+def _checked_claims(paths) -> list[dict]:
+    """:func:`read_claims`, with every file and row checked: a missing file, malformed JSON or a
+    row without its string fields is a one-line error naming the file."""
+    from repro.errors import ReproError
+    from repro.io import load_json
+
+    rows = []
+    for p in [q for p0 in paths for q in (Path(p0), varying_path(p0)) if q == Path(p0) or q.exists()]:
+        data = load_json(p, "claims file")
+        if not isinstance(data, list):
+            raise ReproError(f"claims file {str(p)!r} must hold a JSON list of claim rows, got {type(data).__name__}")
+        for i, r in enumerate(data):
+            if not isinstance(r, dict):
+                raise ReproError(f"claims file {str(p)!r}: row {i} is not a JSON object")
+            for key in ("id", "claim", "paper", "reproduced", "status"):
+                if not isinstance(r.get(key), str):
+                    raise ReproError(f"claims file {str(p)!r}: row {i} needs a string {key!r}")
+            for key in ("report", "note"):
+                if r.get(key) is not None and not isinstance(r[key], str):
+                    raise ReproError(f"claims file {str(p)!r}: row {i}: {key!r} must be a string")
+            if r["status"] not in STATUSES:
+                raise ReproError(f"claims file {str(p)!r}: row {i} has status {r['status']!r}; "
+                                 f"use one of {', '.join(STATUSES)}"[:300])
+            rows.append(r)
+    return rows
+
+
 def main(argv=None) -> int:
-    """``python -m repro.report index --claims A.json ... --reports a.html ... --profile P --out index.html``"""
+    """``python -m repro.report index --claims A.json ... --reports a.html ... --profile P --out index.html``
+
+    Bad input (a missing or malformed claims file, an output folder that is missing or cannot be
+    written) gets one line on stderr and exit code 2, with nothing written."""
     import argparse
+    import sys
+
+    from repro.cli import parse_args
+    from repro.errors import ReproError, error_line
+    from repro.io import check_output
 
     ap = argparse.ArgumentParser(prog="python -m repro.report")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -149,11 +268,31 @@ def main(argv=None) -> int:
     ix.add_argument("--profile", required=True)
     ix.add_argument("--commit", default=None)
     ix.add_argument("--note", action="append", default=[])
+    ix.add_argument("--results-dir", default=None,
+                    help="print the digest of the results files under this folder (results/<profile>)")
     ix.add_argument("--out", required=True)
-    args = ap.parse_args(argv)
-    rows = read_claims(args.claims)
-    render_index(rows, args.out, stamp(args.profile, args.commit), [Path(r).name for r in args.reports],
-                 notes=args.note)
+    dg = sub.add_parser("digest", help="print the results digest of a folder, and each file's")
+    dg.add_argument("root")
+    args = parse_args(ap, argv)
+    try:
+        if args.cmd == "digest":
+            if not Path(args.root).is_dir():
+                raise ReproError(f"results folder {args.root!r} does not exist")
+            d = results_digest(args.root)
+            for rel, h in d["files"].items():
+                print(f"{h}  {rel}")
+            print(f"{d['digest']}  ({d['n_files']} files)")
+            return 0
+        check_output(args.out)
+        rows = _checked_claims(args.claims)
+        if args.results_dir is not None and not Path(args.results_dir).is_dir():
+            raise ReproError(f"--results-dir {args.results_dir!r} does not exist")
+        digest = results_digest(args.results_dir) if args.results_dir else None
+        render_index(rows, args.out, stamp(args.profile, args.commit), [Path(r).name for r in args.reports],
+                     notes=args.note, digest=digest)
+    except (ReproError, OSError, MemoryError) as err:
+        print(error_line("python -m repro.report", err), file=sys.stderr)
+        return 2
     return 0
 
 

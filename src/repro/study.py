@@ -1,8 +1,11 @@
 """The performance study: every method on the same sampled maps, per-map statistics, tests.
 
-A batch runs the methods on some of the maps and writes two tables (parquet): ``summary``, one
+A batch runs the methods on some of the maps and writes three tables (parquet): ``summary``, one
 row per (map, method, seed, candidates) with the sensors needed for each threshold (or none, with
-the coverage attained), and ``traces``, the order-1..k coverage after every sensor.
+the coverage attained), ``traces``, the order-1..k coverage after every sensor, and ``timings``,
+the seconds each map's build and each run took. The first two depend only on the parameters and
+seeds (the same bytes on every rerun); the timings vary from run to run and live apart so that
+they do not. :func:`load_summary` joins them back for the reports.
 :func:`paired_tests` compares methods map by map (Wilcoxon signed-rank on the per-map counts).
 """
 
@@ -20,7 +23,8 @@ from repro.errors import ReproError
 from repro.io import atomic_path
 from repro.placement import Problem, place
 
-__all__ = ["map_seeds", "study_map", "run_batch", "write_tables", "load_tables", "needed", "paired_tests",
+__all__ = ["map_seeds", "study_map", "run_batch", "write_tables", "load_tables", "needed", "per_map_counts", "paired_tests",
+           "load_summary", "with_timings", "timings_path", "TIMING_KEYS",
            "batches"]
 
 
@@ -49,7 +53,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
               "random"), seeds=(0,), spread_methods=(), spread_seeds=(), where="street", k=3, eps=0.01,
               target=0.9, thresholds=(0.7, 0.9), max_sensors=200, models=None, table=True, progress=None):
     """Run ``methods`` (seed ``seeds``; ``spread_methods`` also with ``spread_seeds``) on the maps
-    ``map_indices`` of the study. Returns (summary, traces) DataFrames.
+    ``map_indices`` of the study. Returns (summary, traces, timings) DataFrames.
 
     A method ``surrogate:NAME`` is Algorithm 1 choosing by the trained network ``models[NAME]`` (a
     model.pt path); its rows carry the method name as given. ``table=False`` builds no viewshed
@@ -64,7 +68,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             from repro.surrogate.train import load_model
 
             nets[m] = load_model(models[name])
-    rows, trace_rows = [], []
+    rows, trace_rows, time_rows = [], [], []
     for i in map_indices:
         if not 0 <= i < n_maps:
             raise ReproError(f"map index {i} is outside 0..{n_maps - 1}")
@@ -93,8 +97,9 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
                    "size": int(size), "crop_px": int(crop_px), "source": "masks" if source.startswith("masks:") else source,
                    "n_sensors": r.n_sensors, "stop_reason": r.stop_reason, "final": float(cov[-1, -1]) if len(cov) else 0.0,
                    "ceiling": float(pr.ceiling[-1]), "building_fraction": env.building_fraction,
-                   "n_buildings": env.n_buildings, "n_candidates": len(pr.candidates), "build_s": build_s,
-                   "run_s": run_s, "evaluations": r.n_evaluations, "error": ""}
+                   "n_buildings": env.n_buildings, "n_candidates": len(pr.candidates),
+                   "evaluations": r.n_evaluations, "error": ""}
+            time_rows.append({key: row[key] for key in TIMING_KEYS} | {"build_s": build_s, "run_s": run_s})
             for th in thresholds:
                 n = needed(cov, th) if len(cov) else None
                 row[f"n{round(100 * th)}"] = n if n is not None else pd.NA
@@ -111,11 +116,31 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
         col = f"n{round(100 * th)}"
         if col in summary:
             summary[col] = summary[col].astype("Int64")
-    return summary, pd.DataFrame(trace_rows)
+    timings = pd.DataFrame(time_rows, columns=list(TIMING_KEYS) + ["build_s", "run_s"])
+    return summary, pd.DataFrame(trace_rows), timings
 
 
-def write_tables(summary: pd.DataFrame, traces: pd.DataFrame, summary_path, traces_path) -> None:
-    for df, path in ((summary, summary_path), (traces, traces_path)):
+# the columns that identify a run in the summary, and so in the timings table
+TIMING_KEYS = ("map", "method", "seed", "where", "crop_px", "source")
+
+
+def timings_path(summary_path) -> Path:
+    """Where a summary table's timings live: ``summary_3.parquet`` -> ``timings_3.parquet`` beside it
+    (``surrogate_summary_0`` -> ``surrogate_timings_0``; a name without "summary": ``x.parquet`` ->
+    ``x.timings.parquet``)."""
+    p = Path(summary_path)
+    if "summary" in p.name:
+        return p.with_name(p.name.replace("summary", "timings", 1))
+    return p.with_name(f"{p.stem}.timings{p.suffix}")
+
+
+def write_tables(summary: pd.DataFrame, traces: pd.DataFrame, summary_path, traces_path,
+                 timings: pd.DataFrame | None = None) -> None:
+    """Write the tables atomically; ``timings`` (if given) to :func:`timings_path` of the summary."""
+    out = [(summary, summary_path), (traces, traces_path)]
+    if timings is not None:
+        out.append((timings, timings_path(summary_path)))
+    for df, path in out:
         with atomic_path(path) as tmp:
             df.to_parquet(tmp, index=False)
 
@@ -124,16 +149,50 @@ def load_tables(paths) -> pd.DataFrame:
     return pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True) if paths else pd.DataFrame()
 
 
-def paired_tests(summary: pd.DataFrame, column: str, methods, censor: int) -> pd.DataFrame:
+def with_timings(summary: pd.DataFrame, timings: pd.DataFrame | None) -> pd.DataFrame:
+    """The summary with ``build_s`` and ``run_s`` joined from a timings table (NaN where none)."""
+    if timings is None or timings.empty:
+        return summary.assign(build_s=np.nan, run_s=np.nan)
+    keys = [k for k in TIMING_KEYS if k in summary and k in timings]
+    return summary.merge(timings.drop_duplicates(keys), on=keys, how="left")
+
+
+def load_summary(paths) -> pd.DataFrame:
+    """Summary tables with their timings joined (``build_s``, ``run_s``; NaN where a batch has no
+    timings file)."""
+    summary = load_tables(paths)
+    found = [timings_path(p) for p in paths if timings_path(p).exists()]
+    if summary.empty:
+        return summary
+    return with_timings(summary, load_tables(found) if found else None)
+
+
+def per_map_counts(summary: pd.DataFrame, column: str, seed: int = 0) -> pd.DataFrame:
+    """One row per map, one column per method: ``column`` (e.g. ``n90``) of the runs with placement
+    seed ``seed``; <NA> where the method did not reach the threshold. Maps where every method
+    failed are kept (censored), maps without a candidate at all (method "none") are not."""
+    runs = summary[summary["method"] != "none"]
+    if "seed" in runs:
+        runs = runs[runs["seed"] == seed]
+    if runs.empty:
+        raise ValueError(f"no run with seed {seed} in the summary")
+    if runs.duplicated(["map", "method"]).any():
+        raise ValueError("the summary has several rows per (map, method, seed); filter it to one 'where' first")
+    return runs.pivot(index="map", columns="method", values=column)
+
+
+def paired_tests(summary: pd.DataFrame, column: str, methods, censor: int, seed: int = 0) -> pd.DataFrame:
     """Wilcoxon signed-rank tests on per-map sensor counts, for each pair of methods.
 
-    Maps where a method does not reach the threshold count as ``censor`` sensors (one more than
-    the cap), so a method that fails more often ranks worse. Returns one row per pair: the
-    median difference (a - b), the number of maps, the statistic and the two-sided p-value.
+    Only the runs with placement seed ``seed`` enter (the spread seeds are another question); maps
+    where a method does not reach the threshold count as ``censor`` sensors (one more than the
+    cap), so a method that fails more often ranks worse, and maps where both fail are ties that
+    still count as maps. Returns one row per pair: the median difference (a - b), the number of
+    maps, the statistic and the two-sided p-value (``zero_method="wilcox"``: ties dropped).
     """
     from scipy.stats import wilcoxon
 
-    counts = summary.pivot_table(index="map", columns="method", values=column, aggfunc="first")
+    counts = per_map_counts(summary, column, seed)
     out = []
     for a_i, a in enumerate(methods):
         for b in methods[a_i + 1:]:
@@ -154,63 +213,125 @@ def paired_tests(summary: pd.DataFrame, column: str, methods, censor: int) -> pd
 
 
 def _main(argv=None) -> int:
-    """``python -m repro.study batch ...``: one batch of the study into two parquet files."""
+    """``python -m repro.study batch ...``: one batch of the study into two parquet files.
+
+    Bad input gets one line on stderr (``python -m repro.study: error: ...``) and exit code 2,
+    with nothing written."""
     import argparse
+
+    from repro.cli import eps_arg, k_arg, parse_args, seed_arg, target_arg, whole_number
+    from repro.errors import error_line
 
     ap = argparse.ArgumentParser(prog="python -m repro.study")
     sub = ap.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("batch")
-    b.add_argument("--batch", type=int, required=True)
-    b.add_argument("--n-batches", type=int, required=True)
-    b.add_argument("--n-maps", type=int, required=True)
-    b.add_argument("--map-seed", type=int, default=1000)
-    b.add_argument("--size", type=int, default=128)
-    b.add_argument("--crop-px", type=int, default=256)
+    b.add_argument("--batch", type=whole_number(0), required=True)
+    b.add_argument("--n-batches", type=whole_number(1), required=True)
+    b.add_argument("--n-maps", type=whole_number(1), required=True)
+    b.add_argument("--map-seed", type=seed_arg, default=1000)
+    b.add_argument("--size", type=whole_number(1), default=128)
+    b.add_argument("--crop-px", type=whole_number(1), default=256)
     b.add_argument("--source", default="synthetic")
     b.add_argument("--methods", default="lazy,parallel,random")
     b.add_argument("--seeds", default="0")
     b.add_argument("--spread-methods", default="")
     b.add_argument("--spread-seeds", default="")
     b.add_argument("--where", default="street", choices=["street", "anywhere"])
-    b.add_argument("--k", type=int, default=3)
-    b.add_argument("--eps", type=float, default=0.01)
-    b.add_argument("--target", type=float, default=0.9)
+    b.add_argument("--k", type=k_arg, default=3)
+    b.add_argument("--eps", type=eps_arg, default=0.01)
+    b.add_argument("--target", type=target_arg, default=0.9)
     b.add_argument("--thresholds", default="0.7,0.9")
-    b.add_argument("--max-sensors", type=int, default=200)
+    b.add_argument("--max-sensors", type=whole_number(1), default=200)
     b.add_argument("--models", default="", help="NAME=PATH,... for methods surrogate:NAME")
     b.add_argument("--table", choices=["auto", "no"], default="auto", help="no: never build the viewshed table")
     b.add_argument("--summary", required=True)
     b.add_argument("--traces", required=True)
-    a = ap.parse_args(argv)
+    a = parse_args(ap, argv)
     try:
         return _batch(a)
-    except ReproError as err:
-        print(f"python -m repro.study: error: {err}", file=sys.stderr)
+    except (ReproError, OSError, MemoryError) as err:
+        print(error_line("python -m repro.study", err), file=sys.stderr)
         return 2
 
 
 def _batch(a) -> int:
-    from tqdm import tqdm
+    from repro.cli import LazyBar, check_map_args
+    from repro.io import check_output, input_file, made_dirs
+    from repro.placement import METHODS
 
-    ints = lambda s: [int(v) for v in s.split(",") if v]  # noqa: E731
+    def items(text, opt):
+        out = [v.strip() for v in text.split(",")]
+        if text.strip() and not all(out):
+            raise ReproError(f"{opt} takes a comma-separated list without empty items, got {text!r}")
+        return [v for v in out if v]
+
+    def ints(text, opt):
+        vals = []
+        for v in items(text, opt):
+            try:
+                vals.append(int(v))
+            except ValueError:
+                raise ReproError(f"{opt} takes whole numbers >= 0 (comma-separated), got {v!r}") from None
+            if vals[-1] < 0:
+                raise ReproError(f"{opt} takes whole numbers >= 0 (comma-separated), got {v!r}")
+        return vals
+
     if not 0 <= a.batch < a.n_batches:
         raise ReproError(f"--batch must be in 0..{a.n_batches - 1}, got {a.batch}")
+    check_map_args(a.size, a.crop_px, a.source)
     models = {}
-    for item in (v for v in a.models.split(",") if v):
-        if "=" not in item:
+    for item in items(a.models, "--models"):
+        if "=" not in item or not item.split("=", 1)[0] or not item.split("=", 1)[1]:
             raise ReproError(f"--models takes NAME=PATH,..., got {item!r}")
         name, path = item.split("=", 1)
-        models[name] = path
+        models[name] = str(input_file(path, f"model {name!r}"))
+    methods, spread = items(a.methods, "--methods"), items(a.spread_methods, "--spread-methods")
+    if not methods:
+        raise ReproError("--methods needs at least one method")
+    plain = [m for m in METHODS if m != "surrogate"]
+    for m in methods + spread:
+        if m.startswith("surrogate:"):
+            if m.split(":", 1)[1] not in models:
+                raise ReproError(f"method {m!r} needs a model: --models {m.split(':', 1)[1]}=PATH")
+        elif m not in plain:
+            raise ReproError(f"unknown method {m!r}; choose among {', '.join(plain)} or surrogate:NAME")
+    seeds, spread_seeds = ints(a.seeds, "--seeds"), ints(a.spread_seeds, "--spread-seeds")
+    if not seeds:
+        raise ReproError("--seeds needs at least one seed")
+    thresholds = []
+    for v in items(a.thresholds, "--thresholds"):
+        try:
+            th = float(v)
+        except ValueError:
+            th = float("nan")
+        if not 0 < th <= 1:
+            raise ReproError(f"--thresholds takes fractions in (0, 1] (comma-separated), got {v!r}")
+        thresholds.append(th)
+    summary_path, traces_path = Path(a.summary), Path(a.traces)
+    for path, opt in ((summary_path, "--summary"), (traces_path, "--traces")):
+        if path.name in ("", ".", ".."):
+            raise ReproError(f"{opt} {str(path)!r} is not a file name")
+    if summary_path.resolve() == traces_path.resolve():
+        raise ReproError("--summary and --traces must be two different files")
+    existed = {p: p.exists() for p in (summary_path, traces_path, timings_path(summary_path))}
     idx = batches(a.n_maps, a.n_batches)[a.batch]
-    with tqdm(total=len(idx), desc=f"study batch {a.batch} ({a.where})", unit="map") as bar:
-        summary, traces = run_batch(
-            idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
-            methods=a.methods.split(","), seeds=ints(a.seeds), spread_methods=[m for m in a.spread_methods.split(",") if m],
-            spread_seeds=ints(a.spread_seeds), where=a.where, k=a.k, eps=a.eps, target=a.target,
-            thresholds=[float(v) for v in a.thresholds.split(",")], max_sensors=a.max_sensors,
-            models=models, table=a.table != "no", progress=bar)
-    Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
-    write_tables(summary, traces, a.summary, a.traces)
+    with made_dirs(summary_path.parent, traces_path.parent):
+        check_output(summary_path, "--summary")
+        check_output(traces_path, "--traces")
+        check_output(timings_path(summary_path), "--summary")
+        try:
+            with LazyBar(total=len(idx), desc=f"study batch {a.batch} ({a.where})", unit="map") as bar:
+                summary, traces, timings = run_batch(
+                    idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
+                    methods=methods, seeds=seeds, spread_methods=spread, spread_seeds=spread_seeds, where=a.where,
+                    k=a.k, eps=a.eps, target=a.target, thresholds=thresholds, max_sensors=a.max_sensors,
+                    models=models, table=a.table != "no", progress=bar)
+            write_tables(summary, traces, summary_path, traces_path, timings)
+        except BaseException:
+            for p, was in existed.items():  # never leave one of the two tables without the other
+                if not was and p.exists():
+                    p.unlink()
+            raise
     return 0
 
 

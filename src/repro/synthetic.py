@@ -338,6 +338,8 @@ def synthetic_mask(size: int, seed: int) -> np.ndarray:
     size = int(size)
     if not MIN_SIZE <= size <= MAX_SIZE:
         raise ReproError(f"size must be an int in [{MIN_SIZE}, {MAX_SIZE}], got {size}")
+    if isinstance(seed, bool) or (isinstance(seed, (int, np.integer)) and seed < 0):
+        raise ReproError(f"seed must be a whole number >= 0, got {seed!r}")
 
     rng = np.random.default_rng(seed)
     key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))

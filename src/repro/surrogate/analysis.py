@@ -7,6 +7,7 @@ from collections import Counter
 import numpy as np
 import pandas as pd
 
+from repro.placement import choice_threshold
 from repro.surrogate.data import PAPER_SIZES, Manifest, sample_refs
 
 __all__ = ["dataset_table", "history_frame", "common_validation_refs", "tiny_pipeline", "random_pick_metrics"]
@@ -33,11 +34,14 @@ def dataset_table(manifests: dict[str, Manifest]) -> pd.DataFrame:
 
 
 def history_frame(models: dict) -> pd.DataFrame:
-    """Training histories of loaded models (``name -> Surrogate``) as one long table."""
+    """Training histories of loaded models (``name -> Surrogate``) as one long table, with the
+    seconds per epoch from each model's ``timings.json`` (NaN where there is none)."""
     rows = []
     for name, net in models.items():
+        times = {t["epoch"]: t for t in net.meta.get("timings", [])}
         for r in net.meta["history"]:
-            rows.append({"network": name, **r})
+            t = times.get(r["epoch"], {})
+            rows.append({"network": name, **r, "train_s": t.get("train_s", np.nan), "val_s": t.get("val_s", np.nan)})
     return pd.DataFrame(rows)
 
 
@@ -85,7 +89,7 @@ def random_pick_metrics(samples, eps: float = 0.01) -> dict:
         t = y[0, 0][m[0] > 0].astype(np.float64)
         if t.size == 0 or t.max() <= 0:
             continue
-        hits.append(float((t >= (1 - eps) * t.max()).mean()))
+        hits.append(float((t >= choice_threshold(t.max(), eps)).mean()))
         ratio.append(float(t.mean() / t.max()))
     return {"argmax_in_set_G": float(np.mean(hits)) if hits else float("nan"),
             "gain_ratio_G": float(np.mean(ratio)) if ratio else float("nan"), "n_scored": len(hits)}

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from repro.errors import ReproError
-from repro.io import atomic_path
+from repro.io import atomic_path, sha256_file
 
 __all__ = ["LABEL_WEIGHTS", "PAPER_SIZES", "PLUS_FRACTION", "greedy_samples", "build_dataset", "compose_plus",
            "Manifest", "load_manifest", "split_maps", "SampleRef", "sample_refs", "MemmapCache", "chunks_digest"]
@@ -80,12 +80,7 @@ def greedy_samples(heights, eps: float, seed: int, k: int = 3, target: float = 0
     return np.stack(xs), np.stack(ys), np.stack(ms), info
 
 
-def _sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
+_sha256 = sha256_file
 
 
 def split_maps(n_maps: int, val_fraction: float, seed: int) -> np.ndarray:

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from repro.errors import ReproError
-from repro.placement import Problem, Placement, _check_run, _Trace
+from repro.placement import Problem, Placement, _check_run, _Trace, choice_threshold
 
 __all__ = ["surrogate_greedy"]
 
@@ -61,7 +61,7 @@ def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float =
         surface = pred[0] if gain == "G" else np.tensordot(w, pred[1:], axes=1)
         G = surface[cand[pool, 0], cand[pool, 1]]
         best = float(G.max())
-        members = pool[G >= best - eps * abs(best)]
+        members = pool[G >= choice_threshold(best, eps)]
         x = int(members[rng.integers(len(members))])
         before = st.volumes() @ w
         chosen[x] = True

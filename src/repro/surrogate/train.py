@@ -14,6 +14,16 @@ random state), written atomically; a run that finds a checkpoint with the same s
 after its epoch and gives the same bits as an uninterrupted run (CPU). The shuffling of epoch e
 takes seed (seed, e).
 
+Repeatability: on the CPU the trained weights depend on the number of torch threads (a
+convolution's reductions are split by thread), so training sets it explicitly: ``torch_threads``,
+else the environment variable ``REPRO_TORCH_THREADS`` (the workflow's rules set it from the
+profile, whatever ``-j`` gives the rule), else torch's default. The thread count is part of the
+setup (a checkpoint made with another count is not resumed as if it were the same run), and the
+model file records what else the bits depend on (``environment``: torch version, CPU capability,
+device). Timings (seconds per epoch) are not part of the history: they go to ``timings.json``
+beside the model, so that the model, its checkpoint and ``history.json`` are the same bytes on
+every rerun.
+
 Validation metrics, per epoch, on the validation maps: the loss; per channel the relative RMSE
 (RMSE / RMS of the target); and the greedy-relevant ones: how often the network's argmax over the
 candidates lies in the true (1 - eps) choice set of G_3, and the ratio G_3(argmax) / max G_3
@@ -33,11 +43,41 @@ import numpy as np
 import torch
 
 from repro.errors import ReproError
+from repro.io import atomic_path, save_json
+from repro.placement import choice_threshold
 from repro.surrogate.data import LABEL_WEIGHTS, MemmapCache, SampleRef, load_manifest, sample_refs
 from repro.surrogate.model import FCDenseNet, TiramisuConfig, n_parameters
 
-__all__ = ["pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
+__all__ = ["set_torch_threads", "environment", "pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
            "pick_device"]
+
+
+TORCH_THREADS_ENV = "REPRO_TORCH_THREADS"
+
+
+def set_torch_threads(threads: int | None = None) -> int:
+    """Set torch's intra-op threads: ``threads``, else ``$REPRO_TORCH_THREADS``, else leave torch's
+    default. Returns the count in force. Results on the CPU depend on it (see the module docstring)."""
+    if threads is None:
+        env = os.environ.get(TORCH_THREADS_ENV, "").strip()
+        if env:
+            try:
+                threads = int(env)
+            except ValueError:
+                raise ReproError(f"{TORCH_THREADS_ENV} must be a whole number >= 1, got {env!r}") from None
+    if threads is not None:
+        if int(threads) != threads or threads < 1:
+            raise ReproError(f"torch threads must be a whole number >= 1, got {threads!r}")
+        if torch.get_num_threads() != int(threads):
+            torch.set_num_threads(int(threads))
+    return torch.get_num_threads()
+
+
+def environment(device) -> dict:
+    """What a network's bits depend on besides its setup: torch, the CPU's vector capability, the
+    device and the thread count."""
+    return {"torch": str(torch.__version__), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "device": str(device), "torch_threads": torch.get_num_threads()}
 
 
 def pick_device(device: str | None = None) -> torch.device:
@@ -135,14 +175,29 @@ def _setup_key(setup: dict) -> str:
     return json.dumps(setup, sort_keys=True)
 
 
+def _canonical(obj):
+    """``obj`` rebuilt so that its pickle depends on its content only: pickle writes a string or a
+    tuple once and refers back to it when the *same object* recurs, so a history loaded from a
+    checkpoint (fresh objects) and one built in memory (shared key strings) would give different
+    bytes for equal content. Strings are interned, containers rebuilt; tensors are left as they are."""
+    if isinstance(obj, torch.Tensor):
+        return obj
+    if type(obj) is str:
+        return sys.intern(obj)
+    if isinstance(obj, dict):
+        return {_canonical(k): _canonical(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_canonical(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(_canonical(v) for v in obj)
+    return obj
+
+
 def _save_atomic(obj, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    """``torch.save`` to a temporary name, then rename: the same content gives the same bytes
+    (:func:`_canonical`), whether the run was interrupted and resumed or not."""
+    with atomic_path(path) as tmp:
+        torch.save(_canonical(obj), tmp)
 
 
 def _forward(model, x, device, channels_last, bf16):
@@ -164,7 +219,7 @@ def choice_metrics(g_hat: np.ndarray, g_true: np.ndarray, mask: np.ndarray, eps:
         return None
     a = int(np.argmax(g_hat[on]))
     best = float(t.max())
-    return bool(t[a] >= (1 - eps) * best), float(t[a]) / best
+    return bool(t[a] >= choice_threshold(best, eps)), float(t[a]) / best
 
 
 @torch.no_grad()
@@ -212,7 +267,7 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
 def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: int = 8, lr: float = 1e-3,
           seed: int = 0, val_eps: float = 0.01, device: str | None = None, channels_last: bool = False,
           bf16: bool = False, max_train: int | None = None, norm: str = "sample", restart_if_changed: bool = False,
-          progress: bool = True, log=print) -> dict:
+          torch_threads: int | None = None, progress: bool = True, log=print) -> dict:
     """Train a network on ``dataset`` (a dataset folder or manifest); write ``out_dir/model.pt``.
 
     ``max_train``: use at most this many training samples (evenly spaced over the split).
@@ -246,10 +301,14 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     if train_maps & {r.map_key for r in va.refs}:
         raise ReproError(f"dataset {man.name}: a map is in both splits; rebuild it")
     dev = pick_device(device)
+    n_threads = set_torch_threads(torch_threads)
     setup = {"dataset": man.name, "dataset_digest": man.digest(), "n_train": len(tr), "n_val": len(va),
              "config": config.to_dict(),
              "epochs": int(epochs), "batch_size": int(batch_size), "lr": float(lr), "seed": int(seed),
-             "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16), "norm": norm}
+             "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16), "norm": norm,
+             "torch_threads": int(n_threads) if dev.type == "cpu" else None}
+    env = environment(dev)
+    timings_path = out / "timings.json"
     torch.manual_seed(seed)
     model = FCDenseNet(config).to(dev)
     if channels_last:
@@ -257,6 +316,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     ck_path = out / "checkpoint.pt"
     history, start = [], 0
+    times = []
     scales = None
     ck = torch.load(ck_path, map_location=dev, weights_only=False) if ck_path.exists() else None
     if ck is not None and ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
@@ -269,6 +329,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         history, start, scales = ck["history"], ck["epoch"] + 1, np.asarray(ck["scales"])
+        times = _read_timings(timings_path)[:start]
         if start > epochs:
             raise ReproError(f"the checkpoint in {str(out)!r} is at epoch {start}, past the {epochs} asked for; ask "
                              f"for at least {start} epochs or use another output folder")
@@ -306,9 +367,9 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         train_s = time.perf_counter() - t0
         t1 = time.perf_counter()
         val = evaluate(model, va, scales, dev, val_eps, batch_size, channels_last, bf16, norm=norm)
-        row = {"epoch": epoch + 1, "train_loss": total / max(nb, 1), "train_s": train_s,
-               "val_s": time.perf_counter() - t1, **{f"val_{k}": v for k, v in val.items()}}
+        row = {"epoch": epoch + 1, "train_loss": total / max(nb, 1), **{f"val_{k}": v for k, v in val.items()}}
         history.append(row)
+        times.append({"epoch": epoch + 1, "train_s": train_s, "val_s": time.perf_counter() - t1})
         log(f"{man.name} epoch {epoch + 1}: train loss {row['train_loss']:.4f}, val loss {val['loss']:.4f}, "
             f"argmax in choice set {val['argmax_in_set_G']:.2f}, gain ratio {val['gain_ratio_G']:.3f} "
             f"({train_s:.0f} s)")
@@ -317,15 +378,22 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
                       "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state(),
                       "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None},
                      ck_path)
+        save_json(timings_path, {"epochs": times, "environment": env})
     result = {"config": config.to_dict(), "state": {k: v.cpu() for k, v in model.state_dict().items()},
               "scales": list(map(float, scales)), "k": config.n_classes - 1, "label_weights": list(LABEL_WEIGHTS),
               "levels": levels, "history": history, "setup": setup, "map_shape": list(tr.shape), "norm": norm,
-              "n_parameters": n_parameters(model)}
+              "n_parameters": n_parameters(model), "environment": env}
     _save_atomic(result, out / "model.pt")
-    with open(out / ".history.json.tmp", "w") as f:
-        json.dump({"setup": setup, "history": history}, f, indent=1)
-    os.replace(out / ".history.json.tmp", out / "history.json")
+    save_json(out / "history.json", {"setup": setup, "environment": env, "history": history})
     return result
+
+
+def _read_timings(path: Path) -> list:
+    """The per-epoch timings of an earlier (interrupted) run, [] when absent or unreadable."""
+    try:
+        return list(json.loads(Path(path).read_text())["epochs"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
 
 
 class Surrogate:
@@ -374,6 +442,7 @@ def load_model(path, device: str | None = None, channels_last: bool | None = Non
     if not p.is_file():
         raise ReproError(f"no model file at {str(p)!r}; train one first (python -m repro.surrogate train)")
     dev = pick_device(device)
+    set_torch_threads()  # $REPRO_TORCH_THREADS, when set: predictions depend on the thread count too
     try:
         d = torch.load(p, map_location=dev, weights_only=False)
         config = TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()})
@@ -387,4 +456,5 @@ def load_model(path, device: str | None = None, channels_last: bool | None = Non
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
     meta = {k: v for k, v in d.items() if k != "state"}
+    meta["timings"] = _read_timings(p.with_name("timings.json"))
     return Surrogate(model, d["scales"], d["k"], d["label_weights"], meta, dev, channels_last, bf16)

@@ -1,0 +1,187 @@
+# JSON schema of the params profiles (params/default.yaml, merged with --configfile overrides such as
+# params/ci.yaml and params/paper.yaml). The Snakefile validates the merged config before any rule
+# runs: a misspelt key or a value of the wrong type fails at parse time, naming the key.
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: the study's parameters (one profile)
+type: object
+additionalProperties: false
+definitions:
+  count: {type: integer, minimum: 1}
+  seed: {type: integer, minimum: 0}
+  fraction: {type: number, exclusiveMinimum: 0, maximum: 1}
+  eps: {type: number, minimum: 0, exclusiveMaximum: 1}
+  source: {type: string, pattern: "^(synthetic|masks:.+)$"}
+  method: {type: string, enum: [greedy, lazy, stochastic, parallel, random]}
+  dataset:
+    type: object
+    additionalProperties: false
+    required: [eps, n_maps, map_seed]
+    properties:
+      eps: {type: number, minimum: 0, exclusiveMaximum: 1}
+      n_maps: {type: integer, minimum: 2}
+      map_seed: {$ref: "#/definitions/seed"}
+required: [profile, reports_dir, timeout, threads, map, study, calibration, surrogate, notebooks]
+properties:
+  profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
+  reports_dir: {type: string, description: "where rendered reports go"}
+  timeout: {type: integer, minimum: 1, description: "papermill --execution-timeout per cell, seconds"}
+  threads: {$ref: "#/definitions/count", description: "threads of the heavy rules"}
+  map:
+    type: object
+    additionalProperties: false
+    required: [size, crop_px, seed, source]
+    properties:
+      size: {$ref: "#/definitions/count"}
+      crop_px: {$ref: "#/definitions/count"}
+      seed: {$ref: "#/definitions/seed"}
+      source: {$ref: "#/definitions/source"}
+  study:
+    type: object
+    additionalProperties: false
+    required: [n_maps, map_size, crop_px, map_seed, source, methods, spread_methods, spread_seeds, where, n_batches,
+               k, eps, max_sensors]
+    properties:
+      n_maps: {$ref: "#/definitions/count"}
+      map_size: {$ref: "#/definitions/count"}
+      crop_px: {$ref: "#/definitions/count"}
+      map_seed: {$ref: "#/definitions/seed"}
+      source: {$ref: "#/definitions/source"}
+      methods: {type: array, minItems: 1, items: {$ref: "#/definitions/method"}}
+      spread_methods: {type: array, items: {$ref: "#/definitions/method"}}
+      spread_seeds: {type: array, items: {$ref: "#/definitions/seed"}}
+      where: {type: array, minItems: 1, items: {type: string, enum: [street, anywhere]}}
+      n_batches: {$ref: "#/definitions/count"}
+      k: {$ref: "#/definitions/count"}
+      eps: {$ref: "#/definitions/eps"}
+      max_sensors: {$ref: "#/definitions/count"}
+  calibration:
+    type: object
+    additionalProperties: false
+    required: [crops, n_maps, map_size, map_seed, masks, methods, n_batches, k, eps, max_sensors, sensitivity_maps]
+    properties:
+      crops: {type: array, minItems: 1, items: {$ref: "#/definitions/count"}}
+      n_maps: {$ref: "#/definitions/count"}
+      map_size: {$ref: "#/definitions/count"}
+      map_seed: {$ref: "#/definitions/seed"}
+      masks: {type: ["string", "null"]}
+      methods: {type: array, minItems: 1, items: {$ref: "#/definitions/method"}}
+      n_batches: {$ref: "#/definitions/count"}
+      k: {$ref: "#/definitions/count"}
+      eps: {$ref: "#/definitions/eps"}
+      max_sensors: {$ref: "#/definitions/count"}
+      sensitivity_maps: {$ref: "#/definitions/count"}
+  surrogate:
+    type: object
+    additionalProperties: false
+    required: [map_size, crop_px, source, target, max_sensors, val_fraction, split_seed, datasets, plus_seed, train,
+               study_batches, example_eps, torch_threads]
+    properties:
+      map_size: {$ref: "#/definitions/count"}
+      crop_px: {$ref: "#/definitions/count"}
+      source: {$ref: "#/definitions/source"}
+      target: {$ref: "#/definitions/fraction"}
+      max_sensors: {$ref: "#/definitions/count"}
+      val_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      split_seed: {$ref: "#/definitions/seed"}
+      torch_threads: {$ref: "#/definitions/count", description: "torch threads of training and inference, whatever -j gives a rule (the networks' bits depend on it)"}
+      datasets:
+        type: object
+        additionalProperties: false
+        required: [d0, deps]
+        properties:
+          d0: {$ref: "#/definitions/dataset"}
+          deps: {$ref: "#/definitions/dataset"}
+      plus_seed: {$ref: "#/definitions/seed"}
+      train:
+        type: object
+        additionalProperties: false
+        required: [model, epochs, batch_size, lr, seed, val_eps, norm, max_train, channels_last, bf16]
+        properties:
+          model:
+            oneOf:
+              - {type: string, enum: [paper, reduced]}
+              - type: object
+                additionalProperties: false
+                properties:
+                  in_channels: {$ref: "#/definitions/count"}
+                  n_classes: {$ref: "#/definitions/count"}
+                  down_blocks: {type: array, items: {$ref: "#/definitions/count"}}
+                  up_blocks: {type: array, items: {$ref: "#/definitions/count"}}
+                  bottleneck_layers: {$ref: "#/definitions/count"}
+                  growth_rate: {$ref: "#/definitions/count"}
+                  out_chans_first_conv: {$ref: "#/definitions/count"}
+                  dropout: {type: number, minimum: 0, exclusiveMaximum: 1}
+          epochs: {$ref: "#/definitions/count"}
+          batch_size: {type: integer, minimum: 2}
+          lr: {type: number, exclusiveMinimum: 0}
+          seed: {$ref: "#/definitions/seed"}
+          val_eps: {$ref: "#/definitions/eps"}
+          norm: {type: string, enum: [sample, global]}
+          max_train: {type: ["integer", "null"], minimum: 2}
+          channels_last: {type: boolean}
+          bf16: {type: boolean}
+      study_batches: {$ref: "#/definitions/count"}
+      example_eps: {$ref: "#/definitions/eps"}
+  notebooks:
+    type: object
+    additionalProperties: false
+    properties:
+      visibility:
+        type: object
+        additionalProperties: false
+        properties:
+          size_2d: {$ref: "#/definitions/count"}
+          seed: {$ref: "#/definitions/seed"}
+          map_size: {$ref: "#/definitions/count"}
+          crop_px: {$ref: "#/definitions/count"}
+          n_maps: {$ref: "#/definitions/count"}
+          sensors_per_map: {$ref: "#/definitions/count"}
+      bounds:
+        type: object
+        additionalProperties: false
+        properties:
+          map_size: {$ref: "#/definitions/count"}
+          crop_px: {$ref: "#/definitions/count"}
+          seed: {$ref: "#/definitions/seed"}
+          k: {$ref: "#/definitions/count"}
+          trials: {$ref: "#/definitions/count"}
+          n_candidates: {$ref: "#/definitions/count"}
+          l_max: {$ref: "#/definitions/count"}
+          n_max: {$ref: "#/definitions/count"}
+          eps_values: {type: array, minItems: 1, items: {$ref: "#/definitions/eps"}}
+          min_candidates: {$ref: "#/definitions/count"}
+          min_target: {$ref: "#/definitions/fraction"}
+          milp_time_limit: {type: number, exclusiveMinimum: 0}
+      examples:
+        type: object
+        additionalProperties: false
+        properties:
+          k: {$ref: "#/definitions/count"}
+          eps: {$ref: "#/definitions/eps"}
+          target: {$ref: "#/definitions/fraction"}
+          max_sensors: {$ref: "#/definitions/count"}
+          place_seed: {$ref: "#/definitions/seed"}
+      study:
+        type: object
+        additionalProperties: false
+        properties:
+          alpha: {$ref: "#/definitions/fraction"}
+      calibration:
+        type: object
+        additionalProperties: false
+        properties:
+          alpha: {$ref: "#/definitions/fraction"}
+      geometry:
+        type: object
+        additionalProperties: false
+        properties:
+          n_samples: {$ref: "#/definitions/count"}
+          n_boot: {$ref: "#/definitions/count"}
+          seed: {$ref: "#/definitions/seed"}
+          labels_view: {type: boolean}
+      surrogate:
+        type: object
+        additionalProperties: false
+        properties:
+          timing_repeats: {$ref: "#/definitions/count"}
+          seed: {$ref: "#/definitions/seed"}

@@ -1,0 +1,1216 @@
+"""Fuzzing the command lines with generated bad input (issue 7, deliverable 2).
+
+Every ``repro`` command (map, viewshed, place, coverage) and every ``python -m`` entry point the
+workflow's rules call (``repro.study batch``, ``repro.surrogate data | plus | train``,
+``repro.report index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
+inf, negative and huge values, empty, truncated and non-array files, malformed JSON and
+manifests, missing or unreadable paths, outputs into missing or read-only folders. Each case
+must end with exit code 2 and one line on stderr (argparse's usage block aside), no traceback,
+and nothing new on disk: no output, no temporary file, no folder.
+
+The cases run in-process (``main(argv)`` with stderr captured; argparse's ``SystemExit`` is the
+exit code) so that hundreds fit in seconds; :func:`test_in_process_matches_real_processes` runs a
+few as real processes to show that the harness sees what a shell sees. The last test checks and
+prints how many bad inputs were tried.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import io
+import json
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from repro import cli, report, study
+from repro.surrogate import __main__ as surrogate_cli
+
+ENTRY = {
+    "repro": cli.main,
+    "python -m repro.study": study._main,
+    "python -m repro.surrogate": surrogate_cli.main,
+    "python -m repro.report": report.main,
+}
+MODULE = {"repro": "repro.cli", "python -m repro.study": "repro.study",
+          "python -m repro.surrogate": "repro.surrogate", "python -m repro.report": "repro.report"}
+PLAIN_METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
+
+TRIED: Counter = Counter()  # bad inputs tried, per entry point and command
+FUZZ_TESTS = set()  # the fuzz tests that ran to the end (the count is checked when all did)
+MIN_CASES = 300
+
+
+def fuzz(n):
+    return settings(max_examples=n, derandomize=True, deadline=None, database=None, print_blob=False,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                           HealthCheck.filter_too_much, HealthCheck.data_too_large])
+
+
+# --------------------------------------------------------------------------------------------
+# The harness
+# --------------------------------------------------------------------------------------------
+
+DIR = "<dir>"  # a file entry that is a folder
+
+
+@dataclass
+class Case:
+    """One bad input: ``argv`` (``{d}`` is the case's folder), the files to lay out first (path ->
+    bytes, or DIR), a folder to make read-only, what is wrong (for the report on failure), and
+    files to make unreadable."""
+
+    prog: str
+    argv: list
+    files: dict = field(default_factory=dict)
+    read_only: str | None = None
+    what: str = ""
+    unreadable: tuple = ()  # files that cannot be read
+
+
+@contextlib.contextmanager
+def read_only_folder(folder: Path):
+    """``folder`` read-only. root ignores permission bits, so for root every attempt to create
+    something inside fails the way it would for anyone else (EACCES)."""
+    os.chmod(folder, 0o555)
+    real_open, real_mkdir = os.open, os.mkdir
+    root = os.path.abspath(folder) + os.sep
+
+    def inside(path):
+        return os.path.abspath(os.fspath(path)).startswith(root)
+
+    def fake_open(path, flags, mode=0o777, *, dir_fd=None):
+        if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT) and inside(path):
+            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
+        return real_open(path, flags, mode, dir_fd=dir_fd)
+
+    def fake_mkdir(path, mode=0o777, *, dir_fd=None):
+        if inside(path):
+            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
+        return real_mkdir(path, mode, dir_fd=dir_fd)
+
+    try:
+        if os.geteuid() == 0:
+            os.open, os.mkdir = fake_open, fake_mkdir
+        yield
+    finally:
+        os.open, os.mkdir = real_open, real_mkdir
+        os.chmod(folder, 0o755)
+
+
+@contextlib.contextmanager
+def unreadable(paths):
+    """``paths`` cannot be read: mode 000 and, for root (whom that does not stop), every attempt to
+    open one fails with EACCES."""
+    import builtins
+
+    real_builtin, real_io, real_os = builtins.open, io.open, os.open
+    blocked = {os.path.abspath(p) for p in paths}
+
+    def hit(f):
+        return isinstance(f, (str, bytes, os.PathLike)) and os.path.abspath(os.fsdecode(os.fspath(f))) in blocked
+
+    def fake_open(file, *args, **kwargs):
+        if hit(file):
+            raise PermissionError(errno.EACCES, "Permission denied", os.fsdecode(os.fspath(file)))
+        return real_builtin(file, *args, **kwargs)
+
+    def fake_os_open(path, flags, mode=0o777, *, dir_fd=None):
+        if hit(path):
+            raise PermissionError(errno.EACCES, "Permission denied", os.fsdecode(os.fspath(path)))
+        return real_os(path, flags, mode, dir_fd=dir_fd)
+
+    for p in paths:
+        os.chmod(p, 0)
+    try:
+        if os.geteuid() == 0:
+            builtins.open = io.open = fake_open
+            os.open = fake_os_open
+        yield
+    finally:
+        builtins.open, io.open, os.open = real_builtin, real_io, real_os
+        for p in paths:
+            os.chmod(p, 0o644)
+
+
+def lay_out(case: Case, d: Path) -> list[str]:
+    for rel, content in case.files.items():
+        p = d / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if content is DIR or content == DIR:
+            p.mkdir(exist_ok=True)
+        else:
+            p.write_bytes(content)
+    if case.read_only:
+        (d / case.read_only).mkdir(parents=True, exist_ok=True)
+    return [a.replace("{d}", str(d)) for a in case.argv]
+
+
+def snapshot(d: Path) -> list[str]:
+    return sorted(str(p.relative_to(d)) + ("/" if p.is_dir() else "") for p in d.rglob("*"))
+
+
+def call(prog: str, argv: list[str]) -> tuple[int, str, str]:
+    """Run an entry point in-process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = ENTRY[prog](argv)
+        except SystemExit as e:  # argparse
+            rc = e.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def error_lines(stderr: str) -> list[str]:
+    """stderr without argparse's usage block (``usage: ...`` and its indented continuation)."""
+    lines = stderr.splitlines()
+    if lines and lines[0].startswith("usage:"):
+        i = 1
+        while i < len(lines) and lines[i].startswith(" "):
+            i += 1
+        lines = lines[i:]
+    return lines
+
+
+def check_bad(case: Case, base: Path) -> str:
+    """Run ``case`` in a fresh folder: exit 2, one error line, no traceback, nothing written."""
+    d = Path(tempfile.mkdtemp(dir=base))
+    argv = lay_out(case, d)
+    before = snapshot(d)
+    guard = read_only_folder(d / case.read_only) if case.read_only else contextlib.nullcontext()
+    with guard, unreadable([d / p for p in case.unreadable]):
+        rc, out, err = call(case.prog, argv)
+    what = f"{case.what}: {case.prog} {argv}\nstdout: {out!r}\nstderr: {err!r}"
+    assert "Traceback" not in err and "Traceback" not in out, what
+    assert rc == 2, what
+    lines = error_lines(err)
+    assert len(lines) == 1 and lines[0].startswith(case.prog) and ": error: " in lines[0], what
+    assert out == "", what
+    assert snapshot(d) == before, what + f"\nleft behind: {sorted(set(snapshot(d)) - set(before))}"
+    TRIED[f"{case.prog} {case.argv[0]}"] += 1
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    return tmp_path_factory.mktemp("fuzz")
+
+
+def kernel_signatures() -> int:
+    """How many compiled signatures the numba kernels of the package have (in this process)."""
+    import numba
+
+    from repro import coverage, placement, visibility
+
+    return sum(len(f.signatures) for m in (visibility, coverage, placement) for f in vars(m).values()
+               if isinstance(f, numba.core.registry.CPUDispatcher))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def kernels_untouched():
+    """No bad input may reach a numba kernel: every check comes before any work. (So the cases
+    need no warm-up: a cold numba cache costs nothing here.) Checked when the module ends."""
+    before = kernel_signatures()
+    yield
+    assert kernel_signatures() == before, "a bad input reached a numba kernel before it was rejected"
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs: a good map, good files, and strategies for bad values and bad files
+# --------------------------------------------------------------------------------------------
+
+
+def base_map(m: int) -> np.ndarray:
+    h = np.zeros((m, m))
+    h[2:5, 2:5] = 0.6
+    h[m - 3 :, 1:3] = 0.25
+    return h
+
+
+def npy(arr, allow_pickle=False) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, arr, allow_pickle=allow_pickle)
+    return buf.getvalue()
+
+
+def opts(d: dict) -> list[str]:
+    """``--key=value`` for each item (the = form passes values such as ``-1`` or ``-x`` through)."""
+    return [f"{k}={v}" for k, v in d.items() if v is not None]
+
+
+TEXT = st.text(st.characters(min_codepoint=32, max_codepoint=0x2FF, blacklist_categories=("Cs",)), max_size=10)
+
+
+def _float_ok(text, ok, float32=True) -> bool:
+    try:
+        v = float(text)
+    except ValueError:
+        return False
+    return bool(np.isfinite(v)) and (not float32 or abs(v) <= 3.4e38) and ok(v)
+
+
+def _int_ok(text, ok) -> bool:
+    try:
+        v = int(text)
+    except ValueError:
+        return False
+    return ok(v)
+
+
+SPECIAL = ["nan", "NaN", "inf", "-inf", "1e400", "-1e400", "", "abc", "1,2", "0x10", "1e", "--", " "]
+
+
+def bad_float(ok, float32=True):
+    """Text that is not a finite float (within float32's range) for which ``ok`` holds."""
+    return st.one_of(
+        st.sampled_from(SPECIAL),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.floats(min_value=-1e6, max_value=1e6).map(lambda v: f"{v:g}"),
+        TEXT,
+    ).filter(lambda t: not _float_ok(t, ok, float32))
+
+
+def bad_int(ok):
+    """Text that is not a whole number for which ``ok`` holds."""
+    return st.one_of(
+        st.sampled_from(SPECIAL + ["1.5", "2.0", "1e3", "10**3"]),
+        st.integers(-(10**30), 10**30).map(str),
+        st.integers(-5, 5000).map(str),
+        TEXT,
+    ).filter(lambda t: not _int_ok(t, ok))
+
+
+def bad_choice(choices):
+    return st.one_of(st.sampled_from(["", "X", "none", "Lazy", "sweep ", "auto2"]), TEXT).filter(
+        lambda t: t not in choices)
+
+
+HEIGHT_KINDS = ["shape", "dtype", "nan", "negative", "above-top", "full", "no-street", "empty-file", "cut",
+                "random-bytes", "magic-junk", "huge-header", "npz", "pickle", "json", "dir", "missing",
+                "through-file", "suffix", "unreadable"]
+
+
+@st.composite
+def bad_heights(draw, m, kinds=HEIGHT_KINDS):
+    """(what, relative path, file content or None for no file) of a bad --heights."""
+    kind = draw(st.sampled_from(kinds))
+    good = base_map(m)
+    r, c = draw(st.integers(0, m - 1)), draw(st.integers(0, m - 1))
+    if kind == "shape":
+        n = draw(st.integers(1, 10))
+        shape = draw(st.sampled_from([(n,), (0,), (2, 2, n), (n, 3, 3), (1, n), (n, 1), (0, 0), (0, n), ()]))
+        return kind, "h.npy", npy(np.zeros(shape))
+    if kind == "dtype":
+        arr = draw(st.sampled_from(["complex", "bool", "object", "str", "datetime", "timedelta", "struct"]))
+        a = {"complex": good.astype(complex), "bool": good > 0, "object": good.astype(object),
+             "str": good.astype(str), "datetime": np.zeros((m, m), "M8[s]"), "timedelta": np.zeros((m, m), "m8[s]"),
+             "struct": np.zeros((m, m), dtype=[("h", "f8")])}[arr]
+        return f"{kind} {arr}", "h.npy", npy(a, allow_pickle=True)
+    if kind in ("nan", "negative", "above-top"):
+        v = {"nan": st.sampled_from([np.nan, np.inf, -np.inf]),
+             "negative": st.floats(max_value=-1e-300, min_value=-1e300),
+             "above-top": st.floats(min_value=1.0, max_value=1e300, exclude_min=True)}[kind]
+        h = good.copy()
+        h[r, c] = draw(v)
+        return kind, "h.npy", npy(h)
+    if kind == "full":
+        return kind, "h.npy", npy(np.ones((m, m)))
+    if kind == "no-street":
+        return kind, "h.npy", npy(np.full((m, m), draw(st.floats(1e-6, 1.0))))
+    if kind == "empty-file":
+        return kind, "h.npy", b""
+    if kind == "cut":
+        b = npy(good)
+        return kind, "h.npy", b[: draw(st.integers(1, len(b) - 1))]
+    if kind == "random-bytes":
+        return kind, "h.npy", draw(st.binary(min_size=1, max_size=300))
+    if kind == "magic-junk":
+        return kind, "h.npy", b"\x93NUMPY" + draw(st.binary(max_size=200))
+    if kind == "huge-header":
+        shape = draw(st.sampled_from([(10**7, 10**7), (2**40, 2), (30000, 30000), (2**62, 4)]))
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": shape})
+        return kind, "h.npy", buf.getvalue() + draw(st.binary(max_size=64))
+    if kind == "npz":
+        buf = io.BytesIO()
+        np.savez(buf, heights=good)
+        return kind, "h.npy", buf.getvalue()
+    if kind == "pickle":
+        return kind, "h.npy", pickle.dumps(good)
+    if kind == "json":
+        return kind, "h.npy", json.dumps(good.tolist()).encode()
+    if kind == "dir":
+        return kind, "h.npy", DIR
+    if kind == "missing":
+        return kind, "h.npy", None
+    if kind == "through-file":
+        return kind, "ok.npy/h.npy", None
+    if kind == "unreadable":
+        return kind, "h.npy", npy(good)
+    return kind, draw(st.sampled_from(["h.png", "h.txt", "h", "h.npz", "h.NPY.json"])), npy(good)
+
+
+OUT_KINDS = ["missing-folder", "is-folder", "parent-is-file", "read-only", "read-only-sub", "empty", "dot"]
+
+
+def bad_out(kind: str, name: str) -> tuple[str, str | None]:
+    """(an --out path, the folder to make read-only) that cannot be written."""
+    return {
+        "missing-folder": ("{d}/nope/" + name, None),
+        "is-folder": ("{d}/out", None),
+        "parent-is-file": ("{d}/ok.npy/" + name, None),
+        "read-only": ("{d}/ro/" + name, "ro"),
+        "read-only-sub": ("{d}/ro/sub/" + name, "ro"),
+        "empty": ("", None),
+        "dot": ("{d}/out/.", None),
+    }[kind]
+
+
+def with_heights(draw, case_files, args, m, kinds):
+    what, rel, content = draw(bad_heights(m, kinds))
+    if content is not None:
+        case_files[rel] = content
+    args["--heights"] = "{d}/" + rel
+    return f"--heights {what}"
+
+
+def blocked(case: Case) -> Case:
+    """The case, with its --heights unreadable if that is what is wrong with it."""
+    if case.what == "--heights unreadable":
+        case.unreadable = ("h.npy",)
+    return case
+
+
+# --------------------------------------------------------------------------------------------
+# repro map | viewshed | place | coverage
+# --------------------------------------------------------------------------------------------
+
+
+def _png(side: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    a = np.zeros((side, side), np.uint8)
+    a[5:15, 5:15] = 255
+    Image.fromarray(a).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _size_ok(size, crop):
+    if crop is None:
+        return 16 <= size <= 1024
+    return 2 <= size <= crop and crop % size == 0
+
+
+@st.composite
+def map_case(draw):
+    files = {"ok.npy": npy(base_map(8)), "out": DIR}
+    args = {"--size": "16", "--seed": "0", "--out": "{d}/out/m.npy"}
+    which = draw(st.sampled_from(["size", "size-with-crop", "crop", "seed", "source", "masks", "out"]))
+    ro = None
+    if which == "size":
+        args["--size"] = draw(bad_int(lambda v: _size_ok(v, None)))
+    elif which == "size-with-crop":
+        args["--crop-px"] = "64"
+        args["--size"] = draw(bad_int(lambda v: _size_ok(v, 64)))
+    elif which == "crop":
+        args["--crop-px"] = draw(bad_int(lambda v: 32 <= v <= 2048 and v % 16 == 0))
+    elif which == "seed":
+        args["--seed"] = draw(bad_int(lambda v: v >= 0))
+    elif which == "source":
+        args["--source"] = draw(TEXT.filter(lambda t: t != "synthetic" and not t.startswith("masks:")))
+    elif which == "masks":
+        kind = draw(st.sampled_from(["empty", "missing", "no-masks", "not-image", "too-small", "unreadable"]))
+        files.update({"masks": DIR, "masks/readme.txt": b"no masks here", "junk.png": b"\x89PNG not really",
+                      "small.png": _png(40)})
+        args["--source"] = {"empty": "masks:", "missing": "masks:{d}/nope", "no-masks": "masks:{d}/masks",
+                            "not-image": "masks:{d}/junk.png", "too-small": "masks:{d}/small.png",
+                            "unreadable": "masks:{d}/small.png"}[kind]
+        args["--size"] = "32"  # a crop of 64 px: larger than small.png
+        which = f"masks {kind}"
+    else:
+        kind = draw(st.sampled_from(OUT_KINDS))
+        args["--out"], ro = bad_out(kind, "m.npy")
+        which = f"out {kind}"
+    return Case("repro", ["map", *opts(args)], files, ro, which, ("small.png",) if which == "masks unreadable" else ())
+
+
+@st.composite
+def viewshed_case(draw):
+    m = draw(st.integers(8, 16))
+    files = {"ok.npy": npy(base_map(m)), "out": DIR}
+    args = {"--heights": "{d}/ok.npy", "--sensor": "0,0", "--out": "{d}/out/g.npy"}
+    which = draw(st.sampled_from(["heights", "sensor", "sensor-text", "sensor-height", "top", "top-low", "model",
+                                  "out"]))
+    ro = None
+    if which == "heights":  # a map with no street is a fine map for one sensor's viewshed
+        which = with_heights(draw, files, args, m, [k for k in HEIGHT_KINDS if k != "no-street"])
+    elif which == "sensor":
+        big = st.integers(m, 10**12)
+        r, c = draw(st.one_of(st.tuples(big, st.integers(0, m - 1)), st.tuples(st.integers(0, m - 1), big),
+                              st.tuples(st.integers(-(10**6), -1), st.integers(-5, m - 1))))
+        args["--sensor"] = f"{r},{c}"
+    elif which == "sensor-text":
+        args["--sensor"] = draw(st.one_of(st.sampled_from(["", "1", "1,2,3", "1.5,2", "a,b", ",", "0, x", "0;0"]),
+                                          TEXT.filter(lambda t: t.count(",") != 1)))
+    elif which == "sensor-height":
+        args["--sensor-height"] = draw(bad_float(lambda v: v >= 0))
+    elif which == "top":
+        args["--top"] = draw(bad_float(lambda v: v > 0))
+    elif which == "top-low":  # below the tallest building (0.6)
+        args["--top"] = repr(draw(st.floats(min_value=1e-6, max_value=0.6, exclude_max=True)))
+    elif which == "model":
+        args["--model"] = draw(bad_choice(("sweep", "r3")))
+    else:
+        kind = draw(st.sampled_from(OUT_KINDS))
+        args["--out"], ro = bad_out(kind, "g.npy")
+        which = f"out {kind}"
+    return blocked(Case("repro", ["viewshed", *opts(args)], files, ro, which))
+
+
+def _weights_ok(t, k):
+    try:
+        w = [float(v) for v in t.split(",")]
+    except ValueError:
+        return False
+    return len(w) == k and all(np.isfinite(v) and v >= 0 for v in w) and any(v > 0 for v in w)
+
+
+@st.composite
+def place_case(draw):
+    m = draw(st.integers(8, 14))
+    files = {"ok.npy": npy(base_map(m)), "out": DIR, "junk.pt": b"not a model", "res.json": b'{"sensors": []}',
+             "adir.pt": DIR}
+    args = {"--heights": "{d}/ok.npy", "--quiet": None, "--out": "{d}/out/r.json"}
+    which = draw(st.sampled_from(["heights", "heights-anywhere", "k", "target", "eps", "weights", "max-sensors",
+                                  "seed", "sensor-height", "top", "sample-eps", "memory", "max-table-gib", "method",
+                                  "model", "gain", "device", "out"]))
+    ro = None
+    argv_extra = ["--quiet"]
+    if which == "heights":
+        which = with_heights(draw, files, args, m, HEIGHT_KINDS)
+    elif which == "heights-anywhere":
+        argv_extra.append("--anywhere")
+        which = with_heights(draw, files, args, m, [k for k in HEIGHT_KINDS if k != "no-street"])
+    elif which == "k":
+        args["--k"] = draw(bad_int(lambda v: 1 <= v <= 100))
+    elif which == "target":
+        args["--target"] = draw(bad_float(lambda v: 0 < v <= 1))
+    elif which == "eps":
+        args["--eps"] = draw(bad_float(lambda v: 0 <= v < 1))
+    elif which == "weights":
+        args["--weights"] = draw(st.one_of(
+            st.lists(st.floats(0, 2).map(lambda v: f"{v:g}"), min_size=0, max_size=6).map(",".join),
+            st.lists(st.sampled_from(["1", "0.5", "nan", "inf", "-1", "", "x", "0"]), min_size=1, max_size=4).map(
+                ",".join),
+            TEXT).filter(lambda t: not _weights_ok(t, 3)))
+    elif which == "max-sensors":
+        args["--max-sensors"] = draw(bad_int(lambda v: v >= 1))
+    elif which == "seed":
+        args["--seed"] = draw(bad_int(lambda v: v >= 0))
+    elif which == "sensor-height":
+        args["--sensor-height"] = draw(bad_float(lambda v: v >= 0))
+    elif which == "top":
+        args["--top"] = draw(bad_float(lambda v: v >= 0.6))  # below 0.6: the buildings stick out
+    elif which == "sample-eps":
+        args["--method"] = "stochastic"
+        args["--sample-eps"] = draw(bad_float(lambda v: 0 < v < 1))
+    elif which == "memory":
+        args["--memory"] = draw(bad_choice(("auto", "table", "streamed")))
+    elif which == "max-table-gib":
+        args["--max-table-gib"] = draw(bad_float(lambda v: v >= 0, float32=False))
+    elif which == "method":
+        args["--method"] = draw(bad_choice(PLAIN_METHODS + ("surrogate",)) | st.just("surrogate"))
+    elif which == "model":
+        kind = draw(st.sampled_from(["junk", "json", "npy", "folder", "missing", "no-surrogate"]))
+        args["--model"] = {"junk": "{d}/junk.pt", "json": "{d}/res.json", "npy": "{d}/ok.npy", "folder": "{d}/adir.pt",
+                           "missing": "{d}/nope.pt", "no-surrogate": "{d}/junk.pt"}[kind]
+        args["--device"] = "cpu"
+        if kind != "no-surrogate":
+            args["--method"] = "surrogate"
+        which = f"model {kind}"
+    elif which == "gain":
+        args["--gain"] = draw(bad_choice(("auto", "G", "V")))
+    elif which == "device":
+        args["--device"] = draw(TEXT.filter(lambda t: t not in ("auto", "cpu") and not t.startswith("cuda")))
+    else:
+        kind = draw(st.sampled_from(OUT_KINDS))
+        args["--out"], ro = bad_out(kind, "r.json")
+        which = f"out {kind}"
+    args.pop("--quiet")
+    return blocked(Case("repro", ["place", *opts(args), *argv_extra], files, ro, which))
+
+
+def _json_bad(text: str) -> bool:
+    try:
+        json.loads(text)
+    except (ValueError, RecursionError):
+        return True
+    return False
+
+
+BAD_K = st.one_of(st.sampled_from(["3", [3], True, None, 2.5, float("nan"), float("inf"), 0, -1, 101, 10**30,
+                                   {}]),
+                  st.integers(max_value=0), st.integers(min_value=101))
+BAD_WEIGHTS = st.one_of(
+    st.sampled_from(["1,0.5,0.25", 1, None, {}, [], True]),
+    st.lists(st.one_of(st.floats(0, 1), st.sampled_from([float("nan"), float("inf"), -1, "1", None, True, [1]])),
+             min_size=1, max_size=3).filter(
+        lambda w: not all(isinstance(v, float) and np.isfinite(v) and v >= 0 for v in w)),
+)
+BAD_TOP = st.one_of(st.sampled_from(["1", None, True, [1], float("nan"), float("inf"), 0, -1]),
+                    st.floats(max_value=0.6, exclude_max=True, allow_nan=False))
+BAD_SH = st.one_of(st.sampled_from(["0", None, True, [0], float("nan"), float("inf")]),
+                   st.floats(max_value=-1e-300, allow_nan=False))
+BAD_CAND = st.one_of(st.sampled_from([None, 1, ["street"], True]), TEXT).filter(
+    lambda v: v not in ("street", "anywhere"))
+
+
+@st.composite
+def bad_sensors_file(draw, m):
+    """(what, file content) of a sensors file that is bad for the map (street sensors)."""
+    kind = draw(st.sampled_from(["not-json", "truncated", "deep", "bad-utf8", "empty", "not-pairs", "pair-shape",
+                                 "pair-type", "off-map", "on-building", "parameters", "parameters-type",
+                                 "weights-for-k", "no-sensors"]))
+    good = {"sensors": [[0, 0], [m - 1, m - 1]], "parameters": {"k": 3, "weights": [1, 0.5, 0.25]}}
+    enc = lambda o: json.dumps(o).encode()  # noqa: E731 - NaN and Infinity are written as JSON's extension
+    if kind == "not-json":
+        return kind, draw(TEXT.filter(_json_bad)).encode()
+    if kind == "truncated":
+        t = json.dumps(good)
+        return kind, t[: draw(st.integers(0, len(t) - 1))].encode()
+    if kind == "deep":
+        return kind, (draw(st.sampled_from(["[", "{\"a\":"])) * draw(st.integers(3000, 200000))).encode()
+    if kind == "bad-utf8":
+        return kind, b"\xff\xfe" + draw(st.binary(max_size=50))
+    if kind == "empty":
+        return kind, b""
+    if kind == "not-pairs":
+        v = draw(st.sampled_from([5, "abc", {"a": 1}, True, 1.5, [1, 2]]))
+        return kind, enc(v if draw(st.booleans()) and not isinstance(v, list) else {"sensors": v})
+    if kind == "pair-shape":
+        return kind, enc({"sensors": [[0, 0], draw(st.sampled_from([[0], [0, 0, 0], [], [[0, 0]], 0]))]})
+    if kind == "pair-type":
+        v = draw(st.sampled_from([1.5, "1", True, None, float("nan"), float("inf"), 1e30, 10**30, [0], {}]))
+        return kind, enc({"sensors": [[0, 0], [v, 0] if draw(st.booleans()) else [0, v]]})
+    if kind == "off-map":
+        big = st.integers(m, 10**15)
+        rc = draw(st.one_of(st.tuples(big, st.integers(0, m - 1)), st.tuples(st.integers(0, m - 1), big),
+                            st.tuples(st.integers(-(10**6), -1), st.integers(0, m - 1))))
+        return kind, enc({"sensors": [[0, 0], list(rc)]})
+    if kind == "on-building":
+        return kind, enc({"sensors": [[0, 0], [draw(st.integers(2, 4)), draw(st.integers(2, 4))]]})
+    if kind == "parameters":
+        key = draw(st.sampled_from(["k", "weights", "top", "sensor_height", "candidates"]))
+        val = draw({"k": BAD_K, "weights": BAD_WEIGHTS, "top": BAD_TOP, "sensor_height": BAD_SH,
+                    "candidates": BAD_CAND}[key])
+        params = {} if key in ("k", "weights") else dict(good["parameters"])
+        params[key] = val
+        return f"parameters.{key}", enc({"sensors": good["sensors"], "parameters": params})
+    if kind == "parameters-type":
+        return kind, enc({"sensors": good["sensors"], "parameters": draw(st.sampled_from([[], "k=3", 3, True]))})
+    if kind == "weights-for-k":
+        return kind, enc({"sensors": good["sensors"], "parameters": {"k": 3, "weights": [1.0] * draw(
+            st.sampled_from([1, 2, 4, 5]))}})
+    return kind, enc(draw(st.sampled_from([{"other": []}, None, {"sensors": None}])))
+
+
+@st.composite
+def coverage_case(draw):
+    m = draw(st.integers(8, 14))
+    files = {"ok.npy": npy(base_map(m)), "good.json": json.dumps({"sensors": [[0, 0], [m - 1, 0]]}).encode(),
+             "adir.json": DIR}
+    args = {"--heights": "{d}/ok.npy", "--sensors": "{d}/good.json"}
+    extra = []
+    which = draw(st.sampled_from(["heights", "heights-anywhere", "sensors", "sensors-path", "k", "weights", "top",
+                                  "sensor-height"]))
+    if which == "heights":
+        which = with_heights(draw, files, args, m, HEIGHT_KINDS)
+    elif which == "heights-anywhere":
+        extra.append("--anywhere")
+        which = with_heights(draw, files, args, m, [k for k in HEIGHT_KINDS if k != "no-street"])
+    elif which == "sensors":
+        what, content = draw(bad_sensors_file(m))
+        files["s.json"] = content
+        args["--sensors"] = "{d}/s.json"
+        which = f"--sensors {what}"
+    elif which == "sensors-path":
+        args["--sensors"] = draw(st.sampled_from(["{d}/nope.json", "{d}/adir.json", "{d}/ok.npy/s.json", "{d}/ok.npy",
+                                                  "unreadable"]))
+        if args["--sensors"] == "unreadable":
+            args["--sensors"], which = "{d}/good.json", "--sensors unreadable"
+    elif which == "k":
+        args["--k"] = draw(bad_int(lambda v: 1 <= v <= 100))
+    elif which == "weights":
+        args["--weights"] = draw(st.one_of(
+            st.lists(st.floats(0, 2).map(lambda v: f"{v:g}"), min_size=0, max_size=6).map(",".join),
+            st.lists(st.sampled_from(["1", "nan", "-inf", "-0.5", "", "w"]), min_size=1, max_size=4).map(",".join),
+            TEXT).filter(lambda t: not _weights_ok(t, 3)))
+    elif which == "top":
+        args["--top"] = draw(bad_float(lambda v: v >= 0.6))
+    else:
+        args["--sensor-height"] = draw(bad_float(lambda v: v >= 0))
+    case = blocked(Case("repro", ["coverage", *opts(args), *extra], files, None, which))
+    if which == "--sensors unreadable":
+        case.unreadable = ("good.json",)
+    return case
+
+
+@fuzz(60)
+@given(case=map_case())
+def test_fuzz_map(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("map")
+
+
+@fuzz(70)
+@given(case=viewshed_case())
+def test_fuzz_viewshed(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("viewshed")
+
+
+@fuzz(90)
+@given(case=place_case())
+def test_fuzz_place(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("place")
+
+
+@fuzz(90)
+@given(case=coverage_case())
+def test_fuzz_coverage(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("coverage")
+
+
+# --------------------------------------------------------------------------------------------
+# python -m repro.study batch
+# --------------------------------------------------------------------------------------------
+
+
+def _items(text):
+    out = [v.strip() for v in text.split(",")]
+    return None if text.strip() and not all(out) else [v for v in out if v]
+
+
+def _methods_ok(text, empty_ok):
+    items = _items(text)
+    return items is not None and (empty_ok or items) and all(v in PLAIN_METHODS for v in items)
+
+
+def _seeds_ok(text, empty_ok):
+    items = _items(text)
+    return items is not None and (empty_ok or items) and all(_int_ok(v, lambda s: s >= 0) for v in items)
+
+
+def _thresholds_ok(text):
+    items = _items(text)
+    return items is not None and all(_float_ok(v, lambda t: 0 < t <= 1) for v in items)
+
+
+LIST_TEXT = st.text(st.sampled_from("lazyrndomgpstich,:- 0123456789.x"), max_size=14)
+
+
+@st.composite
+def study_case(draw):
+    files = {"out": DIR, "afile": b"x", "adir.pt": DIR}
+    args = {"--batch": "0", "--n-batches": "1", "--n-maps": "2", "--size": "16", "--crop-px": "32",
+            "--methods": "lazy", "--summary": "{d}/out/s.parquet", "--traces": "{d}/out/t.parquet"}
+    which = draw(st.sampled_from(["batch", "batch-range", "n-batches", "n-maps", "map-seed", "size", "crop-px",
+                                  "source", "methods", "seeds", "spread-methods", "spread-seeds", "where", "k", "eps",
+                                  "target", "thresholds", "max-sensors", "models", "table", "outputs"]))
+    ro = None
+    if which == "batch":
+        args["--batch"] = draw(bad_int(lambda v: v >= 0))
+    elif which == "batch-range":
+        n = draw(st.integers(1, 5))
+        args["--n-batches"], args["--batch"] = str(n), str(draw(st.integers(n, 10**6)))
+    elif which in ("n-batches", "n-maps"):
+        args[f"--{which}"] = draw(bad_int(lambda v: v >= 1))
+    elif which == "map-seed":
+        args["--map-seed"] = draw(bad_int(lambda v: v >= 0))
+    elif which == "size":
+        args["--size"] = draw(bad_int(lambda v: _size_ok(v, 32)))
+    elif which == "crop-px":
+        args["--crop-px"] = draw(bad_int(lambda v: 32 <= v <= 2048 and v % 16 == 0))
+    elif which == "source":
+        args["--source"] = draw(st.one_of(st.sampled_from(["masks:", "masks:{d}/nope", "osm"]),
+                                          TEXT.filter(lambda t: t != "synthetic" and not t.startswith("masks:"))))
+    elif which in ("methods", "spread-methods"):
+        args[f"--{which}"] = draw(st.one_of(st.sampled_from(["surrogate", "surrogate:nn", "lazy,,random", ",", "Lazy"]),
+                                            LIST_TEXT).filter(lambda t: not _methods_ok(t, which != "methods")))
+    elif which in ("seeds", "spread-seeds"):
+        args[f"--{which}"] = draw(st.one_of(st.sampled_from(["-1", "a", "1,,2", "1.5", "0,-3"]), LIST_TEXT).filter(
+            lambda t: not _seeds_ok(t, which != "seeds")))
+    elif which == "where":
+        args["--where"] = draw(bad_choice(("street", "anywhere")))
+    elif which == "k":
+        args["--k"] = draw(bad_int(lambda v: 1 <= v <= 100))
+    elif which == "eps":
+        args["--eps"] = draw(bad_float(lambda v: 0 <= v < 1))
+    elif which == "target":
+        args["--target"] = draw(bad_float(lambda v: 0 < v <= 1))
+    elif which == "thresholds":
+        args["--thresholds"] = draw(st.one_of(st.sampled_from(["0", "1.5", "nan", "0.7,,0.9", "-0.1", "x"]),
+                                              LIST_TEXT).filter(lambda t: not _thresholds_ok(t)))
+    elif which == "max-sensors":
+        args["--max-sensors"] = draw(bad_int(lambda v: v >= 1))
+    elif which == "models":
+        args["--methods"] = "lazy,surrogate:nn"
+        args["--models"] = draw(st.sampled_from(["nn", "=x", "nn=", "nn={d}/nope.pt", "nn={d}/adir.pt", "other=x.pt",
+                                                 ","]))
+    elif which == "table":
+        args["--table"] = draw(bad_choice(("auto", "no")))
+    else:
+        kind = draw(st.sampled_from(["same", "summary-dir", "traces-parent-file", "read-only", "read-only-sub",
+                                     "empty"]))
+        if kind == "same":
+            args["--traces"] = args["--summary"]
+        elif kind == "summary-dir":
+            args["--summary"] = "{d}/out"
+        elif kind == "traces-parent-file":
+            args["--traces"] = "{d}/afile/t.parquet"
+        elif kind == "empty":
+            args[draw(st.sampled_from(["--summary", "--traces"]))] = ""
+        else:
+            key = draw(st.sampled_from(["--summary", "--traces"]))
+            args[key], ro = bad_out(kind, "x.parquet")
+        which = f"outputs {kind}"
+    return Case("python -m repro.study", ["batch", *opts(args)], files, ro, which)
+
+
+@fuzz(60)
+@given(case=study_case())
+def test_fuzz_study_batch(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("study")
+
+
+# --------------------------------------------------------------------------------------------
+# python -m repro.surrogate data | plus | train
+# --------------------------------------------------------------------------------------------
+
+
+def manifest(name, seeds, eps=0.0, size=16, complete=True, with_files=False):
+    """(manifest dict, chunk files) of a small dataset; the files hold arrays of the right shapes."""
+    chunks, files = [], {}
+    for i, s in enumerate(seeds):
+        fs = {}
+        for key, arr in (("x", np.zeros((2, 4, size, size), np.float32)),
+                         ("y", np.zeros((2, 4, size, size), np.float32)),
+                         ("mask", np.zeros((2, size, size), np.uint8))):
+            rel = f"map{i:05d}.{key}.npy"
+            b = npy(arr)
+            if with_files:
+                files[rel] = b
+            fs[key] = {"path": rel, "sha256": "0" * 64, "bytes": len(b)}
+        chunks.append({"map": i, "map_seed": s, "split": "val" if i == 0 else "train", "n": 2, "files": fs})
+    params = {"eps": eps, "n_maps": len(seeds), "map_seed": seeds[0], "size": size, "crop_px": 2 * size,
+              "source": "synthetic", "val_fraction": 0.15, "split_seed": 0, "k": 3, "target": 0.5,
+              "max_sensors": 5, "label_weights": [1.0, 0.5, 0.25], "where": "street"}
+    return {"format": 1, "name": name, "kind": "greedy", "params": params, "chunks": chunks,
+            "complete": complete}, files
+
+
+MANIFEST_KINDS = ["missing", "no-manifest", "not-json", "truncated", "not-object", "format", "drop-key",
+                  "key-type", "chunk", "skipped", "bad-utf8", "manifest-is-folder", "unreadable"]
+
+
+@st.composite
+def bad_manifest(draw, folder, good):
+    """Files (relative to the case folder) of a dataset at ``folder`` whose manifest is bad."""
+    data, chunk_files = good
+    kind = draw(st.sampled_from(MANIFEST_KINDS))
+    files = {f"{folder}/{k}": v for k, v in chunk_files.items()}
+    mp = f"{folder}/manifest.json"
+    data = json.loads(json.dumps(data))
+    if kind == "missing":
+        return kind, {}
+    if kind == "unreadable":  # the caller makes the manifest unreadable
+        return kind, {**files, mp: json.dumps(data).encode()}
+    if kind == "no-manifest":
+        return kind, {folder: DIR}
+    if kind == "manifest-is-folder":
+        return kind, {mp: DIR}
+    if kind == "not-json":
+        return kind, {**files, mp: draw(TEXT.filter(_json_bad)).encode()}
+    if kind == "truncated":
+        t = json.dumps(data)
+        return kind, {**files, mp: t[: draw(st.integers(0, len(t) - 1))].encode()}
+    if kind == "bad-utf8":
+        return kind, {**files, mp: b"\xff\xfe\x00" + draw(st.binary(max_size=30))}
+    if kind == "not-object":
+        return kind, {**files, mp: json.dumps(draw(st.sampled_from([[], [data], 1, "x", None]))).encode()}
+    if kind == "format":
+        data["format"] = draw(st.one_of(st.sampled_from([None, "1", 2, 0, [1], True]), st.integers(2, 10**9)))
+        if data["format"] is None:
+            del data["format"]
+    elif kind == "drop-key":
+        del data[draw(st.sampled_from(["name", "params", "chunks"]))]
+    elif kind == "key-type":
+        key = draw(st.sampled_from(["name", "params", "chunks"]))
+        data[key] = draw(st.sampled_from([3, None, [], "x", {}]).filter(
+            lambda v: not (key == "name" and isinstance(v, str)) and not (key == "params" and isinstance(v, dict))
+            and not (key == "chunks" and isinstance(v, list))))
+    elif kind == "chunk":
+        c = data["chunks"][draw(st.integers(0, len(data["chunks"]) - 1))]
+        what = draw(st.sampled_from(["drop", "split", "n", "files", "file-entry", "indices", "not-dict", "map"]))
+        if what == "drop":
+            del c[draw(st.sampled_from(["map_seed", "split", "n", "files"]))]
+        elif what == "split":
+            c["split"] = draw(st.sampled_from(["test", "", None, 1, "Train"]))
+        elif what == "n":
+            c["n"] = draw(st.sampled_from([-1, "2", None, 1.5, True]))
+        elif what == "files":
+            del c["files"][draw(st.sampled_from(["x", "y", "mask"]))]
+        elif what == "file-entry":
+            f = c["files"][draw(st.sampled_from(["x", "y", "mask"]))]
+            key = draw(st.sampled_from(["path", "sha256", "bytes"]))
+            f[key] = draw(st.sampled_from([None, 3, [], -1, "12"]).filter(
+                lambda v: not (key == "bytes" and isinstance(v, int) and v >= 0)
+                and not (key != "bytes" and isinstance(v, str))))
+        elif what == "indices":
+            c["indices"] = draw(st.sampled_from([[5], [-1], "0", [0.5], [True, 1]]))
+        elif what == "map":
+            c["map"] = draw(st.sampled_from([None, "0", -1, 1.5]))
+        else:
+            data["chunks"][0] = draw(st.sampled_from([[], 1, "chunk", None]))
+        kind = f"chunk {what}"
+    else:
+        data["skipped"] = draw(st.sampled_from([{}, 1, [1], [{"why": "x"}], [{"map": "0"}]]))
+    return kind, {**files, mp: json.dumps(data).encode()}
+
+
+@st.composite
+def data_case(draw):
+    files = {"out": DIR, "afile": b"x"}
+    args = {"--out": "{d}/out/ds", "--name": "d0", "--eps": "0", "--n-maps": "2", "--map-seed": "0",
+            "--size": "16", "--crop-px": "32", "--target": "0.5", "--max-sensors": "5"}
+    which = draw(st.sampled_from(["eps", "n-maps", "map-seed", "size", "crop-px", "source", "val-fraction",
+                                  "split-seed", "target", "max-sensors", "out", "existing"]))
+    ro, unread = None, ()
+    if which == "eps":
+        args["--eps"] = draw(bad_float(lambda v: 0 <= v < 1))
+    elif which == "n-maps":
+        args["--n-maps"] = draw(bad_int(lambda v: v >= 2))
+    elif which in ("map-seed", "split-seed"):
+        args[f"--{which}"] = draw(bad_int(lambda v: v >= 0))
+    elif which == "size":
+        args["--size"] = draw(bad_int(lambda v: _size_ok(v, 32)))
+    elif which == "crop-px":
+        args["--crop-px"] = draw(bad_int(lambda v: 32 <= v <= 2048 and v % 16 == 0))
+    elif which == "source":
+        args["--source"] = draw(st.one_of(st.sampled_from(["masks:", "osm"]),
+                                          TEXT.filter(lambda t: t != "synthetic" and not t.startswith("masks:"))))
+    elif which == "val-fraction":
+        args["--val-fraction"] = draw(bad_float(lambda v: 0 < v < 1))
+    elif which == "target":
+        args["--target"] = draw(bad_float(lambda v: 0 < v <= 1))
+    elif which == "max-sensors":
+        args["--max-sensors"] = draw(bad_int(lambda v: v >= 1))
+    elif which == "out":
+        kind = draw(st.sampled_from(["is-file", "read-only", "read-only-sub", "empty", "through-file"]))
+        args["--out"], ro = {"is-file": ("{d}/afile", None), "read-only": ("{d}/ro", "ro"),
+                             "read-only-sub": ("{d}/ro/ds", "ro"), "empty": ("", None),
+                             "through-file": ("{d}/afile/ds", None)}[kind]
+        which = f"out {kind}"
+    else:  # a dataset folder already there, with a bad manifest or one of another setup
+        kind = draw(st.sampled_from(["bad", "other-params"]))
+        if kind == "bad":
+            what, mfiles = draw(bad_manifest("out/ds", manifest("d0", [0, 1])))
+            if what in ("missing", "no-manifest"):  # nothing to resume: not a bad input
+                what, mfiles = "not-object", {"out/ds/manifest.json": b"[]"}
+            files.update(mfiles)
+            if what == "unreadable":
+                unread = ("out/ds/manifest.json",)
+            which = f"existing {what}"
+        else:
+            data, _ = manifest("d0", [0, 1])
+            data["params"]["eps"] = draw(st.sampled_from([0.5, 0.1]))
+            files["out/ds/manifest.json"] = json.dumps(data).encode()
+            which = "existing other-params"
+    return Case("python -m repro.surrogate", ["data", *opts(args)], files, ro, which, unread)
+
+
+@st.composite
+def plus_case(draw):
+    files = {"out": DIR, "afile": b"x"}
+    d0, deps = manifest("d0", [0, 1]), manifest("deps", [100, 101], eps=0.05)
+    args = {"--out": "{d}/out/dplus", "--d0": "{d}/d0", "--deps": "{d}/deps"}
+    which = draw(st.sampled_from(["d0", "deps", "fraction", "seed", "out", "shared", "differ", "incomplete",
+                                  "not-a-manifest"]))
+    ro, unread = None, ()
+    good = {"d0": d0, "deps": deps}
+    if which in ("d0", "deps"):
+        what, mfiles = draw(bad_manifest(which, good[which]))
+        files.update(mfiles)
+        other = "deps" if which == "d0" else "d0"
+        files[f"{other}/manifest.json"] = json.dumps(good[other][0]).encode()
+        if what == "unreadable":
+            unread = (f"{which}/manifest.json",)
+        which = f"--{which} {what}"
+    else:
+        if which == "shared":
+            deps = manifest("deps", [1, 101], eps=0.05)
+        elif which == "differ":
+            deps = manifest("deps", [100, 101], eps=0.05, size=draw(st.sampled_from([32, 64])))
+        elif which == "incomplete":
+            d0 = manifest("d0", [0, 1], complete=False)
+        files["d0/manifest.json"] = json.dumps(d0[0]).encode()
+        files["deps/manifest.json"] = json.dumps(deps[0]).encode()
+        if which == "fraction":
+            args["--fraction"] = draw(bad_float(lambda v: 0 <= v <= 1))
+        elif which == "seed":
+            args["--seed"] = draw(bad_int(lambda v: v >= 0))
+        elif which == "not-a-manifest":
+            files["ok.npy"] = npy(base_map(8))
+            args[draw(st.sampled_from(["--d0", "--deps"]))] = draw(st.sampled_from(["{d}/ok.npy", "{d}/afile"]))
+        elif which == "out":
+            kind = draw(st.sampled_from(["is-file", "read-only", "read-only-sub", "is-d0", "is-deps", "empty"]))
+            args["--out"], ro = {"is-file": ("{d}/afile", None), "read-only": ("{d}/ro", "ro"),
+                                 "read-only-sub": ("{d}/ro/dplus", "ro"), "is-d0": ("{d}/d0", None),
+                                 "is-deps": ("{d}/deps/", None), "empty": ("", None)}[kind]
+            which = f"out {kind}"
+    return Case("python -m repro.surrogate", ["plus", *opts(args)], files, ro, which, unread)
+
+
+BAD_CONFIG = st.one_of(
+    st.sampled_from(["", "{", "[1, 2]", "3", "null", '"paper"', "Paper", "{'growth_rate': 8}",
+                     '{"down_blocks": [2, 2], "up_blocks": [2]}', '{"down_blocks": [], "up_blocks": []}',
+                     '{"in_channels": 3}', '{"n_classes": 1}', '{"growth_rate": 0}', '{"growth_rate": 10000}',
+                     '{"dropout": 1.5}', '{"dropout": NaN}', '{"bottleneck_layers": -1}', '{"nope": 1}',
+                     '{"down_blocks": "2,2"}', '{"down_blocks": [2, 0], "up_blocks": [2, 2]}',
+                     '{"out_chans_first_conv": true}', '{"growth_rate": 8.0}']),
+    TEXT.filter(lambda t: t not in ("paper", "reduced") and _json_bad(t)),
+)
+
+
+@st.composite
+def train_case(draw):
+    files = {"out": DIR, "afile": b"x"}
+    good = manifest("d", [0, 1], with_files=True)
+    args = {"--data": "{d}/ds", "--out": "{d}/out/net", "--epochs": "1"}
+    which = draw(st.sampled_from(["config", "epochs", "batch-size", "lr", "seed", "val-eps", "max-train", "device",
+                                  "norm", "data", "chunk-file", "out", "checkpoint"]))
+    ro, unread = None, ()
+    if which == "data":
+        what, mfiles = draw(bad_manifest("ds", good))
+        files.update(mfiles)
+        if what == "unreadable":
+            unread = ("ds/manifest.json",)
+        which = f"--data {what}"
+    else:
+        files["ds/manifest.json"] = json.dumps(good[0]).encode()
+        files.update({f"ds/{k}": v for k, v in good[1].items()})
+        if which == "config":
+            args["--config"] = draw(BAD_CONFIG)
+        elif which in ("epochs", "batch-size"):
+            args[f"--{which}"] = draw(bad_int(lambda v: v >= 1))
+        elif which == "max-train":
+            args["--max-train"] = draw(bad_int(lambda v: v >= 2))
+        elif which == "lr":
+            args["--lr"] = draw(bad_float(lambda v: v > 0))
+        elif which == "seed":
+            args["--seed"] = draw(bad_int(lambda v: v >= 0))
+        elif which == "val-eps":
+            args["--val-eps"] = draw(bad_float(lambda v: 0 <= v < 1))
+        elif which == "device":
+            args["--device"] = draw(st.one_of(st.sampled_from(["gpu", "meta", "mps", "cuda:x", "CPU", ""]),
+                                              TEXT).filter(lambda t: t not in ("auto", "cpu")
+                                                           and not t.startswith("cuda") or t == "cuda:x"))
+        elif which == "norm":
+            args["--norm"] = draw(bad_choice(("sample", "global")))
+        elif which == "chunk-file":
+            key = draw(st.sampled_from(["map00000.x.npy", "map00001.y.npy", "map00001.mask.npy"]))
+            kind = draw(st.sampled_from(["missing", "size", "garbage", "dtype", "shape", "folder", "unreadable"]))
+            b = good[1][key]
+            if kind == "missing":
+                del files[f"ds/{key}"]
+            elif kind == "folder":
+                files[f"ds/{key}"] = DIR
+            elif kind == "unreadable":
+                unread = (f"ds/{key}",)
+            elif kind == "size":
+                files[f"ds/{key}"] = b[: draw(st.integers(0, len(b) - 1))]
+            else:  # the manifest's size, wrong content
+                if kind == "garbage":
+                    content = draw(st.binary(min_size=len(b), max_size=len(b)))
+                else:
+                    arr = np.load(io.BytesIO(b))
+                    arr = arr.astype(np.float64)[..., : arr.shape[-1] // 2] if kind == "dtype" else arr[:1]
+                    content = npy(arr)
+                files[f"ds/{key}"] = content
+                data = json.loads(json.dumps(good[0]))
+                i = int(key[3:8])
+                data["chunks"][i]["files"][key.split(".")[1]]["bytes"] = len(content)
+                files["ds/manifest.json"] = json.dumps(data).encode()
+            which = f"chunk file {key} {kind}"
+        elif which == "out":
+            kind = draw(st.sampled_from(["is-file", "read-only", "read-only-sub", "empty"]))
+            args["--out"], ro = {"is-file": ("{d}/afile", None), "read-only": ("{d}/ro", "ro"),
+                                 "read-only-sub": ("{d}/ro/net", "ro"), "empty": ("", None)}[kind]
+            which = f"out {kind}"
+        else:
+            files["out/net/checkpoint.pt"] = draw(st.one_of(st.just(DIR), st.binary(max_size=100)))
+            which = "damaged checkpoint"
+    return Case("python -m repro.surrogate", ["train", *opts(args)], files, ro, which, unread)
+
+
+@fuzz(45)
+@given(case=data_case())
+def test_fuzz_surrogate_data(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("data")
+
+
+@fuzz(45)
+@given(case=plus_case())
+def test_fuzz_surrogate_plus(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("plus")
+
+
+@fuzz(50)
+@given(case=train_case())
+def test_fuzz_surrogate_train(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("train")
+
+
+# --------------------------------------------------------------------------------------------
+# python -m repro.report index
+# --------------------------------------------------------------------------------------------
+
+ROW = {"id": "x", "claim": "c", "paper": "p", "reproduced": "r", "status": "reproduced", "report": "a.html",
+       "note": ""}
+
+
+@st.composite
+def report_case(draw):
+    files = {"out": DIR, "afile": b"x", "good.json": json.dumps([ROW]).encode(), "adir.json": DIR}
+    args = {"--profile": "ci", "--commit": "abc", "--out": "{d}/out/index.html"}
+    claims = ["{d}/good.json"]
+    which = draw(st.sampled_from(["claims", "claims-path", "out", "missing-profile"]))
+    ro, unread = None, ()
+    if which == "claims":
+        kind = draw(st.sampled_from(["not-json", "truncated", "bad-utf8", "empty", "not-list", "row-type", "drop",
+                                     "field-type", "status", "optional-type", "deep"]))
+        rows = [dict(ROW), dict(ROW, id="y")]
+        r = rows[draw(st.integers(0, 1))]
+        if kind == "not-json":
+            content = draw(TEXT.filter(_json_bad)).encode()
+        elif kind == "truncated":
+            t = json.dumps(rows)
+            content = t[: draw(st.integers(0, len(t) - 1))].encode()
+        elif kind == "bad-utf8":
+            content = b"\xff" + draw(st.binary(max_size=20))
+        elif kind == "empty":
+            content = b""
+        elif kind == "deep":
+            content = b"[" * draw(st.integers(5000, 100000))
+        elif kind == "not-list":
+            content = json.dumps(draw(st.sampled_from([ROW, 1, "x", None, True]))).encode()
+        elif kind == "row-type":
+            rows[1] = draw(st.sampled_from([1, "row", None, [ROW]]))
+            content = json.dumps(rows).encode()
+        else:
+            if kind == "drop":
+                del r[draw(st.sampled_from(["id", "claim", "paper", "reproduced", "status"]))]
+            elif kind == "field-type":
+                r[draw(st.sampled_from(["id", "claim", "paper", "reproduced", "status"]))] = draw(
+                    st.sampled_from([1, None, ["x"], {"a": 1}, True, 1.5]))
+            elif kind == "status":
+                r["status"] = draw(TEXT.filter(lambda t: t not in report.STATUSES))
+            else:
+                r[draw(st.sampled_from(["report", "note"]))] = draw(st.sampled_from([1, ["a"], {"b": 2}, True]))
+            content = json.dumps(rows).encode()
+        files["c.json"] = content
+        claims.insert(draw(st.integers(0, 1)), "{d}/c.json")
+        which = f"claims {kind}"
+    elif which == "claims-path":
+        claims.append(draw(st.sampled_from(["{d}/nope.json", "{d}/adir.json", "{d}/afile/c.json", "unreadable"])))
+        if claims[-1] == "unreadable":
+            claims[-1], unread = "{d}/good.json", ("good.json",)
+    elif which == "out":
+        kind = draw(st.sampled_from(OUT_KINDS))
+        args["--out"], ro = bad_out(kind, "index.html")
+        if kind == "parent-is-file":
+            args["--out"] = "{d}/afile/index.html"
+        which = f"out {kind}"
+    else:
+        del args["--profile"]
+    argv = ["index", "--claims", *claims, *opts(args)]
+    return Case("python -m repro.report", argv, files, ro, which, unread)
+
+
+@fuzz(45)
+@given(case=report_case())
+def test_fuzz_report_index(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("report")
+
+
+# --------------------------------------------------------------------------------------------
+# The harness against real processes, and the count
+# --------------------------------------------------------------------------------------------
+
+REAL = [
+    Case("repro", ["viewshed", "--heights", "{d}/h.npy", "--sensor", "0,0", "--out", "{d}/out/g.npy"],
+         {"h.npy": b"", "out": DIR}, None, "empty .npy"),
+    Case("repro", ["map", "--size", "32", "--seed", "-1", "--out", "{d}/out/m.npy"], {"out": DIR}, None,
+         "negative seed (argparse)"),
+    Case("python -m repro.study", ["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "2", "--size", "16",
+                                   "--crop-px", "32", "--thresholds", "0.7,x", "--summary", "{d}/out/s.parquet",
+                                   "--traces", "{d}/out/t.parquet"], {"out": DIR}, None, "bad thresholds"),
+    Case("python -m repro.surrogate", ["plus", "--out", "{d}/out/p", "--d0", "{d}/d0", "--deps", "{d}/d0"],
+         {"out": DIR, "d0/manifest.json": b"{corrupt"}, None, "corrupt manifest"),
+    Case("python -m repro.report", ["index", "--claims", "{d}/c.json", "--profile", "ci", "--commit", "x",
+                                    "--out", "{d}/out/i.html"], {"out": DIR, "c.json": b'{"id": 1}'}, None,
+         "claims not a list"),
+]
+
+
+def test_in_process_matches_real_processes(base):
+    """A few cases as real processes (started together), then in-process in the same folder: the
+    same exit code and the same error line, no traceback, nothing written by either."""
+    runs = []
+    for case in REAL:
+        d = Path(tempfile.mkdtemp(dir=base))
+        argv = lay_out(case, d)
+        proc = subprocess.Popen([sys.executable, "-m", MODULE[case.prog], *argv], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        runs.append((case, argv, d, snapshot(d), proc))
+    for case, argv, d, before, proc in runs:
+        out, err = proc.communicate(timeout=120)
+        what = (case.what, err)
+        assert "Traceback" not in err and proc.returncode == 2, what
+        lines = error_lines(err)
+        assert len(lines) == 1 and lines[0].startswith(case.prog) and ": error: " in lines[0], what
+        assert out == "" and snapshot(d) == before, what
+        rc, out2, err2 = call(case.prog, argv)
+        assert (rc, out2, error_lines(err2)) == (proc.returncode, out, lines), (case.what, err, err2)
+        assert snapshot(d) == before
+        TRIED[f"{case.prog} {case.argv[0]}"] += 1
+
+
+def test_zz_count(capsys):
+    """How many bad inputs were tried (all of them ended with exit 2 and one line)."""
+    total = sum(TRIED.values())
+    with capsys.disabled():
+        print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
+    if FUZZ_TESTS >= {"map", "viewshed", "place", "coverage", "study", "data", "plus", "train", "report"}:
+        assert total >= MIN_CASES, TRIED
+    else:
+        pytest.skip("not every fuzz test ran")
