@@ -245,3 +245,39 @@ def test_torch_threads_are_part_of_the_setup(tiny_dataset, tmp_path, monkeypatch
             set_torch_threads()
     finally:
         torch.set_num_threads(before)
+
+
+class _Payload:
+    """An object whose unpickling would run code (here: set a flag)."""
+
+    ran = False
+
+    def __reduce__(self):
+        return (_mark_ran, ())
+
+
+def _mark_ran():
+    _Payload.ran = True
+    return {}
+
+
+def test_a_model_file_cannot_run_code(tmp_path):
+    import torch
+
+    from repro.errors import ReproError
+    from repro.surrogate.train import load_model
+
+    torch.save({"config": {}, "state": {}, "payload": _Payload()}, tmp_path / "model.pt")
+    with pytest.raises(ReproError, match="not a model written by repro"):
+        load_model(tmp_path / "model.pt", "cpu")
+    assert not _Payload.ran
+
+
+@pytest.mark.parametrize("text", ['[1, 2]', '{"format": true, "chunks": []}', '"x"', '{"format": 1}', '{"format'])
+def test_a_malformed_manifest_is_one_error_for_library_callers_too(tmp_path, text):
+    from repro.errors import ReproError
+    from repro.surrogate.data import load_manifest
+
+    (tmp_path / "manifest.json").write_text(text)
+    with pytest.raises(ReproError, match="manifest"):
+        load_manifest(tmp_path)

@@ -228,13 +228,26 @@ def test_profiles_match_the_schema(profile):
     validate(config, str(ROOT / "schemas" / "config.schema.yaml"))
 
 
-@needs_snakemake
 @pytest.mark.parametrize("override, key", [
-    ("study:\n  n_map: 3\n", "n_map"),                      # misspelt
     ("surrogate:\n  train:\n    epochs: two\n", "two"),     # mistyped
     ("threds: 2\n", "threds"),                              # misspelt at the top
+    ("notebooks:\n  bounds:\n    milp_time_limit: -1\n", "-1"),  # out of range
 ])
-def test_a_bad_profile_fails_at_parse_time_naming_the_key(tmp_path, override, key):
+def test_the_schema_names_the_bad_key(override, key):
+    import yaml
+    from snakemake.exceptions import WorkflowError
+    from snakemake.utils import update_config, validate
+
+    config = yaml.safe_load((ROOT / "params" / "default.yaml").read_text())
+    update_config(config, yaml.safe_load(override))
+    with pytest.raises(WorkflowError) as err:
+        validate(config, str(ROOT / "schemas" / "config.schema.yaml"))
+    assert key in str(err.value) + str(err.value.__cause__ or "") + "".join(map(str, getattr(err.value, "args", ())))
+
+
+@needs_snakemake
+def test_a_bad_profile_fails_at_parse_time_naming_the_key(tmp_path):
+    override, key = "study:\n  n_map: 3\n", "n_map"  # misspelt
     bad = tmp_path / "bad.yaml"
     bad.write_text(override)
     r = subprocess.run(["snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path), "-n", "--configfile",

@@ -165,9 +165,13 @@ def load_manifest(path) -> Manifest:
         raise ReproError(f"no dataset manifest at {str(p)!r}; build the dataset first (python -m repro.surrogate data)")
     try:
         data = json.loads(p.read_text())
-    except json.JSONDecodeError as err:
-        raise ReproError(f"dataset manifest {str(p)!r} is not valid JSON ({err}); rebuild it") from None
-    if data.get("format") != FORMAT:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ReproError(f"dataset manifest {str(p)!r} is not valid JSON ({type(err).__name__}); rebuild it") from None
+    except OSError as err:
+        raise ReproError(f"cannot read dataset manifest {str(p)!r} ({err.strerror or type(err).__name__})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("chunks"), list):
+        raise ReproError(f"dataset manifest {str(p)!r} is not a manifest (a JSON object with 'chunks'); rebuild it")
+    if type(data.get("format")) is not int or data["format"] != FORMAT:  # true == 1 is not a format
         raise ReproError(f"dataset manifest {str(p)!r} has format {data.get('format')!r}, expected {FORMAT}; rebuild it")
     for name, src in data.get("params", {}).get("source_manifests", {}).items():  # a view: are its sources unchanged?
         sp = p.parent / src["path"]

@@ -318,7 +318,7 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     history, start = [], 0
     times = []
     scales = None
-    ck = torch.load(ck_path, map_location=dev, weights_only=False) if ck_path.exists() else None
+    ck = torch.load(ck_path, map_location=dev, weights_only=True) if ck_path.exists() else None
     if ck is not None and ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
         if not restart_if_changed:
             raise ReproError(f"the checkpoint in {str(out)!r} was made with another setup; remove it, use "
@@ -444,7 +444,7 @@ def load_model(path, device: str | None = None, channels_last: bool | None = Non
     dev = pick_device(device)
     set_torch_threads()  # $REPRO_TORCH_THREADS, when set: predictions depend on the thread count too
     try:
-        d = torch.load(p, map_location=dev, weights_only=False)
+        d = torch.load(p, map_location=dev, weights_only=True)  # tensors and plain data only: a file cannot run code
         config = TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()})
         model = FCDenseNet(config)
         model.load_state_dict(d["state"])
