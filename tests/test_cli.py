@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import read_only_folder
 from repro.cli import main
 from repro.coverage import coverage_fractions, psi_of
 from repro.visibility import viewshed
@@ -426,38 +427,6 @@ def test_viewshed_sensor_off_the_map_and_bad_model(tmp_path, capsys):
     _one_error(capsys, _main_rc(["viewshed", "--heights", m, "--sensor", "0,0", "--model", "x", "--out",
                                  str(tmp_path / "g.npy")]), "--model")
     assert _files(tmp_path) == ["m.npy"]
-
-
-@contextlib.contextmanager
-def read_only_folder(folder):
-    """``folder`` made read-only. root ignores the permission bits, so for root every attempt to
-    create something in the folder fails as it would for anyone else (EACCES)."""
-    import errno
-    import os
-
-    os.chmod(folder, 0o555)
-    real_open, real_mkdir = os.open, os.mkdir
-
-    def inside(path):
-        return os.path.abspath(os.fspath(path)).startswith(os.path.abspath(folder) + os.sep)
-
-    def fake_open(path, flags, mode=0o777, *, dir_fd=None):
-        if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT) and inside(path):
-            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
-        return real_open(path, flags, mode, dir_fd=dir_fd)
-
-    def fake_mkdir(path, mode=0o777, *, dir_fd=None):
-        if inside(path):
-            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
-        return real_mkdir(path, mode, dir_fd=dir_fd)
-
-    try:
-        if os.geteuid() == 0:
-            os.open, os.mkdir = fake_open, fake_mkdir
-        yield folder
-    finally:
-        os.open, os.mkdir = real_open, real_mkdir
-        os.chmod(folder, 0o755)
 
 
 @pytest.mark.parametrize("cmd", ["map", "viewshed", "place"])

@@ -34,6 +34,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import read_only_folder
 from repro import cli, report, study
 from repro.surrogate import __main__ as surrogate_cli
 
@@ -77,36 +78,6 @@ class Case:
     read_only: str | None = None
     what: str = ""
     unreadable: tuple = ()  # files that cannot be read
-
-
-@contextlib.contextmanager
-def read_only_folder(folder: Path):
-    """``folder`` read-only. root ignores permission bits, so for root every attempt to create
-    something inside fails the way it would for anyone else (EACCES)."""
-    os.chmod(folder, 0o555)
-    real_open, real_mkdir = os.open, os.mkdir
-    root = os.path.abspath(folder) + os.sep
-
-    def inside(path):
-        return os.path.abspath(os.fspath(path)).startswith(root)
-
-    def fake_open(path, flags, mode=0o777, *, dir_fd=None):
-        if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT) and inside(path):
-            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
-        return real_open(path, flags, mode, dir_fd=dir_fd)
-
-    def fake_mkdir(path, mode=0o777, *, dir_fd=None):
-        if inside(path):
-            raise PermissionError(errno.EACCES, "Permission denied", os.fspath(path))
-        return real_mkdir(path, mode, dir_fd=dir_fd)
-
-    try:
-        if os.geteuid() == 0:
-            os.open, os.mkdir = fake_open, fake_mkdir
-        yield
-    finally:
-        os.open, os.mkdir = real_open, real_mkdir
-        os.chmod(folder, 0o755)
 
 
 @contextlib.contextmanager
