@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from repro.errors import ReproError
+from repro.errors import ReproError, is_whole
 from repro.visibility import _as_candidates, _as_heights, _n_blocks, _sweep
 
 __all__ = [
@@ -62,11 +62,7 @@ def cell_area(shape: tuple[int, int]) -> float:
 
 def default_weights(k: int) -> np.ndarray:
     """The paper's weights ``w_i = 2^-(i-1)``: (1, 1/2, 1/4) for k = 3."""
-    try:
-        ok = not isinstance(k, bool) and int(k) == k and k >= 1
-    except (TypeError, ValueError, OverflowError):
-        ok = False
-    if not ok:
+    if not is_whole(k, 1):
         raise ReproError(f"k (the order of coverage) must be an integer >= 1, got {k!r}")
     return 0.5 ** np.arange(int(k), dtype=np.float64)
 

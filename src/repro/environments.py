@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from repro.errors import ReproError
+from repro.errors import ReproError, is_whole
 
 __all__ = [
     "Environment",
@@ -263,11 +263,7 @@ def sample_environment(
     if size < 2:
         raise ReproError(f"map size must be >= 2 cells, got {size}")
     crop_px = check_map_scale(size, None if crop_px is None else int(crop_px), source)
-    try:
-        seed_ok = not isinstance(seed, bool) and int(seed) == seed and seed >= 0
-    except (TypeError, ValueError, OverflowError):
-        seed_ok = False
-    if not seed_ok:
+    if not is_whole(seed, 0):
         raise ReproError(f"seed must be a whole number >= 0, got {seed!r}")
     if not (np.isfinite(top) and top >= 1.0):
         raise ReproError(f"top must be >= 1 (building heights are drawn U(0, 1)), got {top!r}")

@@ -31,3 +31,11 @@ def error_line(prog: str, err: BaseException) -> str:
     else:
         msg = str(err) or type(err).__name__
     return f"{prog}: error: {one_line(msg)}"
+
+
+def is_whole(value, minimum: int) -> bool:
+    """Is ``value`` a whole number (not a bool) >= ``minimum``? Never raises."""
+    try:
+        return not isinstance(value, bool) and int(value) == value and value >= minimum
+    except (TypeError, ValueError, OverflowError):
+        return False
