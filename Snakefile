@@ -20,6 +20,7 @@ include: "rules/study.smk"
 include: "rules/calibration.smk"
 include: "rules/surrogate.smk"
 include: "rules/reports.smk"
+include: "rules/city.smk"
 
 
 rule all:
@@ -27,3 +28,4 @@ rule all:
     input:
         f"{REPORTS}/index.html",
         expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),
+        f"{REPORTS}/figures/city_example.png",

@@ -28,6 +28,8 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   map_size: 32
   map_seed: 2000
   masks: null                 # a folder of Massachusetts-style masks: calibrated beside the synthetic maps
+  real: osm:helsinki,kotka     # real footprints (OSM extracts at 1 m) beside the synthetic maps; null: off
+  real_n_maps: null            # maps per scale of the real source (null: n_maps)
   methods: [lazy, parallel, random]
   n_batches: 1                # per scale
   k: 3

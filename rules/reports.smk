@@ -53,6 +53,7 @@ def analysis_params(wildcards, input, output):
                      model_paths=dict(zip(NETS, map(str, input.models))), max_sensors=S["max_sensors"])
     if wildcards.name == "calibration":
         extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
+                     maps_needed=S["n_maps"] + sum(d["n_maps"] for d in N["datasets"].values()),
                      **{key: C[key] for key in ("crops", "n_maps", "map_size", "map_seed", "max_sensors",
                                                  "sensitivity_maps")})
     return nb_params(wildcards.name, **extra)

@@ -10,7 +10,7 @@ definitions:
   seed: {type: integer, minimum: 0}
   fraction: {type: number, exclusiveMinimum: 0, maximum: 1}
   eps: {type: number, minimum: 0, exclusiveMaximum: 1}
-  source: {type: string, pattern: "^(synthetic|masks:.+)$"}
+  source: {type: string, pattern: "^(synthetic|masks:.+|osm:.+)$", description: "synthetic, masks:DIR or osm:SPEC (real footprints, e.g. osm:helsinki,kotka)"}
   method: {type: string, enum: [greedy, lazy, stochastic, parallel, random]}
   dataset:
     type: object
@@ -20,7 +20,7 @@ definitions:
       eps: {type: number, minimum: 0, exclusiveMaximum: 1}
       n_maps: {type: integer, minimum: 2}
       map_seed: {$ref: "#/definitions/seed"}
-required: [profile, reports_dir, timeout, threads, map, study, calibration, surrogate, notebooks]
+required: [profile, reports_dir, timeout, threads, map, city, study, calibration, surrogate, notebooks]
 properties:
   profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
   reports_dir: {type: string, description: "where rendered reports go"}
@@ -35,6 +35,17 @@ properties:
       crop_px: {$ref: "#/definitions/count"}
       seed: {$ref: "#/definitions/seed"}
       source: {$ref: "#/definitions/source"}
+  city:
+    type: object
+    additionalProperties: false
+    required: [source, bbox, cell_m, k, target, mount_m]
+    properties:
+      source: {type: string}
+      bbox: {type: array, items: {type: number}, minItems: 4, maxItems: 4}
+      cell_m: {type: number, exclusiveMinimum: 0}
+      k: {$ref: "#/definitions/count"}
+      target: {type: number, exclusiveMinimum: 0, maximum: 1}
+      mount_m: {type: number, minimum: 0}
   study:
     type: object
     additionalProperties: false
@@ -64,6 +75,8 @@ properties:
       map_size: {$ref: "#/definitions/count"}
       map_seed: {$ref: "#/definitions/seed"}
       masks: {type: ["string", "null"]}
+      real: {type: ["string", "null"], pattern: "^osm:.+$", description: "real footprints (osm:SPEC) calibrated beside the synthetic maps at the crops that fit; null: none"}
+      real_n_maps: {type: ["integer", "null"], minimum: 2, description: "maps per scale of the real source (null: n_maps)"}
       methods: {type: array, minItems: 1, items: {$ref: "#/definitions/method"}}
       n_batches: {$ref: "#/definitions/count"}
       k: {$ref: "#/definitions/count"}
@@ -171,6 +184,8 @@ properties:
         additionalProperties: false
         properties:
           alpha: {$ref: "#/definitions/fraction"}
+          rel_tol: {type: number, exclusiveMinimum: 0, description: "synthetic matches real on a statistic within this relative difference"}
+          ks_tol: {$ref: "#/definitions/fraction", description: "... and within this Kolmogorov-Smirnov distance on a distribution"}
       geometry:
         type: object
         additionalProperties: false

@@ -62,3 +62,68 @@ def test_sensitivity_rows():
     df = cal.sensitivity([2000, 2001], 32, 64, {"base": {}, "top": {"top": 1.5}, "high": {"sensor_height": 0.1}})
     assert len(df) == 6 and set(df["variant"]) == {"base", "top", "high"}
     assert isinstance(df["n90"].dtype, pd.Int64Dtype)
+
+
+def test_source_kinds_and_notes():
+    assert [cal.source_kind(s) for s in ("synthetic", "masks", "masks:/x", "osm:kotka")] == ["synthetic", "masks", "masks",
+                                                                                            "real"]
+    assert cal.source_label("osm:helsinki,kotka") == "real (helsinki, kotka)"
+    note = cal.maps_note("osm:helsinki,kotka", 30, 128, [256, 512])
+    assert note.startswith("real (helsinki, kotka) maps: 30 per scale, 128 x 128 cells") and "512 px (4 m per cell)" in note
+    with pytest.raises(ValueError):
+        cal.source_kind("elsewhere")
+
+
+def test_synthetic_against_real_and_the_verdict():
+    seeds = [2000, 2001, 2002, 2003]
+    syn = cal.map_morphology("synthetic", seeds, 32, 64)
+    real = cal.map_morphology("osm:helsinki,kotka", seeds, 32, 64)
+    t, pooled = real
+    assert list(t["map_seed"]) == seeds and set(t["extract"]) <= {"helsinki", "kotka"}
+    assert set(pooled["by_extract"]) == set(t["extract"])
+    for s, env_src in ((2000, "osm:helsinki,kotka"),):
+        env = sample_environment(32, s, source=env_src, crop_px=64)
+        assert t.loc[0, "building_fraction"] == pytest.approx(env.building_fraction)
+    same = cal.compare_morphology(syn, syn)
+    assert same["matches"].all() and (same["relative difference"] == 0).all()
+    assert (same["KS distance"].fillna(0) == 0).all()
+    cmp = cal.compare_morphology(syn, real)
+    assert len(cmp) == len(same) and set(cmp["group"]) == {"morphology"}
+    su, tr, _ = study.run_batch(range(4), n_maps=4, map_seed=2000, size=32, crop_px=64)
+    g = cal.greedy_statistics(su, tr)
+    assert g["maps"] == 4 and g["n90_q1_all"] <= g["n90_median_all"] <= g["n90_q3_all"]
+    ga = cal.compare_greedy(g, g)
+    v = cal.verdict(pd.concat([same, ga], ignore_index=True))
+    assert v["within"] and v["adequate"] and v["recommendation"] == "synthetic" and "within 25%" in v["text"]
+    worse = dict(g, n90_median_built=2 * g["n90_median_built"] + 1, n90_built=g["n90_built"] * 2 + 1)
+    v2 = cal.verdict(pd.concat([cmp, cal.compare_greedy(worse, g)], ignore_index=True))
+    assert not v2["adequate"] and v2["recommendation"] == "real" and "recommended" in v2["text"]
+    assert "sensors for 90% order 3, maps with buildings (median)" in v2["differs"]
+    only_morph = cal.verdict(pd.concat([cmp.assign(matches=[False] + [True] * (len(cmp) - 1)), ga], ignore_index=True))
+    assert only_morph["adequate"] and not only_morph["within"] and only_morph["differs"] == [cmp.loc[0, "statistic"]]
+
+
+def test_verdict_keeps_the_generator_when_the_extracts_are_too_small():
+    """Real footprints are recommended only when their extracts hold a crop per map the profile
+    draws; otherwise the generator stays the default and the outcome says what is missing."""
+    import pandas as pd
+
+    rows = pd.DataFrame([
+        {"group": "greedy", "statistic": "sensors for 90% order 3, maps with buildings (median)", "synthetic": 30.0,
+         "real": 18.0, "relative difference": 0.67, "KS distance": 0.5, "matches": False},
+        {"group": "morphology", "statistic": "building fraction", "synthetic": 0.2, "real": 0.2,
+         "relative difference": 0.0, "KS distance": 0.05, "matches": True},
+    ])
+    free = cal.verdict(rows)
+    assert free["recommendation"] == "real" and free["feasible"]
+    small = cal.verdict(rows, capacity=88, needed=94)
+    assert small["recommendation"] == "synthetic" and not small["feasible"]
+    assert "88 non-overlapping crops" in small["short"] and "94 maps" in small["short"]
+    assert "no two maps share ground" in small["rule"]
+    assert cal.verdict(rows, capacity=94, needed=94)["recommendation"] == "real"
+
+
+def test_independent_crops_of_the_bundled_extracts():
+    # Helsinki 1698 x 1065 px and Kotka 2230 x 2199 px at 1 m: 6 x 4 + 8 x 8 crops of 256 px
+    assert cal.independent_crops("osm:helsinki,kotka", 256) == 24 + 64
+    assert cal.independent_crops("osm:helsinki", 512) == 3 * 2

@@ -96,6 +96,26 @@ def test_mask_errors(tmp_path):
         sample_environment(32, 0, crop_px=48)
 
 
+def test_sources_checked_and_osm_scale():
+    from repro.environments import DEFAULT_REAL, check_map_scale, check_source
+
+    for ok in ("synthetic", "masks:somewhere", DEFAULT_REAL, "osm:bubenec"):
+        assert check_source(ok) == ok
+    for bad in ("osm", "osm:", "masks:", "Synthetic", "osm:tokyo"):
+        with pytest.raises(ReproError):
+            check_source(bad)
+    # an osm source takes the masks' size range (2..4096) and crops that fit every extract
+    assert check_map_scale(8, 16, DEFAULT_REAL) == 16
+    assert check_map_scale(128, None, DEFAULT_REAL) == 256
+    with pytest.raises(ReproError, match="multiple"):
+        check_map_scale(128, 300, DEFAULT_REAL)
+    with pytest.raises(ReproError, match="does not fit"):
+        check_map_scale(128, 1152, DEFAULT_REAL)  # Helsinki is 1065 px wide
+    env = sample_environment(32, 3, DEFAULT_REAL, crop_px=64)
+    assert env.meta["spec"] == DEFAULT_REAL and env.meta["metres_per_cell"] == 2 and env.heights.shape == (32, 32)
+    assert np.all((env.heights == 0) == (env.labels == 0))
+
+
 def test_synthetic_environment_deterministic():
     a = sample_environment(64, seed=5)
     b = sample_environment(64, seed=5)

@@ -1,6 +1,7 @@
 """Fuzzing the command lines with generated bad input (issue 7, deliverable 2).
 
-Every ``repro`` command (map, viewshed, place, coverage) and every ``python -m`` entry point the
+Every ``repro`` command (map, import, viewshed, place, coverage, and the metric flags of a map
+bundle) and every ``python -m`` entry point the
 workflow's rules call (``repro.study batch``, ``repro.surrogate data | plus | train``,
 ``repro.report index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
 inf, negative and huge values, empty, truncated and non-array files, malformed JSON and
@@ -667,6 +668,117 @@ def test_fuzz_coverage(base, case):
 
 
 # --------------------------------------------------------------------------------------------
+# repro import, and the metric flags of a map bundle
+# --------------------------------------------------------------------------------------------
+
+# one building near Helsinki (lon/lat), with a height property: a footprint file that imports
+GOOD_FP = json.dumps({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"h": 12.0},
+    "geometry": {"type": "Polygon", "coordinates": [[[24.9400, 60.1650], [24.9405, 60.1650], [24.9405, 60.1653],
+                                                    [24.9400, 60.1653], [24.9400, 60.1650]]]}}]}).encode()
+
+
+def _bbox_ok(text) -> bool:
+    try:
+        w, s_, e, n = (float(v) for v in text.split(","))
+    except ValueError:
+        return False
+    return all(np.isfinite(v) for v in (w, s_, e, n)) and -180 <= w < e <= 180 and -90 <= s_ < n <= 90
+
+
+@st.composite
+def import_case(draw):
+    files = {"fp.geojson": GOOD_FP, "adir": DIR, "junk.tif": draw(st.binary(max_size=64)),
+             "junk.pbf": draw(st.binary(max_size=64)), "junk.geojson": draw(st.binary(max_size=64))}
+    args = {"--out": "{d}/city.npy"}
+    src = "{d}/fp.geojson"
+    which = draw(st.sampled_from(["bbox", "bbox-outside", "cell", "cell-huge", "source", "column", "storey",
+                                  "default-height", "top", "crs", "out", "out-ext", "dtm"]))
+    if which == "bbox":
+        args["--bbox"] = draw(st.one_of(TEXT, st.lists(st.floats(-400, 400).map(lambda v: f"{v:g}"), min_size=0,
+                                                       max_size=6).map(",".join)).filter(lambda t: not _bbox_ok(t)))
+    elif which == "bbox-outside":
+        w = draw(st.floats(-170, 20))
+        s_ = draw(st.floats(-80, 50))
+        args["--bbox"] = f"{w:.4f},{s_:.4f},{w + 1:.4f},{s_ + 1:.4f}"
+    elif which == "cell":
+        args["--cell-m"] = draw(bad_float(lambda v: v > 0))
+    elif which == "cell-huge":
+        args["--cell-m"] = draw(st.sampled_from(["0.0001", "1e-5", "0.00003"]))
+    elif which == "source":
+        src = draw(st.sampled_from(["{d}/nope.pbf", "{d}/adir", "{d}/junk.tif", "{d}/junk.pbf", "{d}/junk.geojson",
+                                    "{d}/fp.txt", "bundled:", "bundled:nowhere"]))
+        if src == "{d}/fp.txt":
+            files["fp.txt"] = GOOD_FP
+    elif which == "column":
+        args["--height-column"] = draw(st.sampled_from(["height", "H", "", "geometry2", "levels"]))
+    elif which == "storey":
+        args["--storey-m"] = draw(bad_float(lambda v: v > 0))
+    elif which == "default-height":
+        args["--default-height-m"] = draw(bad_float(lambda v: v > 0))
+    elif which == "top":
+        args["--top-m"] = draw(bad_float(lambda v: v > 0))
+    elif which == "crs":
+        args["--crs"] = draw(st.sampled_from(["EPSG:4326", "EPSG:99999999", "nonsense", "EPSG:3857", "+proj=longlat"]))
+    elif which == "out":
+        args["--out"] = draw(st.sampled_from(["{d}/missing/city.npy", "{d}/adir", "{d}/ro/city.npy", ""]))
+    elif which == "out-ext":
+        args["--out"] = draw(st.sampled_from(["{d}/city.tif", "{d}/city", "{d}/city.json"]))
+    else:
+        files["a.tif"] = b""
+        args["--dtm"] = "{d}/a.tif"
+    ro = "ro" if args["--out"] == "{d}/ro/city.npy" else None
+    return Case("repro", ["import", src, *opts(args)], files, ro, which)
+
+
+@st.composite
+def metric_flag_case(draw):
+    """A map bundle, and one metric flag wrong (or a metric flag on a plain map, or a domain flag
+    on a metric one)."""
+    h = base_map(12) * np.float32(0.01)
+    side = {"format": "repro-map/1", "shape": [12, 12], "cell_m": 2.0, "top_m": 10.0, "crs": "EPSG:32635",
+            "crs_wkt": None, "transform": [2.0, 0.0, 385412.0, 0.0, -2.0, 6673150.0]}
+    files = {"city.npy": npy(h.astype(np.float32)), "city.json": json.dumps(side).encode(),
+             "plain.npy": npy(base_map(12))}
+    cmd = draw(st.sampled_from(["place", "coverage", "viewshed"]))
+    args = {"--heights": "{d}/city.npy"}
+    which = draw(st.sampled_from(["mount", "top", "plain", "domain", "sidecar-shape", "sidecar-junk", "top-low"]))
+    if which == "mount":
+        args["--mount-m"] = draw(bad_float(lambda v: v >= 0))
+    elif which == "top":
+        args["--top-m"] = draw(bad_float(lambda v: v > 0))
+    elif which == "plain":
+        args["--heights"] = "{d}/plain.npy"
+        args[draw(st.sampled_from(["--mount-m", "--top-m"]))] = "4"
+    elif which == "domain":
+        args[draw(st.sampled_from(["--top", "--sensor-height"]))] = "0.5"
+    elif which == "sidecar-shape":
+        side["shape"] = [draw(st.integers(1, 30)), 13]
+        files["city.json"] = json.dumps(side).encode()
+    elif which == "sidecar-junk":
+        key = draw(st.sampled_from(["cell_m", "top_m", "transform", "shape"]))
+        side[key] = draw(st.sampled_from([None, -1, 0, "x", [1, 2], float("nan")]))
+        files["city.json"] = json.dumps(side).encode()
+    else:  # a top below the buildings (0.14 m here) clips them, which is exact only for sensors below it
+        args["--top-m"], args["--mount-m"] = "0.1", "5"
+    tail = {"place": ["--out", "{d}/r.json"], "coverage": [], "viewshed": ["--sensor", "0,0", "--out", "{d}/g.npy"]}
+    return Case("repro", [cmd, *opts(args), *tail[cmd]], files, None, f"{cmd} {which}")
+
+
+@fuzz(60)
+@given(case=import_case())
+def test_fuzz_import(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("import")
+
+
+@fuzz(50)
+@given(case=metric_flag_case())
+def test_fuzz_metric_flags(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("metric")
+
+
+# --------------------------------------------------------------------------------------------
 # python -m repro.study batch
 # --------------------------------------------------------------------------------------------
 
@@ -1181,7 +1293,8 @@ def test_zz_count(capsys):
     total = sum(TRIED.values())
     with capsys.disabled():
         print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
-    if FUZZ_TESTS >= {"map", "viewshed", "place", "coverage", "study", "data", "plus", "train", "report"}:
+    if FUZZ_TESTS >= {"map", "import", "metric", "viewshed", "place", "coverage", "study", "data", "plus", "train",
+                      "report"}:
         assert total >= MIN_CASES, TRIED
     else:
         pytest.skip("not every fuzz test ran")

@@ -1,4 +1,4 @@
-"""The command line: ``repro map | viewshed | place | coverage``.
+"""The command line: ``repro map | import | viewshed | place | coverage``.
 
 Bad input gets one line on stderr (``repro: error: ...``) and exit code 2; outputs are written to
 a temporary name and renamed, so a failed run never leaves a half-written file.
@@ -104,6 +104,25 @@ top_arg = number(0, lo_open=True, what="top (the domain top)")
 sensor_height_arg = number(0, what="sensor height")
 
 
+def _bbox_arg(text: str) -> tuple[float, float, float, float]:
+    try:
+        w, s, e, n = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a bbox is W,S,E,N: four numbers in degrees (lon/lat), got {text!r}") from None
+    if not all(np.isfinite(v) for v in (w, s, e, n)) or not (-180 <= w < e <= 180 and -90 <= s < n <= 90):
+        raise argparse.ArgumentTypeError(f"a bbox is W,S,E,N in degrees with W < E, S < N, lon in -180..180 and lat in "
+                                         f"-90..90, got {text!r}")
+    return w, s, e, n
+
+
+def _metric_args(p, default_top: str = "") -> None:
+    """``--mount-m`` and ``--top-m``: metres, for maps with a sidecar (``repro import``)."""
+    p.add_argument("--mount-m", type=mount_m_arg, default=None,
+                   help=f"sensor mount above its ground in metres (default {default_top}4; metric maps)")
+    p.add_argument("--top-m", type=top_m_arg, default=None,
+                   help=f"top of the space to cover in metres (default {default_top}the sidecar's; metric maps)")
+
+
 def _is_empty_list(v) -> bool:
     return isinstance(v, list) and not v
 
@@ -148,12 +167,9 @@ def check_device(device: str):
 
 
 def _check_source(source: str) -> None:
-    if source == "synthetic":
-        return
-    if not source.startswith("masks:"):
-        raise ReproError(f"unknown environment source {source!r}; use 'synthetic' or 'masks:DIR'")
-    if not source[len("masks:"):]:
-        raise ReproError("--source masks:DIR needs a folder (or a mask file) after 'masks:'")
+    from repro.environments import check_source
+
+    check_source(source)
 
 
 def check_map_args(size: int, crop_px: int | None, source: str) -> int:
@@ -224,21 +240,155 @@ def _cmd_map(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------------------------
+# Map bundles: a heights .npy and, beside it, the sidecar of repro import (then metres are spoken)
+# --------------------------------------------------------------------------------------------
+
+mount_m_arg = number(0, what="--mount-m (metres above the ground)")
+top_m_arg = number(0, lo_open=True, what="--top-m (metres above the ground)")
+
+
+class MapInput:
+    """A height map as a command uses it: ``heights`` (domain units, clipped to the top on a
+    metric map), ``meta`` (the sidecar's :class:`repro.metric.MapMeta`, None for a plain map), and
+    the ``top`` and ``sensor_height`` in domain units after the metric flags are converted."""
+
+    def __init__(self, heights, meta, top, sensor_height, clipped=0):
+        self.heights, self.meta, self.top, self.sensor_height, self.clipped = heights, meta, top, sensor_height, clipped
+
+    def metric(self, free_volume: float, fractions) -> dict | None:
+        from repro.metric import metric_summary
+
+        if self.meta is None:
+            return None
+        out = metric_summary(self.meta, free_volume, fractions, self.sensor_height, self.top)
+        out["clipped_to_top_cells"] = int(self.clipped)
+        return out
+
+    def volumes_text(self, free_volume: float, fraction: float) -> str:
+        """``, 1.23 M m^3 of 1.40 M m^3`` on a metric map, else empty."""
+        from repro.metric import volume_m3
+
+        if self.meta is None:
+            return ""
+        fv = volume_m3(free_volume, self.meta)
+        return f", {_m3(fv * fraction)} of {_m3(fv)}"
+
+
+def _m3(v: float) -> str:
+    return f"{v / 1e6:.3g} M m^3" if v >= 1e6 else f"{v:,.0f} m^3"
+
+
+def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> MapInput:
+    """Read ``args.heights`` and its sidecar, and resolve the top and the sensor height: on a
+    metric map from ``--top-m`` / ``--mount-m`` (defaults: the sidecar's top, a 4 m mount), else
+    from ``--top`` / ``--sensor-height`` (defaults 1 and 0), else from ``file_params`` (a sensors
+    file's parameters, domain units). A metric top below the tallest building clips the buildings
+    to it, which changes no sight line inside the space to cover as long as every sensor stands
+    below the top (street sensors with a mount under the top)."""
+    from repro.io import load_heights
+    from repro.metric import DEFAULT_MOUNT_M, load_meta, sidecar_path, to_units
+
+    h = load_heights(args.heights)
+    meta = load_meta(args.heights, h.shape)
+    fp = file_params or {}
+    top_d, sh_d = getattr(args, "top", None), getattr(args, "sensor_height", None)
+    top_m, mount_m = getattr(args, "top_m", None), getattr(args, "mount_m", None)
+    if meta is None:
+        for flag, v in (("--top-m", top_m), ("--mount-m", mount_m)):
+            if v is not None:
+                raise ReproError(f"{flag} needs a map in metres: {str(args.heights)!r} has no sidecar "
+                                 f"{str(sidecar_path(args.heights))!r} (repro import writes one); on a plain map "
+                                 f"use {'--top' if flag == '--top-m' else '--sensor-height'} in domain units")
+        top = top_d if top_d is not None else fp.get("top", 1.0)
+        sh = sh_d if sh_d is not None else fp.get("sensor_height", 0.0)
+        return MapInput(h, None, top, sh)
+    for flag, v, alt in (("--top", top_d, "--top-m"), ("--sensor-height", sh_d, "--mount-m")):
+        if v is not None:
+            raise ReproError(f"{str(args.heights)!r} is a map in metres (its sidecar {str(sidecar_path(args.heights))!r}); "
+                             f"give {alt} in metres instead of {flag}")
+    top = float(to_units(top_m, meta)) if top_m is not None else fp.get("top", float(to_units(meta.top_m, meta)))
+    top = float(np.float32(top))  # the .npy holds float32 heights clipped to float32(top)
+    sh = float(to_units(mount_m, meta)) if mount_m is not None else fp.get(
+        "sensor_height", float(to_units(DEFAULT_MOUNT_M, meta)))
+    top32 = np.float32(top)
+    clipped = int(np.sum(h > top32))
+    if clipped:
+        if anywhere:
+            raise ReproError(f"--top-m {top_m if top_m is not None else meta.top_m:g} is below the tallest building "
+                             f"({float(np.max(h)) * meta.m_per_unit:.1f} m), which would move a sensor on a roof (--anywhere, or "
+                             "repro viewshed); give a --top-m at least that tall")
+        if sh > top:
+            raise ReproError(f"the mount ({sh * meta.m_per_unit:g} m) is above the top ({top * meta.m_per_unit:g} m); "
+                             "raise --top-m or lower --mount-m")
+        h = np.minimum(h, np.float64(top32))
+    return MapInput(h, meta, top, sh, clipped)
+
+
+def _cmd_import(args) -> int:
+    from repro import cities
+    from repro.io import check_output
+    from repro.metric import save_bundle, sidecar_path
+
+    out = check_output(args.out)
+    if out.suffix.lower() != ".npy":
+        raise ReproError(f"--out {args.out!r} must end in .npy (the heights; the sidecar goes beside it as .json)")
+    side = check_output(sidecar_path(out), "sidecar")
+    if args.geotiff is not None:
+        check_output(args.geotiff, "--geotiff")
+    heights_m, facts = cities.import_map(
+        args.source, bbox=args.bbox, cell_m=args.cell_m, height_column=args.height_column, layer=args.layer,
+        dtm=args.dtm, storey_m=args.storey_m, default_height_m=args.default_height_m, crs=args.crs)
+    meta = cities.bundle_meta(heights_m, facts, args.top_m)
+    h = np.minimum(heights_m, meta.top_m)
+    if not np.any(h <= 0):
+        raise ReproError("the imported map has no ground cell (every cell under a building or surface); choose a larger "
+                         "--bbox")
+    save_bundle(out, heights_m, meta)
+    if args.geotiff is not None:
+        from repro.georef import write_heights_tif
+
+        write_heights_tif(args.geotiff, h, meta)
+    M, N = meta.shape
+    src = f"{facts['source']['file']}" + (f", {meta.attribution}, {meta.licence}" if meta.attribution else "")
+    bld = f"{meta.n_buildings} buildings, " if meta.n_buildings is not None else ""
+    clipped = meta.heights.get("clipped_to_top_cells", 0)
+    print(
+        f"wrote {out} and {side.name}: {M} x {N} cells at {meta.cell_m:g} m per cell in {meta.crs or 'its CRS'} ({src}); "
+        f"{bld}{100 * float(np.mean(heights_m > 0)):.1f}% building cells, heights up to {float(heights_m.max()):.1f} m, "
+        f"top {meta.top_m:g} m{f' ({clipped} cells clipped to it)' if clipped else ''}; 1 domain unit = "
+        f"{meta.m_per_unit:g} m" + (f"; wrote {args.geotiff}" if args.geotiff else "")
+    )
+    return 0
+
+
 def _cmd_viewshed(args) -> int:
     from repro import coverage as cv
-    from repro.io import check_output, load_heights, save_npy
+    from repro.io import check_output, save_npy
     from repro.visibility import viewshed
 
     check_output(args.out)
-    h = load_heights(args.heights)
-    top = float(cv.check_top(h, args.top))
+    if args.raster is not None:
+        check_output(args.raster, "--raster")
+    mp = load_map(args, anywhere=True)
+    h = mp.heights
+    if args.raster is not None and (mp.meta is None or not mp.meta.georeferenced):
+        raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
+    top = float(cv.check_top(h, mp.top))
     fv = cv.free_volume(h, top)
-    g = viewshed(h, args.sensor, args.sensor_height, model=args.model)
+    g = viewshed(h, args.sensor, mp.sensor_height, model=args.model)
     seen = cv.cell_area(h.shape) * float(np.sum(top - np.minimum(g, top)))
     save_npy(args.out, g)
+    if args.raster is not None:
+        from repro.georef import write_raster
+        from repro.metric import to_metres
+
+        write_raster(args.raster, to_metres(g, mp.meta)[None].astype(np.float32), mp.meta,
+                     [f"lowest visible height (m above street level) from sensor {args.sensor[0]},{args.sensor[1]}"])
     print(
         f"wrote {args.out}: g of sensor {args.sensor[0]},{args.sensor[1]} ({args.model}); it sees "
-        f"{100 * seen / fv:.1f}% of the free volume"
+        f"{100 * seen / fv:.1f}% of the free volume{mp.volumes_text(fv, seen / fv)}"
+        + (f"; wrote {args.raster} (metres)" if args.raster else "")
     )
     return 0
 
@@ -290,15 +440,21 @@ def _file_parameters(meta: dict, path) -> dict:
 
 def _cmd_coverage(args) -> int:
     from repro import coverage as cv
-    from repro.io import load_heights, load_sensors
+    from repro.io import check_output, load_sensors
     from repro.visibility import candidate_cells, total_viewshed
 
-    h = load_heights(args.heights)
+    if args.raster is not None:
+        check_output(args.raster, "--raster")
     if args.sensors:
         sensors, meta = load_sensors(args.sensors)
         fp = _file_parameters(meta, args.sensors)
     else:
         sensors, fp = np.zeros((0, 2), dtype=np.int64), {}
+    where = "anywhere" if args.anywhere else fp.get("candidates", "street")
+    mp = load_map(args, anywhere=where == "anywhere", file_params=fp)
+    h = mp.heights
+    if args.raster is not None and (mp.meta is None or not mp.meta.georeferenced):
+        raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
     file_k = fp.get("k", len(fp["weights"]) if "weights" in fp else None)
     k = args.k if args.k is not None else (file_k or 3)
     if args.weights is not None:
@@ -308,10 +464,8 @@ def _cmd_coverage(args) -> int:
     else:  # no weights given, or the file's are for another k: the paper's for this k
         weights = cv.default_weights(k)
     weights = cv.check_weights(weights, k)
-    top = args.top if args.top is not None else fp.get("top", 1.0)
-    sh = args.sensor_height if args.sensor_height is not None else fp.get("sensor_height", 0.0)
-    where = "anywhere" if args.anywhere else fp.get("candidates", "street")
-    top = float(cv.check_top(h, top))
+    sh = mp.sensor_height
+    top = float(cv.check_top(h, mp.top))
     fv = cv.free_volume(h, top)
     cand = candidate_cells(h, where)
     M, N = h.shape
@@ -352,6 +506,21 @@ def _cmd_coverage(args) -> int:
         "sensor_height": float(sh),
         "candidates": where,
     }
+    metric = mp.metric(fv, frac)
+    if metric is not None:
+        metric["ceiling_m3"] = [metric["free_volume_m3"] * float(v) for v in ceil]
+        out["metric"] = metric
+    if args.raster is not None:
+        from repro.georef import coverage_bands, pedestrian_counts, write_raster
+        from repro.metric import to_units
+
+        bands = coverage_bands(h, psi, top)
+        ped = float(to_units(args.pedestrian_m, mp.meta))
+        counts = pedestrian_counts(h, sensors, sh, ped).astype(np.float32)
+        desc = [f"fraction of the column's free space seen by >= {i} sensor{'s' if i > 1 else ''}" for i in range(1, k + 1)]
+        desc.append(f"sensors that see {args.pedestrian_m:g} m above the surface")
+        write_raster(args.raster, np.concatenate([bands, counts[None]]).astype(np.float32), mp.meta, desc)
+        out["raster"] = {"path": str(args.raster), "bands": desc, "pedestrian_m": args.pedestrian_m}
     print(json.dumps(out))
     return 0
 
@@ -362,16 +531,30 @@ def _cmd_place(args) -> int:
     from tqdm import tqdm
 
     from repro import coverage as cv
-    from repro.io import check_output, load_heights, save_json
+    from repro.io import check_output, save_json
     from repro.placement import Problem, place
 
     if (args.method == "surrogate") != (args.model is not None):
         raise ReproError("--method surrogate needs --model PATH (a model.pt from python -m repro.surrogate train)"
                          if args.model is None else "--model is only used with --method surrogate")
     check_output(args.out)
-    h = load_heights(args.heights)
-    cv.check_top(h, args.top)
-    cv.free_volume(h, args.top)
+    from pathlib import Path
+
+    from repro.metric import sidecar_path
+
+    if Path(args.out).resolve() == sidecar_path(args.heights).resolve():
+        raise ReproError(f"--out {args.out!r} is the map's sidecar (the .json beside {str(args.heights)!r}); "
+                         "name the result otherwise, e.g. result.json")
+    exports = [(fmt, getattr(args, fmt)) for fmt in ("geojson", "gpkg", "csv") if getattr(args, fmt) is not None]
+    for fmt, path in exports:
+        check_output(path, f"--{fmt}")
+    mp = load_map(args, anywhere=args.anywhere)
+    h = mp.heights
+    if exports and (mp.meta is None or not mp.meta.georeferenced):
+        raise ReproError(f"--{exports[0][0]} needs a georeferenced map: {str(args.heights)!r} has no sidecar "
+                         "from repro import (a plain map has no coordinates)")
+    cv.check_top(h, mp.top)
+    fv = cv.free_volume(h, mp.top)
     weights = cv.check_weights(args.weights if args.weights is not None else cv.default_weights(args.k), args.k)
     net = None
     if args.model is not None:
@@ -390,7 +573,7 @@ def _cmd_place(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = Problem.build(
-            h, args.k, args.weights, args.top, args.sensor_height, "anywhere" if args.anywhere else "street",
+            h, args.k, args.weights, mp.top, mp.sensor_height, "anywhere" if args.anywhere else "street",
             # the surrogate sweeps only the sensors it places: no table unless asked for
             table=(False if net is not None else None) if args.memory == "auto" else args.memory == "table",
             max_table_gib=args.max_table_gib,
@@ -409,15 +592,32 @@ def _cmd_place(args) -> int:
         result = place(problem, args.method, progress=bar, **kwargs)
     out = result.to_dict()
     out["map"] = {"path": str(args.heights), "shape": list(h.shape)}
-    save_json(args.out, out)
-    k = problem.k
     final = result.final()
+    metric = mp.metric(fv, final)
+    if metric is not None:
+        metric["ceiling_m3"] = [metric["free_volume_m3"] * float(v) for v in problem.ceiling]
+        out["metric"] = metric
+        from repro.metric import sidecar_path
+
+        out["map"]["sidecar"] = str(sidecar_path(args.heights))
+    table = None
+    if exports:
+        from repro.georef import sensor_table, write_sensors
+
+        table = sensor_table(mp.meta, np.asarray(result.sensors, dtype=np.int64).reshape(-1, 2), mp.sensor_height,
+                             np.asarray(result.gains, dtype=np.float64),
+                             np.asarray(result.coverage, dtype=np.float64).reshape(-1, problem.k), heights_units=h)
+    save_json(args.out, out)
+    for fmt, path in exports:
+        write_sensors(path, table, mp.meta, fmt)
+    k = problem.k
     ceil = problem.ceiling[-1]
     of_ceiling = 100 * final[-1] / ceil if ceil > 0 else 0.0
+    also = "".join(f", {path}" for _, path in exports)
     print(
         f"placed {result.n_sensors} sensors ({args.method}): order-{k} coverage {100 * final[-1]:.1f}% of the free "
-        f"volume ({of_ceiling:.1f}% of the {100 * ceil:.1f}% that {problem.where} sensors can reach); "
-        f"stopped: {result.stop_reason}; wrote {args.out}"
+        f"volume{mp.volumes_text(fv, final[-1])} ({of_ceiling:.1f}% of the {100 * ceil:.1f}% that {problem.where} "
+        f"sensors can reach); stopped: {result.stop_reason}; wrote {args.out}{also}"
     )
     return 0
 
@@ -434,20 +634,47 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cells per side M (default 128; synthetic: 16..1024 with the default crop, else 2..4096)")
     m.add_argument("--seed", type=seed_arg, default=0, help="random seed, a whole number >= 0 (default 0)")
     m.add_argument(
-        "--source", default="synthetic", help="'synthetic' (default) or 'masks:DIR' (PNG/TIFF masks, 1 m per pixel)"
+        "--source", default="synthetic",
+        help="'synthetic' (default), 'masks:DIR' (PNG/TIFF masks, 1 m per pixel) or 'osm:SPEC' (real footprints "
+             "rasterized at 1 m: comma-separated .osm.pbf / GeoJSON / GeoPackage files or the bundled helsinki, "
+             "kotka, bubenec; e.g. osm:helsinki,kotka)"
     )
     m.add_argument("--crop-px", type=_positive_int, default=None,
                    help="source pixels per side, a multiple of --size (default 2 x size; synthetic: 32..2048)")
     m.add_argument("--out", required=True, help="output .npy height map")
     m.set_defaults(func=_cmd_map)
 
+    im = sub.add_parser("import", help="a real city (OSM .osm.pbf, footprints, GeoTIFF surface model) into a map bundle")
+    im.add_argument("source", metavar="SOURCE",
+                    help="an .osm.pbf extract, footprints (.geojson, .gpkg, .shp), a GeoTIFF DSM, or bundled:helsinki, "
+                         "bundled:kotka, bundled:bubenec (data that installs with the packages)")
+    im.add_argument("--bbox", type=_bbox_arg, default=None, help="W,S,E,N in degrees (lon/lat, WGS84); default: the whole file")
+    im.add_argument("--cell-m", type=number(0, lo_open=True, what="--cell-m"), default=None,
+                    help="cell size in metres (default 2 for footprints; a raster's own cell size)")
+    im.add_argument("--height-column", default=None, help="footprints: the column of heights in metres")
+    im.add_argument("--layer", default=None, help="footprints: the layer of a multi-layer file (GeoPackage)")
+    im.add_argument("--dtm", default=None, help="surface models: a DTM on the DSM's grid (heights = DSM - DTM)")
+    im.add_argument("--storey-m", type=number(0, lo_open=True, what="--storey-m"), default=3.0,
+                    help="OSM: metres per building:levels (default 3)")
+    im.add_argument("--default-height-m", type=number(0, lo_open=True, what="--default-height-m"), default=9.0,
+                    help="a building with no height (OSM: no height or building:levels; footprints: no value) (default 9)")
+    im.add_argument("--top-m", type=top_m_arg, default=None,
+                    help="the top of the space to cover in metres (default: the tallest building, rounded up)")
+    im.add_argument("--crs", default=None, help="the metric CRS to grid in, e.g. EPSG:25835 (default: the input's if "
+                                               "it is projected in metres and not Mercator, else the local UTM zone)")
+    im.add_argument("--geotiff", default=None, help="also write the heights (metres above ground) as a GeoTIFF")
+    im.add_argument("--out", required=True, help="output heights .npy; the sidecar goes beside it (city.npy -> city.json)")
+    im.set_defaults(func=_cmd_import)
+
     v = sub.add_parser("viewshed", help="g (lowest visible height per cell) of one sensor into a .npy")
     v.add_argument("--heights", required=True, help="2D .npy height map")
     v.add_argument("--sensor", required=True, type=_sensor_arg, help="sensor cell ROW,COL")
-    v.add_argument("--sensor-height", type=sensor_height_arg, default=0.0,
-                   help="height above the cell's top (default 0)")
+    v.add_argument("--sensor-height", type=sensor_height_arg, default=None,
+                   help="height above the cell's top, domain units (default 0; plain maps)")
     v.add_argument("--model", choices=["sweep", "r3"], default="sweep", help="sweep (GDAL-exact, default) or r3")
-    v.add_argument("--top", type=top_arg, default=1.0, help="domain top (default 1)")
+    v.add_argument("--top", type=top_arg, default=None, help="domain top (default 1; plain maps)")
+    _metric_args(v)
+    v.add_argument("--raster", default=None, help="also write g in metres as a GeoTIFF in the map's CRS (metric maps)")
     v.add_argument("--out", required=True, help="output .npy")
     v.set_defaults(func=_cmd_viewshed)
 
@@ -466,9 +693,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-sensors", type=_positive_int, default=200, help="stop after this many (default 200)")
     pl.add_argument("--seed", type=seed_arg, default=0, help="random seed, a whole number >= 0 (default 0)")
     pl.add_argument("--anywhere", action="store_true", help="sensors on any cell, rooftops included (default: streets)")
-    pl.add_argument("--sensor-height", type=sensor_height_arg, default=0.0,
-                    help="sensor height above its cell (default 0)")
-    pl.add_argument("--top", type=top_arg, default=1.0, help="domain top (default 1)")
+    pl.add_argument("--sensor-height", type=sensor_height_arg, default=None,
+                    help="sensor height above its cell, domain units (default 0; plain maps)")
+    pl.add_argument("--top", type=top_arg, default=None, help="domain top (default 1; plain maps)")
+    _metric_args(pl)
+    pl.add_argument("--geojson", default=None, help="also write the sensors as GeoJSON points in lon/lat (metric maps)")
+    pl.add_argument("--gpkg", default=None, help="also write the sensors as a GeoPackage in the map's CRS (metric maps)")
+    pl.add_argument("--csv", default=None, help="also write the sensors as CSV: x, y in the map's CRS and lon, lat")
     pl.add_argument("--sample-eps", type=number(0, 1, True, True, what="sample eps"), default=0.01,
                     help="stochastic: sample ln(1/eps') n/K candidates")
     pl.add_argument("--memory", choices=["auto", "table", "streamed"], default="auto",
@@ -492,9 +723,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--k", type=k_arg, default=None, help="order of coverage (default: the file's, else 3)")
     c.add_argument("--weights", type=_weights_arg, default=None, help="w_1..w_k for f_k (default 1,1/2,1/4,...)")
-    c.add_argument("--top", type=top_arg, default=None, help="domain top (default: the file's, else 1)")
+    c.add_argument("--top", type=top_arg, default=None, help="domain top (default: the file's, else 1; plain maps)")
     c.add_argument("--sensor-height", type=sensor_height_arg, default=None,
-                   help="sensor height (default: the file's, else 0)")
+                   help="sensor height, domain units (default: the file's, else 0; plain maps)")
+    _metric_args(c, "the file's, else ")
+    c.add_argument("--raster", default=None,
+                   help="also write a GeoTIFF in the map's CRS: band i = fraction of each column's free space seen by "
+                        ">= i sensors (i = 1..k), band k+1 = sensors that see --pedestrian-m above the surface")
+    c.add_argument("--pedestrian-m", type=number(0, what="--pedestrian-m"), default=1.5,
+                   help="the height above the street or roof at which --raster counts sensors (default 1.5 m)")
     c.add_argument("--anywhere", action="store_true", help="ceiling over all cells, not only streets")
     c.set_defaults(func=_cmd_coverage)
     return p

@@ -14,10 +14,20 @@ Sources
     A folder of binary PNG/TIFF masks laid out like the Massachusetts Buildings dataset
     (``PATH/*.tif`` or ``PATH/map/*.tif``, 1500 x 1500 at 1 m per pixel), or one mask file.
     Crops are drawn uniformly over (file, offset), seeded.
+``"osm:SPEC"``
+    Real footprints: ``SPEC`` is a comma-separated list of footprint sources as
+    :func:`repro.cities.footprint_mask` takes them (an ``.osm.pbf``, a GeoJSON / GeoPackage /
+    Shapefile of footprints, or ``bundled:NAME``); a bare ``helsinki``, ``kotka`` or ``bubenec``
+    means ``bundled:NAME`` (:data:`DEFAULT_REAL` = ``osm:helsinki,kotka`` is the default real
+    source). Each extract is rasterized once per process at 1 m per pixel (rows north to south,
+    cached) like a Massachusetts tile; a map picks one extract uniformly (each extract counts as
+    one tile, whatever its area, as ``masks:`` picks a file uniformly) and a uniformly random crop
+    of it. Every extract of the list must hold the crop.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +48,12 @@ __all__ = [
     "heights_from_mask",
     "sample_environment",
     "check_map_scale",
+    "check_source",
+    "osm_extracts",
+    "osm_mask",
+    "source_masks_fit",
+    "DEFAULT_REAL",
+    "BUNDLED_NAMES",
     "MAX_MAP_SIZE",
     "validate_heights",
     "random_obstacles_2d",
@@ -183,6 +199,106 @@ def heights_from_mask(mask: np.ndarray, rng: np.random.Generator, low: float = 0
     return building_heights(labels, n, rng, low, high), labels, n
 
 
+# --------------------------------------------------------------------------------------------
+# Real footprints: the osm: source
+# --------------------------------------------------------------------------------------------
+
+#: Bare names of an ``osm:`` list that mean ``bundled:NAME`` (:data:`repro.cities.BUNDLED`).
+BUNDLED_NAMES = ("helsinki", "kotka", "bubenec")
+#: The default real source: Helsinki's dense centre and a suburban extract (Kotka).
+DEFAULT_REAL = "osm:helsinki,kotka"
+#: Footprint files an ``osm:`` list takes (by name; surface models are not footprint masks).
+FOOTPRINT_SUFFIXES = (".osm.pbf", ".pbf", ".osm", ".geojson", ".json", ".gpkg", ".shp", ".fgb", ".zip")
+
+
+def osm_extracts(source: str) -> tuple[str, ...]:
+    """The footprint sources of ``osm:SPEC`` as :func:`repro.cities.footprint_mask` takes them
+    (bare bundled names become ``bundled:NAME``), checked without reading them: a known bundled
+    name, or an existing footprint file. One-line :class:`ReproError` otherwise."""
+    if not isinstance(source, str) or not source.startswith("osm:"):
+        raise ReproError(f"an osm source is 'osm:SPEC', got {source!r}")
+    spec = source[len("osm:"):]
+    if not spec.strip():
+        raise ReproError("--source osm:SPEC needs footprint sources after 'osm:', e.g. osm:helsinki,kotka "
+                         f"(bundled: {', '.join(BUNDLED_NAMES)}) or osm:city.osm.pbf")
+    items = [v.strip() for v in spec.split(",")]
+    if not all(items):
+        raise ReproError(f"osm:SPEC takes a comma-separated list without empty items, got {source!r}")
+    out = []
+    for v in items:
+        if v in BUNDLED_NAMES:
+            v = f"bundled:{v}"
+        if v.startswith("bundled:"):
+            if v[len("bundled:"):] not in BUNDLED_NAMES:
+                raise ReproError(f"unknown bundled extract {v[len('bundled:'):]!r} in {source!r}; use one of "
+                                 f"{', '.join(BUNDLED_NAMES)} or a footprint file")
+        else:
+            p = Path(v)
+            if not p.exists():
+                raise ReproError(f"{v!r} in {source!r} is neither a bundled extract ({', '.join(BUNDLED_NAMES)}) nor "
+                                 "an existing file; give an .osm.pbf or a GeoJSON / GeoPackage / Shapefile of footprints")
+            if not p.is_file():
+                raise ReproError(f"{v!r} in {source!r} is a folder; give footprint files (for a folder of PNG/TIFF "
+                                 "masks use masks:DIR)")
+            if not p.name.lower().endswith(FOOTPRINT_SUFFIXES):
+                raise ReproError(f"{v!r} in {source!r} is not a footprint file by its name; give an .osm.pbf or a "
+                                 "GeoJSON / GeoPackage / Shapefile (a PNG/TIFF mask goes with masks:PATH)")
+        if v in out:
+            raise ReproError(f"{v!r} is listed twice in {source!r}")
+        out.append(v)
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=16)
+def _osm_mask_cached(item: str, stamp) -> np.ndarray:
+    from repro.cities import footprint_mask
+
+    m = np.ascontiguousarray(footprint_mask(item, cell_m=1.0), dtype=bool)
+    m.setflags(write=False)  # shared by every map of the process
+    return m
+
+
+def osm_mask(item: str) -> np.ndarray:
+    """The footprint mask of one extract (bool (H, W), True = building, 1 m per pixel, rows north
+    to south; read-only), rasterized once per process: a file is re-read when its size or
+    modification time changes."""
+    if item.startswith("bundled:"):
+        stamp = None
+    else:
+        st = Path(item).stat()
+        item, stamp = str(Path(item).resolve()), (st.st_size, st.st_mtime_ns)
+    return _osm_mask_cached(item, stamp)
+
+
+def source_masks_fit(source: str, crop_px: int) -> tuple[bool, str]:
+    """Whether a crop of ``crop_px`` px fits every mask of an ``osm:`` source: (ok, the first
+    extract it does not fit, with its shape, or '')."""
+    for item in osm_extracts(source):
+        h, w = osm_mask(item).shape
+        if crop_px > h or crop_px > w:
+            return False, f"{item} ({h} x {w} px at 1 m)"
+    return True, ""
+
+
+def check_source(source) -> str:
+    """Check an environment source string without sampling a map: ``synthetic``, ``masks:PATH``
+    (a path after the colon) or ``osm:SPEC`` (:func:`osm_extracts`). Returns it; one-line
+    :class:`ReproError` otherwise."""
+    if not isinstance(source, str):
+        raise ReproError(f"an environment source is a string ('synthetic', 'masks:DIR' or 'osm:SPEC'), got {source!r}")
+    if source == "synthetic":
+        return source
+    if source.startswith("masks:"):
+        if not source[len("masks:"):]:
+            raise ReproError("--source masks:DIR needs a folder (or a mask file) after 'masks:'")
+        return source
+    if source.startswith("osm:"):
+        osm_extracts(source)
+        return source
+    raise ReproError(f"unknown environment source {source!r}; use 'synthetic', 'masks:DIR' or 'osm:SPEC' "
+                     f"(e.g. {DEFAULT_REAL})")
+
+
 def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int) -> tuple[np.ndarray, dict]:
     if source == "synthetic":
         from repro.synthetic import synthetic_mask
@@ -193,7 +309,13 @@ def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int)
         f = files[int(rng.integers(len(files)))]
         crop, origin = crop_mask(load_mask(f), crop_px, rng)
         return crop, {"source": "masks", "file": str(f), "crop_origin": list(origin)}
-    raise ReproError(f"unknown environment source {source!r}; use 'synthetic' or 'masks:DIR'")
+    if isinstance(source, str) and source.startswith("osm:"):
+        items = osm_extracts(source)
+        item = items[int(rng.integers(len(items)))]  # one extract uniformly, as masks: picks a file
+        crop, origin = crop_mask(osm_mask(item), crop_px, rng)
+        return crop, {"source": "osm", "spec": source, "extract": item, "crop_origin": list(origin)}
+    check_source(source)
+    raise ReproError(f"unknown environment source {source!r}; use 'synthetic', 'masks:DIR' or 'osm:SPEC'")
 
 
 # The largest map side sample_environment makes (a 4096 x 4096 float64 map is 128 MiB).
@@ -231,6 +353,11 @@ def check_map_scale(size, crop_px=None, source: str = "synthetic", names=("size"
                          f"got {crop_px}")
     if crop_px < size or crop_px % size:
         raise ReproError(f"{cname} ({crop_px}) must be a multiple of {sname} ({size}): n x {sname} px, n >= 1")
+    if isinstance(source, str) and source.startswith("osm:"):
+        ok, where = source_masks_fit(source, crop_px)
+        if not ok:
+            raise ReproError(f"a crop of {crop_px} px ({cname}) does not fit in {where} of {source!r}; lower {cname} "
+                             "or leave that extract out")
     return crop_px
 
 
@@ -248,7 +375,7 @@ def sample_environment(
     ----------
     size : int, M (cells per side), 32..512 typical
     seed : int, the only source of randomness
-    source : "synthetic" or "masks:PATH"
+    source : "synthetic", "masks:PATH" or "osm:SPEC" (see the module docstring)
     crop_px : source pixels (1 m each) per side of the crop; a multiple of ``size``; default
         ``2 * size`` (2 m per cell, the default profile's scale until calibration decides)
     top : the domain top, >= 1 since heights are drawn U(0, 1) as in the paper (default 1)

@@ -17,6 +17,8 @@ __all__ = [
     "draw_order",
     "draw_coverage_curves",
     "draw_hidden",
+    "draw_city",
+    "city_figure",
 ]
 
 OBSTACLE = "#4a9c4a"  # the paper's figures: obstacles green
@@ -150,3 +152,77 @@ def draw_hidden(ax, heights, ceiling_psi1, top: float = 1.0, title="free space n
     ax.set_xticks([])
     ax.set_yticks([])
     return ax
+
+
+def draw_city(ax, heights_m, meta, sensors, band=None, title="", band_label="order-3 coverage of each column"):
+    """A metric map in its CRS: buildings shaded by height (metres), ``band`` (a coverage band of
+    ``repro coverage --raster``, fractions in [0, 1], NaN on full columns) under them if given,
+    and ``sensors`` ((n, 2) rows, cols in placement order) numbered. Axes in the CRS's metres."""
+    a, _, c, _, e, f = meta.transform
+    rows, cols = np.shape(heights_m)
+    extent = (c, c + a * cols, f + e * rows, f)
+    h = np.asarray(heights_m, dtype=float)
+    if band is not None:
+        im = ax.imshow(np.where(h > 0, np.nan, band), cmap="viridis", vmin=0, vmax=1, extent=extent,
+                       interpolation="nearest")
+        ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=band_label)
+    shade = np.ma.masked_where(h <= 0, h)
+    from matplotlib.colors import LinearSegmentedColormap
+
+    roofs = LinearSegmentedColormap.from_list("roofs", ["#c8c8c8", "#101010"])  # low roofs stay visible on white
+    im2 = ax.imshow(shade, cmap=roofs, vmin=0, vmax=max(float(h.max()), 1.0), extent=extent, interpolation="nearest")
+    if band is None:
+        ax.figure.colorbar(im2, ax=ax, fraction=0.046, pad=0.04, label="building height (m)")
+    s = np.asarray(sensors).reshape(-1, 2)
+    xs, ys = c + a * (s[:, 1] + 0.5), f + e * (s[:, 0] + 0.5)
+    ax.scatter(xs, ys, s=28, c="#d62728", edgecolors="white", linewidths=0.8, zorder=3)
+    for i, (x, y) in enumerate(zip(xs, ys), 1):
+        ax.annotate(str(i), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=7, color="#d62728")
+    ax.set_xlabel(f"x (m, {meta.crs or 'map CRS'})")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    ax.ticklabel_format(useOffset=False, style="plain")
+    return ax
+
+
+def city_figure(heights_path, sensors_path, raster_path, out_path, k: int = 3):
+    """The README's figure of a real neighbourhood: the sensors over the buildings, and the
+    order-k coverage band of the coverage GeoTIFF under them. Written atomically (PNG)."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import rasterio
+
+    from repro.io import atomic_path
+    from repro.metric import load_meta, to_metres
+
+    h = np.load(heights_path)
+    meta = load_meta(heights_path, h.shape)
+    res = json.loads(open(sensors_path).read())
+    with rasterio.open(raster_path) as src:
+        band = src.read(k)
+    hm = to_metres(h.astype(np.float64), meta)
+    n = len(res["sensors"])
+    cov = res["coverage"][-1][k - 1] if n else 0.0
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.4), constrained_layout=True)
+    draw_city(axes[0], hm, meta, res["sensors"], title=f"{n} sensors (placement order) over the buildings")
+    draw_city(axes[1], hm, meta, res["sensors"], band=band,
+              title=f"order-{k} coverage {100 * cov:.1f}% of the free volume", band_label=f"seen by >= {k} sensors")
+    src_note = f"{meta.source.get('file', '')}; {meta.attribution}".strip("; ")
+    fig.suptitle(f"{h.shape[0]} x {h.shape[1]} cells at {meta.cell_m:g} m, top {meta.top_m:g} m, mount "
+                 f"{res.get('metric', {}).get('mount_m', 0):g} m  |  {src_note}", fontsize=9)
+    with atomic_path(out_path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return out_path
+
+
+if __name__ == "__main__":  # python -m repro.plots city HEIGHTS SENSORS RASTER OUT [K]
+    import sys
+
+    if len(sys.argv) < 6 or sys.argv[1] != "city":
+        sys.exit("usage: python -m repro.plots city HEIGHTS.npy RESULT.json COVERAGE.tif OUT.png [K]")
+    city_figure(*sys.argv[2:6], k=int(sys.argv[6]) if len(sys.argv) > 6 else 3)

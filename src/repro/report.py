@@ -132,6 +132,7 @@ VARYING = (
     "*timings*.parquet",    # seconds per map and method (study, calibration, network study)
     "*/timings.json",       # seconds per training epoch, and the machine
     "*.varying.json",       # claim rows that are measurements of time
+    "city/result.json",     # repro place's result holds its timings; its sensors are in sensors.geojson (checked)
     ".*",                   # temporary files of an interrupted write
     "*/.*",
 )
