@@ -171,9 +171,62 @@ def test_surface_model_max_resampling_dtm_and_nodata(tmp_path):
     assert heights[3:7, 3:10].min() == pytest.approx(15.0, abs=0.011)
     assert facts["source"]["nodata_cells"] > 0
     assert heights[19, 0] == 0.0
-    # alone, a DSM is taken as heights above ground (an nDSM)
-    h2, _ = cities.import_map(str(tmp_path / "dsm.tif"), cell_m=2.0)
-    assert h2.max() > 40
+    # alone, a DSM is taken as heights above ground (an nDSM): one of elevations is refused
+    with pytest.raises(cities.ReproError, match="absolute DSM"):
+        cities.import_map(str(tmp_path / "dsm.tif"), cell_m=2.0)
+    _write_tif(tmp_path / "ndsm.tif", above, tr)
+    h2, _ = cities.import_map(str(tmp_path / "ndsm.tif"), cell_m=2.0)
+    np.testing.assert_allclose(h2, heights, atol=0.011)
+    # a bbox selects part of the raster (lon/lat of the raster's own UTM grid)
+    from pyproj import Transformer
+
+    lon, lat = Transformer.from_crs(32635, 4326, always_xy=True).transform([385000.0 + 1, 385000.0 + 20],
+                                                                          [6672000.0 - 20, 6672000.0 - 1])
+    h3, f3 = cities.import_map(str(tmp_path / "ndsm.tif"), cell_m=2.0, bbox=(lon[0], lat[0], lon[1], lat[1]))
+    assert h3.shape[0] <= 11 and h3.shape[1] <= 11 and f3["bbox_lonlat"] is not None
+    np.testing.assert_allclose(h3, heights[: h3.shape[0], : h3.shape[1]], atol=0.011)
+
+
+def test_surface_model_off_the_lattice_keeps_its_cells(tmp_path):
+    """A raster whose origin is not a multiple of its cell size: at its own cell size (and at
+    multiples of it) each cell is exactly the pixels it holds, not grown into its neighbours."""
+    m = 40
+    above = np.zeros((m, m))
+    above[10:20, 10:20] = 12.0
+    above[30, 30] = 5.0
+    _write_tif(tmp_path / "off.tif", above, [1.0, 0, 385000.5, 0, -1.0, 6672000.5])
+    h1, f1 = cities.import_map(str(tmp_path / "off.tif"), cell_m=1.0)
+    np.testing.assert_array_equal(h1, above)
+    assert f1["grid"].x0 == 385000.5 and f1["grid"].y0 == 6672000.5
+    h2, _ = cities.import_map(str(tmp_path / "off.tif"), cell_m=2.0)
+    assert int((h2 > 0).sum()) == 25 + 1  # the 10 x 10 block is 5 x 5 cells, the pole one
+
+
+def test_metric_crs_by_its_scale_on_the_ground():
+    """A CRS is kept when it is true to scale where the map lies (UTM, the Swiss grid, an oblique
+    Mercator), replaced by UTM when it is not (Web Mercator, Plate Carree at 60 N)."""
+    from pyproj import CRS
+
+    assert cities.metric_crs(CRS.from_epsg(32635), 24.94, 60.17).to_epsg() == 32635
+    assert cities.metric_crs(CRS.from_epsg(2056), 7.44, 46.95).to_epsg() == 2056
+    assert cities.metric_crs(CRS.from_epsg(3857), 24.94, 60.17).to_epsg() == 32635
+    assert cities.metric_crs(CRS.from_epsg(32662), 24.94, 60.17).to_epsg() == 32635
+    assert cities.metric_crs(CRS.from_epsg(4326), 14.4, 50.1).to_epsg() == 32633
+    with pytest.raises(cities.ReproError, match="true to scale"):
+        cities.metric_crs(CRS.from_epsg(4326), 24.94, 60.17, override="EPSG:3857")
+
+
+def test_bbox_beyond_the_extract_is_clipped_to_it():
+    """Nothing is known beyond an extract's extent: a bbox that reaches past it is cut to it
+    (and the sidecar says so) instead of inventing open street there."""
+    heights, facts = cities.import_map("bundled:helsinki", bbox=(24.930, 60.160, 24.940, 60.168), cell_m=2.0)
+    clipped = facts["source"]["bbox_clipped_to_extent"]
+    assert clipped[0] >= 24.935 and clipped[1] >= 60.164
+    assert facts["bbox_lonlat"] == clipped
+    # the counts of how heights were found are those of the footprints kept, not the whole file's
+    found = facts["heights"]["found_by"]
+    assert sum(found[k] for k in ("height", "levels", "default")) == facts["n_buildings"] + facts["n_parts"]
+    assert facts["n_buildings"] < 446
 
 
 def test_geographic_raster_is_projected(tmp_path):
@@ -212,6 +265,7 @@ def _bad_rasters(tmp_path):
     ("unknown bundled", ["bundled:atlantis"], "unknown bundled"),
     ("not npy", ["bundled:helsinki", "--out", "{d}/x.tif"], "must end in .npy"),
     ("dtm with footprints", ["bundled:bubenec", "--dtm", "{d}/a.tif"], "--dtm goes with"),
+    ("geotiff is the bundle", ["bundled:bubenec", "--geotiff", "{d}/out.json"], "own name"),
 ])
 def test_import_bad_input(tmp_path, capsys, case, argv, words):
     _bad_rasters(tmp_path)
@@ -238,10 +292,14 @@ def test_metric_flags_need_a_sidecar(tmp_path, capsys, nb):
     code, _, err = run(capsys, "place", "--heights", nb / "nb.npy", "--top", "1", "--out", tmp_path / "r.json")
     assert code == 2 and "--top-m" in err
     assert files(tmp_path) == ["plain.npy"]
-    # a result never overwrites the map's sidecar
+    # a result never overwrites the map's sidecar, the map, or another output
     before = (nb / "nb.json").read_bytes()
-    code, _, err = run(capsys, "place", "--heights", nb / "nb.npy", "--out", nb / "nb.json")
-    assert code == 2 and "sidecar" in err and (nb / "nb.json").read_bytes() == before
+    for extra in (["--out", nb / "nb.json"], ["--out", tmp_path / "r.json", "--geojson", nb / "nb.json"],
+                  ["--out", tmp_path / "r.json", "--csv", tmp_path / "r.json"],
+                  ["--out", tmp_path / "r.json", "--gpkg", nb / "nb.npy"]):
+        code, _, err = run(capsys, "place", "--heights", nb / "nb.npy", *extra)
+        assert code == 2 and "own file name" in err, err
+    assert (nb / "nb.json").read_bytes() == before
     # a sidecar for another shape is refused
     np.save(tmp_path / "other.npy", np.zeros((5, 5)))
     shutil.copy(nb / "nb.json", tmp_path / "other.json")

@@ -94,6 +94,8 @@ class Footprints:
     is_building: np.ndarray
     how: dict = field(default_factory=dict)
     extent: tuple | None = None  # (W, S, E, N) of the data in ``crs``, if the file states one
+    how_each: np.ndarray | None = None  # per footprint: how its height was found ("height", "levels", ...)
+    min_each: np.ndarray | None = None  # per footprint: a min_height / building:min_level was ignored
 
     def __len__(self) -> int:
         return len(self.geoms)
@@ -121,7 +123,7 @@ def read_osm(path, storey_m: float = STOREY_M, default_height_m: float = DEFAULT
     from pyproj import CRS
 
     wkb = osmium.geom.WKBFactory()
-    geoms, heights, is_bld = [], [], []
+    geoms, heights, is_bld, how_each, min_each = [], [], [], [], []
     how = {"height": 0, "levels": 0, "default": 0, "min_height_ignored": 0, "bad_geometry": 0}
 
     class Handler(osmium.SimpleHandler):
@@ -153,6 +155,10 @@ def read_osm(path, storey_m: float = STOREY_M, default_height_m: float = DEFAULT
             geoms.append(g)
             heights.append(h)
             is_bld.append(b is not None and b != "no")
+            how_each.append("height" if parse_height(tags.get("height")) is not None else
+                            "levels" if parse_height(tags.get("building:levels")) is not None else "default")
+            min_each.append((parse_height(tags.get("min_height")) or 0) > 0
+                            or (parse_height(tags.get("building:min_level")) or 0) > 0)
 
     try:
         reader_box = osmium.io.Reader(str(path)).header().box()
@@ -163,7 +169,8 @@ def read_osm(path, storey_m: float = STOREY_M, default_height_m: float = DEFAULT
         raise ReproError(f"cannot read {str(path)!r} as an OSM file ({err}); give an .osm.pbf extract") from None
     g = shapely.from_wkb(geoms) if geoms else np.array([], dtype=object)
     return Footprints(np.asarray(g, dtype=object), np.asarray(heights, dtype=np.float64), CRS.from_epsg(4326),
-                      np.asarray(is_bld, dtype=bool), how, extent)
+                      np.asarray(is_bld, dtype=bool), how, extent, np.asarray(how_each, dtype=object),
+                      np.asarray(min_each, dtype=bool))
 
 
 def read_footprints(path, height_column: str | None = None, layer: str | None = None,
@@ -202,7 +209,11 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
                              f"{', '.join(map(str, cols)) or 'none'}; name the height column with --height-column")
         import pandas as pd
 
-        h = np.array(pd.to_numeric(df[height_column], errors="coerce"), dtype=np.float64)
+        col = df[height_column]
+        h = np.array(pd.to_numeric(col, errors="coerce"), dtype=np.float64)
+        if col.dtype == object:  # "12 m", "40 ft": lengths as OSM writes them
+            h = np.array([v if np.isfinite(v) else (parse_height(t) if isinstance(t, str) else None) or np.nan
+                          for v, t in zip(h, col)], dtype=np.float64)
         if np.any(h[np.isfinite(h)] < 0):
             raise ReproError(f"column {height_column!r} of {str(path)!r} has negative heights; heights are metres "
                              "above the ground")
@@ -210,11 +221,13 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
         how["column"] = int((~bad).sum())
         how["default"] = int(bad.sum())
         h[bad] = default_height_m
+        each = np.where(bad, "default", "column").astype(object)
     else:
         h = np.full(len(df), float(default_height_m))
         how["default"] = len(df)
+        each = np.full(len(df), "default", dtype=object)
     return Footprints(df.geometry.to_numpy(), h, df.crs, np.ones(len(df), dtype=bool), how,
-                      tuple(df.total_bounds) if len(df) else None)
+                      tuple(df.total_bounds) if len(df) else None, each, None)
 
 
 def metric_crs(crs, lon: float, lat: float, override: str | None = None):
@@ -231,11 +244,12 @@ def metric_crs(crs, lon: float, lat: float, override: str | None = None):
             c = CRS.from_user_input(override)
         except CRSError:
             raise ReproError(f"--crs {override!r} is not a CRS; give one like EPSG:32635") from None
-        if not _is_metric(c):
-            raise ReproError(f"--crs {override!r} is not a projected CRS in metres; give one like EPSG:32635 (UTM)")
+        if not _is_metric(c, lon, lat):
+            raise ReproError(f"--crs {override!r} is not a projected CRS in metres true to scale here (within 0.5%); "
+                             "give one like EPSG:32635 (UTM)")
         return c
     c = CRS.from_user_input(crs)
-    if _is_metric(c):
+    if _is_metric(c, lon, lat):
         return c
     info = query_utm_crs_info(datum_name="WGS 84", area_of_interest=AreaOfInterest(lon, lat, lon, lat))
     if not info:
@@ -243,15 +257,28 @@ def metric_crs(crs, lon: float, lat: float, override: str | None = None):
     return CRS.from_epsg(int(info[0].code))
 
 
-def _is_metric(c) -> bool:
+def _is_metric(c, lon: float | None = None, lat: float | None = None) -> bool:
+    """A CRS projected in metres whose scale on the ground at (lon, lat) is 1 within 0.5% both
+    along meridians and parallels (UTM, national grids, oblique Mercators; not Web Mercator away
+    from the equator, nor Plate Carree); without a place, a name check (not a plain Mercator)."""
     if not c.is_projected:
         return False
     units = {a.unit_name for a in c.axis_info}
     if units != {"metre"}:
         return False
+    if lon is not None and lat is not None:
+        try:
+            from pyproj import Proj
+
+            f = Proj(c).get_factors(lon, lat)
+            scales = (f.meridional_scale, f.parallel_scale)
+            if all(np.isfinite(v) for v in scales):
+                return all(abs(v - 1.0) <= 0.005 for v in scales)
+        except Exception:  # noqa: BLE001 - a CRS pyproj cannot take factors of: fall back to the name
+            pass
     op = c.coordinate_operation
     name = (op.method_name if op is not None else "").lower()
-    return not ("mercator" in name and "transverse" not in name)
+    return not ("mercator" in name and "transverse" not in name and "oblique" not in name)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -291,15 +318,23 @@ def _memory_bytes() -> int:
 BYTES_PER_CELL = 32
 
 
-def grid_for(bounds, cell_m: float, crs, max_cells: int | None = None) -> Grid:
+def _tiles(cell: float, native: float) -> bool:
+    """Is ``cell`` a whole multiple of the raster's pixel ``native`` (to 1e-6)?"""
+    q = cell / native
+    return q >= 1 - 1e-6 and abs(q - round(q)) <= 1e-6
+
+
+def grid_for(bounds, cell_m: float, crs, max_cells: int | None = None, origin=None) -> Grid:
     """The grid of cell side ``cell_m`` that covers ``bounds`` (W, S, E, N in ``crs``), snapped
-    outwards to multiples of ``cell_m``. A map too big for memory (see :data:`BYTES_PER_CELL`;
-    ``max_cells`` overrides) is an error before anything is allocated."""
+    outwards to multiples of ``cell_m`` from ``origin`` (x, y; default (0, 0)). A map too big for
+    memory (see :data:`BYTES_PER_CELL`; ``max_cells`` overrides) is an error before anything is
+    allocated."""
     w, s, e, n = (float(v) for v in bounds)
     if not (e > w and n > s):
         raise ReproError("the area to import is empty (zero width or height); give a larger --bbox")
-    x0 = math.floor(w / cell_m) * cell_m
-    y0 = math.ceil(n / cell_m) * cell_m
+    ox, oy = (0.0, 0.0) if origin is None else (float(origin[0]), float(origin[1]))
+    x0 = ox + math.floor((w - ox) / cell_m + 1e-9) * cell_m
+    y0 = oy + math.ceil((n - oy) / cell_m - 1e-9) * cell_m
     cols = max(1, math.ceil((e - x0) / cell_m - 1e-9))
     rows = max(1, math.ceil((y0 - s) / cell_m - 1e-9))
     cap = max_cells if max_cells is not None else _memory_bytes() // (2 * BYTES_PER_CELL)
@@ -329,9 +364,9 @@ def _to_crs(fp: Footprints, crs) -> Footprints:
     import geopandas as gpd
 
     if fp.crs == crs or len(fp) == 0:
-        return Footprints(fp.geoms, fp.height_m, crs, fp.is_building, fp.how, fp.extent)
+        return Footprints(fp.geoms, fp.height_m, crs, fp.is_building, fp.how, fp.extent, fp.how_each, fp.min_each)
     s = gpd.GeoSeries(fp.geoms, crs=fp.crs).to_crs(crs)
-    return Footprints(s.to_numpy(), fp.height_m, crs, fp.is_building, fp.how, fp.extent)
+    return Footprints(s.to_numpy(), fp.height_m, crs, fp.is_building, fp.how, fp.extent, fp.how_each, fp.min_each)
 
 
 def _bbox_arg(bbox) -> tuple[float, float, float, float]:
@@ -399,8 +434,8 @@ def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_over
         data = src.read(1, masked=True).astype(np.float64)
         s_crs, s_tr, s_bounds = src.crs, src.transform, src.bounds
         info = {"nodata_cells": 0}
-    if abs(s_tr.b) > 0 or abs(s_tr.d) > 0:
-        raise ReproError(f"the raster {str(dsm)!r} is rotated; warp it north-up first (gdalwarp)")
+    if abs(s_tr.b) > 0 or abs(s_tr.d) > 0 or s_tr.e > 0:
+        raise ReproError(f"the raster {str(dsm)!r} is rotated or south-up; warp it north-up first (gdalwarp)")
     if dtm is not None:
         with open_(dtm, "terrain model") as t:
             if t.crs is None:
@@ -442,10 +477,20 @@ def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_over
         bounds = Transformer.from_crs(4326, crs, always_xy=True).transform_bounds(*box, densify_pts=21)
         bounds = (max(bounds[0], full[0]), max(bounds[1], full[1]), min(bounds[2], full[2]), min(bounds[3], full[3]))
     cell = float(cell_m) if cell_m is not None else float(native)
-    grid = grid_for(bounds, cell, crs, max_cells)
+    # in the raster's own CRS, at a cell size its pixels tile, the grid keeps its lattice: a cell
+    # is then exactly the maximum of the pixels it holds, none of its neighbours'
+    origin = (s_tr.c, s_tr.f) if crs == scrs and _tiles(cell, native) else None
+    grid = grid_for(bounds, cell, crs, max_cells, origin)
     filled = np.where(np.ma.getmaskarray(data), np.nan, np.ma.getdata(data))
     if not np.isfinite(filled).any():
         raise ReproError(f"the raster {str(dsm)!r} holds only nodata; nothing to import")
+    if dtm is None:
+        low = float(np.nanpercentile(filled, 1))
+        if low > 0.5:
+            raise ReproError(
+                f"the surface model {str(dsm)!r} is nowhere near 0 (1% of it lies below {low:.1f} m): it looks like an "
+                "absolute DSM (elevations), not heights above ground; give its terrain with --dtm DTM.tif "
+                "(heights = DSM - DTM)")
     out = np.full(grid.shape, np.nan)
     reproject(filled, out, src_transform=s_tr, src_crs=s_crs, dst_transform=grid.transform,
               dst_crs=crs.to_wkt(), src_nodata=np.nan, dst_nodata=np.nan,
@@ -494,6 +539,7 @@ def import_map(source: str, bbox=None, cell_m: float | None = 2.0, height_column
     if kind == "surface":
         dtm_path = None if dtm is None else resolve_source(dtm)
         heights, grid, info = read_surface(path, dtm_path, cell_m, bbox, crs, max_cells)
+        box = None if bbox is None else _bbox_arg(bbox)
         facts["source"].update({"dtm": None if dtm is None else Path(dtm).name, **info})
         facts["n_buildings"] = None
         facts["heights"] = {"from": "DSM - DTM" if dtm is not None else "DSM taken as heights above ground",
@@ -521,6 +567,11 @@ def import_map(source: str, bbox=None, cell_m: float | None = 2.0, height_column
             if not _overlaps(box, ext_ll):
                 raise ReproError(f"--bbox {_fmt_box(box)} lies outside {str(path)!r}, which covers {_fmt_box(ext_ll)} "
                                  "(W,S,E,N in lon/lat)")
+            # nothing is known beyond the data's extent: never invent open street there
+            clipped = (max(box[0], ext_ll[0]), max(box[1], ext_ll[1]), min(box[2], ext_ll[2]), min(box[3], ext_ll[3]))
+            if clipped != tuple(box):
+                facts["source"]["bbox_clipped_to_extent"] = list(clipped)
+                box = clipped
         else:
             box = ext_ll
         lon, lat = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
@@ -539,7 +590,14 @@ def import_map(source: str, bbox=None, cell_m: float | None = 2.0, height_column
         fp = _to_crs(fp, mcrs)
         box_poly = shapely.box(*grid.bounds)
         keep = shapely.intersects(fp.geoms, box_poly) if len(fp) else np.zeros(0, bool)
-        sel = Footprints(fp.geoms[keep], fp.height_m[keep], mcrs, fp.is_building[keep], fp.how, fp.extent)
+        how = fp.how
+        if fp.how_each is not None:  # count how the heights were found over the footprints kept
+            labels, counts = np.unique(fp.how_each[keep], return_counts=True)
+            how = {k: 0 for k in fp.how if k not in ("min_height_ignored", "bad_geometry")}
+            how.update({str(a): int(b) for a, b in zip(labels, counts)})
+            if fp.min_each is not None:
+                how["min_height_ignored"] = int(fp.min_each[keep].sum())
+        sel = Footprints(fp.geoms[keep], fp.height_m[keep], mcrs, fp.is_building[keep], how, fp.extent)
         heights = rasterize(sel, grid)
         n_bld = int(sel.is_building.sum())
         if len(sel) == 0 or not (heights > 0).any():
@@ -548,7 +606,7 @@ def import_map(source: str, bbox=None, cell_m: float | None = 2.0, height_column
                              "larger or another --bbox")
         facts["n_buildings"] = n_bld
         facts["n_parts"] = int((~sel.is_building).sum())
-        facts["heights"] = {"found_by": fp.how, "storey_m": storey_m, "default_height_m": default_height_m,
+        facts["heights"] = {"found_by": sel.how, "storey_m": storey_m, "default_height_m": default_height_m,
                             "height_column": height_column, "overlaps": "tallest wins",
                             "burned": "cell centres inside a footprint"}
     facts["grid"] = grid

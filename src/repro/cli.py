@@ -116,11 +116,17 @@ def _bbox_arg(text: str) -> tuple[float, float, float, float]:
 
 
 def _metric_args(p, default_top: str = "") -> None:
-    """``--mount-m`` and ``--top-m``: metres, for maps with a sidecar (``repro import``)."""
+    """``--mount-m`` and ``--top-m``: metres, for maps with a sidecar (``repro import``); and the
+    sensors' range, ``--max-range`` in cells or ``--max-range-m`` in metres."""
     p.add_argument("--mount-m", type=mount_m_arg, default=None,
                    help=f"sensor mount above its ground in metres (default {default_top}4; metric maps)")
     p.add_argument("--top-m", type=top_m_arg, default=None,
                    help=f"top of the space to cover in metres (default {default_top}the sidecar's; metric maps)")
+    p.add_argument("--max-range", type=number(0, lo_open=True, what="--max-range (cells)", float32=False), default=None,
+                   help="sensor range in cells: a column farther than this (centre to centre) is not seen, as "
+                        "gdal_viewshed -md (default: unlimited)")
+    p.add_argument("--max-range-m", type=number(0, lo_open=True, what="--max-range-m (metres)", float32=False),
+                   default=None, help="sensor range in metres (metric maps; default: unlimited)")
 
 
 def _is_empty_list(v) -> bool:
@@ -253,8 +259,9 @@ class MapInput:
     metric map), ``meta`` (the sidecar's :class:`repro.metric.MapMeta`, None for a plain map), and
     the ``top`` and ``sensor_height`` in domain units after the metric flags are converted."""
 
-    def __init__(self, heights, meta, top, sensor_height, clipped=0):
+    def __init__(self, heights, meta, top, sensor_height, clipped=0, max_range=None):
         self.heights, self.meta, self.top, self.sensor_height, self.clipped = heights, meta, top, sensor_height, clipped
+        self.max_range = max_range  # domain units, None: unlimited
 
     def metric(self, free_volume: float, fractions) -> dict | None:
         from repro.metric import metric_summary
@@ -279,6 +286,43 @@ def _m3(v: float) -> str:
     return f"{v / 1e6:.3g} M m^3" if v >= 1e6 else f"{v:,.0f} m^3"
 
 
+def distinct_outputs(heights, outputs) -> None:
+    """No two outputs may be one file, and none may be the map or its sidecar (``outputs``: (flag,
+    path) pairs; None paths are skipped)."""
+    from pathlib import Path
+
+    from repro.metric import sidecar_path
+
+    seen = {Path(heights).resolve(): "the map (--heights)", sidecar_path(heights).resolve(): "the map's sidecar"}
+    for flag, path in outputs:
+        if path is None:
+            continue
+        p = Path(path).resolve()
+        if p in seen:
+            raise ReproError(f"{flag} {str(path)!r} is {seen[p]}; give each output its own file name")
+        seen[p] = f"also {flag}"
+
+
+class all_or_nothing:
+    """Outputs written in the block (paths appended to the yielded list) are removed again if
+    the block fails, so a failed command leaves none of them behind."""
+
+    def __enter__(self):
+        self.written = []
+        return self.written
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            import os
+
+            for p in self.written:
+                try:
+                    os.remove(p)
+                except OSError:
+                    pass
+        return False
+
+
 def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> MapInput:
     """Read ``args.heights`` and its sidecar, and resolve the top and the sensor height: on a
     metric map from ``--top-m`` / ``--mount-m`` (defaults: the sidecar's top, a 4 m mount), else
@@ -292,6 +336,7 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
     h = load_heights(args.heights)
     meta = load_meta(args.heights, h.shape)
     fp = file_params or {}
+    max_range = _resolve_range(args, meta, h.shape, fp)
     top_d, sh_d = getattr(args, "top", None), getattr(args, "sensor_height", None)
     top_m, mount_m = getattr(args, "top_m", None), getattr(args, "mount_m", None)
     if meta is None:
@@ -302,7 +347,7 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
                                  f"use {'--top' if flag == '--top-m' else '--sensor-height'} in domain units")
         top = top_d if top_d is not None else fp.get("top", 1.0)
         sh = sh_d if sh_d is not None else fp.get("sensor_height", 0.0)
-        return MapInput(h, None, top, sh)
+        return MapInput(h, None, top, sh, max_range=max_range)
     for flag, v, alt in (("--top", top_d, "--top-m"), ("--sensor-height", sh_d, "--mount-m")):
         if v is not None:
             raise ReproError(f"{str(args.heights)!r} is a map in metres (its sidecar {str(sidecar_path(args.heights))!r}); "
@@ -322,7 +367,25 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
             raise ReproError(f"the mount ({sh * meta.m_per_unit:g} m) is above the top ({top * meta.m_per_unit:g} m); "
                              "raise --top-m or lower --mount-m")
         h = np.minimum(h, np.float64(top32))
-    return MapInput(h, meta, top, sh, clipped)
+    return MapInput(h, meta, top, sh, clipped, max_range)
+
+
+def _resolve_range(args, meta, shape, fp: dict):
+    """The sensors' range in domain units (None: unlimited) from ``--max-range`` (cells) or
+    ``--max-range-m`` (metres, metric maps), else a sensors file's ``parameters.max_range``."""
+    from repro.metric import to_units
+
+    cells, metres = getattr(args, "max_range", None), getattr(args, "max_range_m", None)
+    if cells is not None and metres is not None:
+        raise ReproError("give the range once: --max-range in cells or --max-range-m in metres")
+    if metres is not None:
+        if meta is None:
+            raise ReproError(f"--max-range-m needs a map in metres: {str(args.heights)!r} has no sidecar (repro import "
+                             "writes one); on a plain map give --max-range in cells")
+        return float(to_units(metres, meta))
+    if cells is not None:
+        return float(cells) / max(int(shape[0]), int(shape[1]))  # cells x dx, dx = 1 / max(M, N)
+    return fp.get("max_range")
 
 
 def _cmd_import(args) -> int:
@@ -336,6 +399,10 @@ def _cmd_import(args) -> int:
     side = check_output(sidecar_path(out), "sidecar")
     if args.geotiff is not None:
         check_output(args.geotiff, "--geotiff")
+        from pathlib import Path
+
+        if Path(args.geotiff).resolve() in (out.resolve(), side.resolve()):
+            raise ReproError(f"--geotiff {args.geotiff!r} is the bundle's own file; give it its own name")
     heights_m, facts = cities.import_map(
         args.source, bbox=args.bbox, cell_m=args.cell_m, height_column=args.height_column, layer=args.layer,
         dtm=args.dtm, storey_m=args.storey_m, default_height_m=args.default_height_m, crs=args.crs)
@@ -344,13 +411,15 @@ def _cmd_import(args) -> int:
     if not np.any(h <= 0):
         raise ReproError("the imported map has no ground cell (every cell under a building or surface); choose a larger "
                          "--bbox")
-    save_bundle(out, heights_m, meta)
-    if args.geotiff is not None:
-        from repro.georef import write_heights_tif
+    with all_or_nothing() as written:
+        written += [out, side]  # a bundle is whole or gone
+        save_bundle(out, heights_m, meta)
+        if args.geotiff is not None:
+            from repro.georef import write_heights_tif
 
-        write_heights_tif(args.geotiff, h, meta)
+            write_heights_tif(args.geotiff, h, meta)
     M, N = meta.shape
-    src = f"{facts['source']['file']}" + (f", {meta.attribution}, {meta.licence}" if meta.attribution else "")
+    src = ", ".join(v for v in (facts["source"]["file"], meta.attribution, meta.licence) if v)
     bld = f"{meta.n_buildings} buildings, " if meta.n_buildings is not None else ""
     clipped = meta.heights.get("clipped_to_top_cells", 0)
     print(
@@ -368,6 +437,7 @@ def _cmd_viewshed(args) -> int:
     from repro.visibility import viewshed
 
     check_output(args.out)
+    distinct_outputs(args.heights, [("--out", args.out), ("--raster", args.raster)])
     if args.raster is not None:
         check_output(args.raster, "--raster")
     mp = load_map(args, anywhere=True)
@@ -376,14 +446,16 @@ def _cmd_viewshed(args) -> int:
         raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
     top = float(cv.check_top(h, mp.top))
     fv = cv.free_volume(h, top)
-    g = viewshed(h, args.sensor, mp.sensor_height, model=args.model)
+    g = viewshed(h, args.sensor, mp.sensor_height, model=args.model, max_range=mp.max_range)
     seen = cv.cell_area(h.shape) * float(np.sum(top - np.minimum(g, top)))
     save_npy(args.out, g)
     if args.raster is not None:
         from repro.georef import write_raster
         from repro.metric import to_metres
 
-        write_raster(args.raster, to_metres(g, mp.meta)[None].astype(np.float32), mp.meta,
+        gm = to_metres(g, mp.meta)
+        gm[~np.isfinite(gm)] = np.nan  # out of range: nodata
+        write_raster(args.raster, gm[None].astype(np.float32), mp.meta,
                      [f"lowest visible height (m above street level) from sensor {args.sensor[0]},{args.sensor[1]}"])
     print(
         f"wrote {args.out}: g of sensor {args.sensor[0]},{args.sensor[1]} ({args.model}); it sees "
@@ -430,6 +502,11 @@ def _file_parameters(meta: dict, path) -> dict:
         if not (_is_number(sh) and sh >= 0):
             raise ReproError(f"'parameters.sensor_height' {where} must be a finite number >= 0, got {sh!r}"[:200])
         out["sensor_height"] = float(sh)
+    if "max_range" in params:
+        mr = params["max_range"]
+        if not (_is_number(mr) and mr > 0):
+            raise ReproError(f"'parameters.max_range' {where} must be a finite number > 0, got {mr!r}"[:200])
+        out["max_range"] = float(mr)
     if "candidates" in params:
         c = params["candidates"]
         if c not in ("street", "anywhere"):
@@ -444,6 +521,7 @@ def _cmd_coverage(args) -> int:
     from repro.visibility import candidate_cells, total_viewshed
 
     if args.raster is not None:
+        distinct_outputs(args.heights, [("--raster", args.raster)])
         check_output(args.raster, "--raster")
     if args.sensors:
         sensors, meta = load_sensors(args.sensors)
@@ -489,8 +567,8 @@ def _cmd_coverage(args) -> int:
                              f"{h[r, c]:g}){more}, not a street cell; pass --anywhere to allow rooftop sensors")
     for w in warnings:
         print(f"repro: warning: {w}", file=sys.stderr)
-    psi = cv.psi_of(total_viewshed(h, sensors, sh), k, top, shape=h.shape)
-    ceiling = cv.ceiling_psi(h, cand, k, top, sh)
+    psi = cv.psi_of(total_viewshed(h, sensors, sh, max_range=mp.max_range), k, top, shape=h.shape)
+    ceiling = cv.ceiling_psi(h, cand, k, top, sh, max_range=mp.max_range)
     frac = cv.order_volumes(psi, top) / fv
     ceil = cv.order_volumes(ceiling, top) / fv
     out = {
@@ -506,6 +584,8 @@ def _cmd_coverage(args) -> int:
         "sensor_height": float(sh),
         "candidates": where,
     }
+    if mp.max_range is not None:
+        out["max_range"] = mp.max_range
     metric = mp.metric(fv, frac)
     if metric is not None:
         metric["ceiling_m3"] = [metric["free_volume_m3"] * float(v) for v in ceil]
@@ -516,7 +596,7 @@ def _cmd_coverage(args) -> int:
 
         bands = coverage_bands(h, psi, top)
         ped = float(to_units(args.pedestrian_m, mp.meta))
-        counts = pedestrian_counts(h, sensors, sh, ped).astype(np.float32)
+        counts = pedestrian_counts(h, sensors, sh, ped, max_range=mp.max_range).astype(np.float32)
         desc = [f"fraction of the column's free space seen by >= {i} sensor{'s' if i > 1 else ''}" for i in range(1, k + 1)]
         desc.append(f"sensors that see {args.pedestrian_m:g} m above the surface")
         write_raster(args.raster, np.concatenate([bands, counts[None]]).astype(np.float32), mp.meta, desc)
@@ -542,10 +622,8 @@ def _cmd_place(args) -> int:
 
     from repro.metric import sidecar_path
 
-    if Path(args.out).resolve() == sidecar_path(args.heights).resolve():
-        raise ReproError(f"--out {args.out!r} is the map's sidecar (the .json beside {str(args.heights)!r}); "
-                         "name the result otherwise, e.g. result.json")
     exports = [(fmt, getattr(args, fmt)) for fmt in ("geojson", "gpkg", "csv") if getattr(args, fmt) is not None]
+    distinct_outputs(args.heights, [("--out", args.out)] + [(f"--{f}", p) for f, p in exports])
     for fmt, path in exports:
         check_output(path, f"--{fmt}")
     mp = load_map(args, anywhere=args.anywhere)
@@ -576,7 +654,7 @@ def _cmd_place(args) -> int:
             h, args.k, args.weights, mp.top, mp.sensor_height, "anywhere" if args.anywhere else "street",
             # the surrogate sweeps only the sensors it places: no table unless asked for
             table=(False if net is not None else None) if args.memory == "auto" else args.memory == "table",
-            max_table_gib=args.max_table_gib,
+            max_table_gib=args.max_table_gib, max_range=mp.max_range,
         )
     for w in caught:
         print(f"repro: warning: {w.message}", file=sys.stderr)
@@ -607,9 +685,11 @@ def _cmd_place(args) -> int:
         table = sensor_table(mp.meta, np.asarray(result.sensors, dtype=np.int64).reshape(-1, 2), mp.sensor_height,
                              np.asarray(result.gains, dtype=np.float64),
                              np.asarray(result.coverage, dtype=np.float64).reshape(-1, problem.k), heights_units=h)
-    save_json(args.out, out)
-    for fmt, path in exports:
-        write_sensors(path, table, mp.meta, fmt)
+    with all_or_nothing() as written:
+        for fmt, path in exports:
+            write_sensors(path, table, mp.meta, fmt)
+            written.append(path)
+        save_json(args.out, out)
     k = problem.k
     ceil = problem.ceiling[-1]
     of_ceiling = 100 * final[-1] / ceil if ceil > 0 else 0.0

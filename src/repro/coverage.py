@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from repro.errors import ReproError, is_whole
-from repro.visibility import _as_candidates, _as_heights, _n_blocks, _sweep
+from repro.visibility import _as_candidates, _as_heights, _n_blocks, _sweep_full, _sweep_window, _window, range_cells
 
 __all__ = [
     "cell_area",
@@ -160,19 +160,51 @@ def _row_sums(gr, psi, r, top, dst):
         dst[l] = acc
 
 
-@nb.njit(cache=True)
-def _eval_one(g, psi, top, stamp, since, rs, out):
-    """V (unscaled) of one candidate: refresh its row sums ``rs`` (M, k) on the rows of Psi that
-    changed after step ``since`` (``stamp[r]`` = step of row r's last change), then add the rows
-    in order in float64. A full evaluation is the case since = -1; both give the same bits."""
+@nb.njit(cache=True, fastmath=True)
+def _row_sums_window(gr, psi, r, top, dst, ca, cb):
+    """:func:`_row_sums` over the columns [ca, cb) of row r only (a ranged candidate's window;
+    outside it every term is 0). A separate kernel, so that the unranged sums keep their bits."""
     k = psi.shape[0]
-    n_rows = psi.shape[1]
-    for r in range(n_rows):
+    p0 = psi[0, r]
+    acc = np.float32(0.0)
+    for c in range(ca, cb):
+        e = min(np.float32(gr[c]), top)
+        acc += max(p0[c] - e, np.float32(0.0))
+    dst[0] = acc
+    for l in range(1, k):
+        lo = psi[l - 1, r]
+        hi = psi[l, r]
+        acc = np.float32(0.0)
+        for c in range(ca, cb):
+            e = min(np.float32(gr[c]), top)
+            acc += max(hi[c] - max(lo[c], e), np.float32(0.0))
+        dst[l] = acc
+
+
+@nb.njit(cache=True)
+def _eval_one(g, psi, top, stamp, since, rs, out, ra=0, rb=-1, ca=0, cb=-1):
+    """V (unscaled) of one candidate: refresh its row sums ``rs`` on the rows of Psi that changed
+    after step ``since`` (``stamp[r]`` = step of row r's last change), then add the rows in order
+    in float64. A full evaluation is the case since = -1; both give the same bits.
+
+    A ranged candidate sees only its window, rows [ra, rb) and columns [ca, cb) (rb, cb < 0: the
+    whole map); outside it every term is 0, so only the window is summed, and ``rs[r - ra]``
+    holds the sums of row r (``rs`` has at least rb - ra rows)."""
+    k = psi.shape[0]
+    if rb < 0:
+        rb = psi.shape[1]
+    if cb < 0:
+        cb = psi.shape[2]
+    whole = ca == 0 and cb == psi.shape[2]
+    for r in range(ra, rb):
         if stamp[r] > since:
-            _row_sums(g[r], psi, r, top, rs[r])
+            if whole:
+                _row_sums(g[r], psi, r, top, rs[r - ra])
+            else:
+                _row_sums_window(g[r], psi, r, top, rs[r - ra], ca, cb)
     for l in range(k):
         tot = 0.0
-        for r in range(n_rows):
+        for r in range(rb - ra):
             tot += rs[r, l]
         out[l] = tot
 
@@ -196,21 +228,30 @@ def _stale(tiles, i, tile_stamp, since):
 
 
 @nb.njit(cache=True, parallel=True)
-def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last):
+def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, cand, rc):
+    """Gains from the table; with a range (rc >= 0, ``cand`` the table's candidates) each
+    candidate is summed over its window only, in the streamed path's order (the same bits)."""
     n = idx.shape[0]
+    n_rows, n_cols = table.shape[1], table.shape[2]
     for b in nb.prange(n_blocks):
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
             if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
                 out[q] = last[slot[q]]
                 continue
-            _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q])
+            # bounds always passed (never the defaults): one compiled _eval_one for every path, so
+            # LLVM folds no constant bound into the vectorised sums and every path gives the same bits
+            ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0] if rc >= 0 else 0, cand[i, 1] if rc >= 0 else 0, rc)
+            _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             last[slot[q]] = out[q]
+
+
+_NO_CAND = np.zeros((1, 2), dtype=np.int64)
 
 
 @nb.njit(cache=True, parallel=True)
 def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
-                   tiles, tile_stamp, last):
+                   tiles, tile_stamp, last, rc=-1.0):
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
     for b in nb.prange(n_blocks):
@@ -221,8 +262,8 @@ def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs
             if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
                 out[q] = last[slot[q]]
                 continue
-            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
-            _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q])
+            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
+            _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             last[slot[q]] = out[q]
 
 
@@ -258,24 +299,32 @@ def _tile_grid(shape):
 
 
 @nb.njit(cache=True)
-def _mark_tiles(g, top, tile, n_tile_cols, words):
-    """Set bit (r // tile) * n_tile_cols + c // tile of ``words`` wherever g < top."""
-    n_rows, n_cols = g.shape
-    for r in range(n_rows):
-        for c in range(n_cols):
+def _mark_tiles(g, top, tile, n_tile_cols, words, ra=0, rb=-1, ca=0, cb=-1):
+    """Set bit (r // tile) * n_tile_cols + c // tile of ``words`` wherever g < top (within rows
+    [ra, rb) and columns [ca, cb); rb, cb < 0: to the end)."""
+    if rb < 0:
+        rb = g.shape[0]
+    if cb < 0:
+        cb = g.shape[1]
+    for r in range(ra, rb):
+        for c in range(ca, cb):
             if np.float32(g[r, c]) < top:
                 t = (r // tile) * n_tile_cols + c // tile
                 words[t // 64] |= np.uint64(1) << np.uint64(t % 64)
 
 
 @nb.njit(cache=True, inline="always")
-def _kmin_add(g, psi, top):
-    """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled)."""
-    n_rows, n_cols = g.shape
+def _kmin_add(g, psi, top, ra=0, rb=-1, ca=0, cb=-1):
+    """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled).
+    Only rows [ra, rb) and columns [ca, cb) (a ranged sensor's window; < 0: to the end)."""
+    if rb < 0:
+        rb = g.shape[0]
+    if cb < 0:
+        cb = g.shape[1]
     vis = 0.0
-    for r in range(n_rows):
+    for r in range(ra, rb):
         acc = np.float32(0.0)
-        for c in range(n_cols):
+        for c in range(ca, cb):
             e = np.float32(g[r, c])
             if e > top:
                 e = top
@@ -286,26 +335,30 @@ def _kmin_add(g, psi, top):
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, sensor_height, top, acc, vis, tile, n_tile_cols, tiles):
+def _kmin_blocks(heights, cand, sensor_height, top, acc, vis, tile, n_tile_cols, tiles, rc=-1.0):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     for b in nb.prange(n_blocks):
         Z = np.empty((n_rows, n_cols), dtype=np.float64)
         gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, gbuf)
-            vis[i] = _kmin_add(gbuf, acc[b], top)
-            _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i])
+            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
+            vis[i] = _kmin_add(gbuf, acc[b], top, ra, rb, ca, cb)
+            _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles):
+def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc):
     n_blocks = acc.shape[0]
-    n = table.shape[0]
+    n, n_rows, n_cols = table.shape
     for b in nb.prange(n_blocks):
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            vis[i] = _kmin_add(table[i], acc[b], top)
-            _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i])
+            if rc < 0:
+                ra, rb, ca, cb = 0, n_rows, 0, n_cols
+            else:
+                ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+            vis[i] = _kmin_add(table[i], acc[b], top, ra, rb, ca, cb)
+            _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -397,8 +450,12 @@ def _NO_TILES(rs, psi):
     return np.zeros((0, 1), dtype=np.uint64), np.zeros(1, dtype=np.int64), np.empty((rs.shape[0], psi.shape[0]))
 
 
-def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=None) -> np.ndarray:
+def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=None, candidates=None,
+                     max_range=None) -> np.ndarray:
     """V_i(x, P) for the candidates ``idx`` (default: all rows of ``table``).
+
+    With ``max_range`` (the table's range, domain units) and ``candidates`` (its rows' cells),
+    each candidate is summed over its window only, as :func:`gains_streamed` does (the same bits).
 
     Parameters
     ----------
@@ -418,12 +475,20 @@ def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=N
     out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
-        _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks, *_NO_TILES(rs, psi))
+        rc = range_cells(max_range, psi.shape[1:])
+        if rc >= 0 and candidates is None:
+            raise ReproError("gains_from_table with a max_range needs the table's candidates")
+        cand = _NO_CAND if rc < 0 else np.ascontiguousarray(candidates, dtype=np.int64)
+        _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks, *_NO_TILES(rs, psi),
+                    cand, rc)
     return out * cell_area(psi.shape[1:])
 
 
-def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, sensor_height: float = 0.0, idx=None):
-    """V_i(x, P) without a table: each candidate's viewshed is swept and reduced at once.
+def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, sensor_height: float = 0.0, idx=None,
+                   max_range=None):
+    """V_i(x, P) without a table: each candidate's viewshed is swept and reduced at once
+    (``max_range``: a horizontal range in domain units, :func:`repro.visibility.viewshed`; only
+    each candidate's window is swept and summed).
 
     Same values as :func:`gains_from_table` bit for bit; memory O(threads * M * N).
     Returns (len(idx), k) float64 (default idx: every candidate).
@@ -436,11 +501,11 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
         _eval_streamed(h, cand, float(sensor_height), idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks,
-                       *_NO_TILES(rs, psi))
+                       *_NO_TILES(rs, psi), range_cells(max_range, h.shape))
     return out * cell_area(h.shape)
 
 
-def _kmin(heights, candidates, k, top, sensor_height, table):
+def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None):
     h = _as_heights(heights)
     cand = _as_candidates(h, candidates)
     if table is not None and (table.dtype != np.float32 or table.ndim != 3 or len(table) != len(cand)):
@@ -452,30 +517,35 @@ def _kmin(heights, candidates, k, top, sensor_height, table):
     tiles = np.zeros((len(cand), -(-(n_tr * n_tc) // 64)), dtype=np.uint64)
     if len(cand):
         if table is None:
-            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis, tile, n_tc, tiles)
+            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis, tile, n_tc, tiles,
+                         range_cells(max_range, h.shape))
         else:
-            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles)
+            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, range_cells(max_range, h.shape))
     return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
 
 
-def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0) -> np.ndarray:
+def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0,
+                  max_range=None) -> np.ndarray:
     """Psi (k, M, N) of all ``candidates`` at once, streamed (no table)."""
-    return _kmin(heights, candidates, k, top, sensor_height, None)[0]
+    return _kmin(heights, candidates, k, top, sensor_height, None, max_range)[0]
 
 
-def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None):
+def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
+                 max_range=None):
     """One pass over every candidate's viewshed: (ceiling Psi (k, M, N), visible volume of each
-    candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into)."""
-    return _kmin(heights, candidates, k, top, sensor_height, table)
+    candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into).
+    A ``table`` must hold the candidates' g for the same ``max_range`` (which then is not used)."""
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range)
 
 
-def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None):
+def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
+                max_range=None):
     """Psi of every candidate at once: what the candidates can see at best (the ceiling).
 
     Uses ``table`` when given (its rows must be the candidates' g), else the streamed kernel;
     :func:`ceiling_pass` returns what the same pass learns about each candidate as well.
     """
-    return _kmin(heights, candidates, k, top, sensor_height, table)[0]
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range)[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -504,18 +574,25 @@ class GainState:
     table : optional (n, M, N) float32 g of every candidate; without it every evaluation sweeps
         the candidate's viewshed afresh (the streamed path, memory O(threads * M * N)).
     tiles : optional (n, words) uint64 from :func:`ceiling_pass`
-    cache_rows : keep per-row partial sums (n * M * k float32); off, every evaluation is full.
+    cache_rows : keep per-row partial sums (n * M * k float32; ranged: n * window rows * k);
+        off, every evaluation is full.
+    max_range : optional horizontal range in domain units (:func:`repro.visibility.viewshed`): a
+        candidate sees only its window, and the streamed path sweeps and sums only that; a
+        ``table`` must hold the ranged g.
     """
 
     def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, tiles=None,
-                 cache_rows=True):
+                 cache_rows=True, max_range=None):
         self.heights = _as_heights(heights)
         self.candidates = _as_candidates(self.heights, candidates)
         self.k = int(k)
         self.top = np.float32(check_top(self.heights, top))
         self.sensor_height = float(sensor_height)
+        self.rc = range_cells(max_range, self.heights.shape)
         n = len(self.candidates)
         m = self.heights.shape[0]
+        # a ranged candidate's row sums cover its window's rows
+        rows = m if self.rc < 0 else min(m, 2 * _window(m, 1, 0, 0, self.rc)[1] - 1)
         if table is not None and (table.dtype != np.float32 or table.shape != (n,) + self.heights.shape):
             raise ReproError("table must be float32 (n_candidates, M, N) for these candidates")
         self.table = table
@@ -524,7 +601,7 @@ class GainState:
         self.stamp = np.zeros(m, dtype=np.int64)
         self.cache_rows = bool(cache_rows)
         self.since = np.full(n, -1, dtype=np.int64)
-        self.rs = np.empty((n, m, self.k), dtype=np.float32) if self.cache_rows else None
+        self.rs = np.empty((n, rows, self.k), dtype=np.float32) if self.cache_rows else None
         self.tile, n_tr, self.n_tile_cols = _tile_grid(self.heights.shape)
         if tiles is not None and self.cache_rows:
             if tiles.dtype != np.uint64 or tiles.shape != (n, -(-(n_tr * self.n_tile_cols) // 64)):
@@ -546,7 +623,7 @@ class GainState:
             return self.table[i]
         out = np.empty(self.heights.shape, dtype=np.float32)
         r, c = self.candidates[i]
-        _sweep(self.heights, r, c, self.sensor_height, np.empty(self.heights.shape), out)
+        _sweep_full(self.heights, r, c, self.sensor_height, self.rc, np.empty(self.heights.shape), out)
         return out
 
     def evaluate(self, idx, full: bool = False) -> np.ndarray:
@@ -564,11 +641,11 @@ class GainState:
             tiles, tile_stamp, last = _NO_TILES(rs, self.psi)
         if self.table is not None:
             _eval_table(self.table, idx, self.psi, self.top, stamp, since, rs, slot, out, n_blocks,
-                        tiles, tile_stamp, last)
+                        tiles, tile_stamp, last, self.candidates, self.rc)
         else:
             _eval_streamed(
                 self.heights, self.candidates, self.sensor_height, idx, self.psi, self.top,
-                stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last,
+                stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, self.rc,
             )
         if self.cache_rows:
             self.since[idx] = self.step

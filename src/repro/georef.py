@@ -334,7 +334,7 @@ def coverage_bands(heights_units, psi, top, meta: MapMeta | None = None) -> np.n
 
 
 def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, meta: MapMeta | None = None,
-                      chunk: int | None = None) -> np.ndarray:
+                      chunk: int | None = None, max_range=None) -> np.ndarray:
     """How many sensors see the point ``above_units`` over each cell's surface (street or roof).
 
     Parameters
@@ -346,6 +346,7 @@ def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, 
         ``to_units(repro.metric.PEDESTRIAN_M, meta)``), domain units
     meta : optional MapMeta whose ``shape`` the heights must have
     chunk : sensors swept at a time (default: as many as fit in about 256 MiB, at most 256)
+    max_range : the sensors' horizontal range in domain units (None: unlimited)
 
     Returns
     -------
@@ -371,7 +372,7 @@ def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, 
     counts = np.zeros(h.shape, dtype=np.int32)
     for mh in np.unique(mount):
         sel = s[mount == mh]
-        for _, block in iter_viewsheds(h, sel, float(mh), chunk=chunk):
+        for _, block in iter_viewsheds(h, sel, float(mh), chunk=chunk, max_range=max_range):
             for g in block:
                 counts += g <= thresh
     return counts

@@ -128,9 +128,12 @@ def load_meta(npy, shape: tuple[int, int] | None = None) -> MapMeta | None:
         from pyproj.exceptions import CRSError
 
         try:
-            CRS.from_wkt(wkt)
+            c = CRS.from_wkt(wkt)
         except CRSError:
             raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS; rewrite it with repro import") from None
+        if not c.is_projected or {a.unit_name for a in c.axis_info} != {"metre"}:
+            raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS projected in metres; rewrite it with "
+                             "repro import")
     return MapMeta(
         shape=(sh[0], sh[1]), cell_m=_num(d, "cell_m", where), top_m=_num(d, "top_m", where), crs=d.get("crs"),
         crs_wkt=wkt, transform=None if tr is None else [float(v) for v in tr], source=d.get("source") or {},
@@ -166,7 +169,7 @@ def default_top_m(heights_m: np.ndarray) -> float:
     sensor in view sees everything, and counting that volume would inflate every fraction with
     space nobody needs watched."""
     hmax = float(np.max(heights_m)) if heights_m.size else 0.0
-    return float(max(1.0, math.ceil(hmax - 1e-9)))
+    return float(max(1.0, math.ceil(round(hmax, 3))))  # to the millimetre first: float32 noise is no metre
 
 
 def save_bundle(npy, heights_m: np.ndarray, meta: MapMeta) -> np.ndarray:

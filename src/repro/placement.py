@@ -37,7 +37,7 @@ import numpy as np
 
 from repro import coverage as cv
 from repro.errors import ReproError
-from repro.visibility import _as_candidates, _as_heights, candidate_cells, table_nbytes, total_viewshed
+from repro.visibility import _as_candidates, _as_heights, candidate_cells, range_cells, table_nbytes, total_viewshed
 
 __all__ = ["Problem", "Placement", "METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
@@ -99,6 +99,7 @@ class Problem:
     visible: np.ndarray  # (n,) volume each candidate sees alone: V_1(x, {}), an upper bound on every V_i(x, P)
     tiles: np.ndarray  # (n, words) uint64: the tiles each candidate sees into (see GainState)
     timings: dict = field(default_factory=dict)
+    max_range: float | None = None  # horizontal range of every sensor, domain units (None: unlimited)
 
     @classmethod
     def build(
@@ -113,12 +114,15 @@ class Problem:
         table: bool | None = None,
         max_table_gib: float = 4.0,
         model: str = "sweep",
+        max_range: float | None = None,
     ) -> "Problem":
         """Check the inputs, pick candidates, build the table (or not) and the ceiling.
 
         ``table``: True forces the in-memory table, False the streamed path, None (default)
         uses the table when it needs at most ``max_table_gib``. ``model="r3"`` builds the table
-        with the R3 reference instead of the sweep (slow; the table path only).
+        with the R3 reference instead of the sweep (slow; the table path only). ``max_range``: a
+        horizontal range in domain units (:func:`repro.visibility.viewshed`); a range at least the
+        map's diagonal is no range, bit for bit.
         """
         h = _as_heights(heights)
         if int(k) != k or k < 1:
@@ -138,30 +142,33 @@ class Problem:
         cand = candidate_cells(h, where) if candidates is None else _as_candidates(h, candidates)
         if len(cand) == 0:
             raise ReproError("no candidate cell to place a sensor on")
+        max_range = None if range_cells(max_range, h.shape) < 0 else float(max_range)
+        if max_range is not None and model != "sweep":
+            raise ReproError(f"a range goes with the sweep visibility model, not {model!r}")
         timings = {}
         t = time.perf_counter()
         need = table_nbytes(h.shape, len(cand)) / 2**30
         use_table = need <= max_table_gib if table is None else bool(table)
         if model != "sweep" and not use_table:
             raise ReproError(f"the {model} visibility model needs the in-memory table (streamed is sweep only)")
-        tab = total_viewshed(h, cand, sh, model=model) if use_table else None
+        tab = total_viewshed(h, cand, sh, model=model, max_range=max_range) if use_table else None
         timings["viewsheds_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, sh, table=tab)
+        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, sh, table=tab, max_range=max_range)
         timings["ceiling_s"] = time.perf_counter() - t
         fv = cv.free_volume(h, top)
         ceiling = cv.order_volumes(ceil_psi, top) / fv
-        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings)
+        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range)
 
     def state(self, k: int | None = None) -> cv.GainState:
         """A fresh GainState (empty sensor set) tracking ``k`` orders (default the problem's)."""
         return cv.GainState(
             self.heights, self.candidates, self.k if k is None else k, self.top, self.sensor_height, self.table,
-            self.tiles,
+            self.tiles, max_range=self.max_range,
         )
 
     def parameters(self) -> dict:
-        return {
+        out = {
             "k": self.k,
             "weights": [float(v) for v in self.weights],
             "top": self.top,
@@ -171,6 +178,9 @@ class Problem:
             "map_shape": list(self.heights.shape),
             "streamed": self.table is None,
         }
+        if self.max_range is not None:  # only when set: results without a range stay byte for byte as before
+            out["max_range"] = self.max_range
+        return out
 
 
 # --------------------------------------------------------------------------------------------

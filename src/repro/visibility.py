@@ -37,6 +37,7 @@ __all__ = [
     "viewshed_r3",
     "total_viewshed",
     "iter_viewsheds",
+    "range_cells",
     "visibility_2d",
     "table_nbytes",
     "sweep_vs_r3",
@@ -206,8 +207,59 @@ def _sweep(heights, r0, c0, sensor_height, Z, out):
                 _settle(Z, out, heights, r, c, (Z[r + 1, prev] * yoff + Z[r, prev] * (xoff - yoff)) * inv, zo)
 
 
+#: Relative slack of the range test: a cell at exactly the range (in cells, after a metres or
+#: domain-units conversion that may round by an ulp) stays in range, as in gdal_viewshed -md.
+RANGE_SLACK = 1e-9
+
+
+@nb.njit(cache=True, inline="always")
+def _window(n_rows, n_cols, r0, c0, rc):
+    """The rows [ra, rb) and columns [ca, cb) within Chebyshev distance floor(rc) of (r0, c0);
+    the whole map when rc < 0 (no range)."""
+    if rc < 0:
+        return 0, n_rows, 0, n_cols
+    w = int(np.floor(rc * (1.0 + RANGE_SLACK)))
+    return max(r0 - w, 0), min(r0 + w + 1, n_rows), max(c0 - w, 0), min(c0 + w + 1, n_cols)
+
+
+@nb.njit(cache=True)
+def _sweep_window(heights, r0, c0, sensor_height, rc, Z, out):
+    """g for one sensor with a horizontal range of ``rc`` cells (rc < 0: none), written only
+    inside its window (:func:`_window`, returned): the sweep confined to the window, +inf on the
+    cells of the window farther than ``rc`` from the sensor's centre.
+
+    Confining the sweep changes no value inside the window: a cell's horizon comes from its
+    parents on the previous ring, which lie in the rectangle spanned by the sensor and the cell."""
+    n_rows, n_cols = heights.shape
+    ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
+    if rc < 0:
+        _sweep(heights, r0, c0, sensor_height, Z, out)
+        return ra, rb, ca, cb
+    _sweep(heights[ra:rb, ca:cb], r0 - ra, c0 - ca, sensor_height, Z[ra:rb, ca:cb], out[ra:rb, ca:cb])
+    lim = rc * rc * (1.0 + RANGE_SLACK)
+    for r in range(ra, rb):
+        dr = r - r0
+        for c in range(ca, cb):
+            dc = c - c0
+            if dr * dr + dc * dc > lim:
+                out[r, c] = np.inf
+    return ra, rb, ca, cb
+
+
+@nb.njit(cache=True)
+def _sweep_full(heights, r0, c0, sensor_height, rc, Z, out):
+    """:func:`_sweep_window` on the whole map: +inf outside the window too."""
+    ra, rb, ca, cb = _sweep_window(heights, r0, c0, sensor_height, rc, Z, out)
+    if rc >= 0:
+        n_rows, n_cols = heights.shape
+        for r in range(n_rows):
+            for c in range(n_cols):
+                if r < ra or r >= rb or c < ca or c >= cb:
+                    out[r, c] = np.inf
+
+
 @nb.njit(cache=True, parallel=True)
-def _total_sweep(heights, cand, sensor_height, out, n_blocks):
+def _total_sweep(heights, cand, sensor_height, out, n_blocks, rc=-1.0):
     n = cand.shape[0]
     n_rows, n_cols = heights.shape
     for b in nb.prange(n_blocks):
@@ -218,7 +270,7 @@ def _total_sweep(heights, cand, sensor_height, out, n_blocks):
         lo = b * n // n_blocks
         hi = (b + 1) * n // n_blocks
         for i in range(lo, hi):
-            _sweep(heights, cand[i, 0], cand[i, 1], sensor_height, Z, buf)
+            _sweep_full(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, buf)
             dst = out[i]
             for r in range(n_rows):
                 for c in range(n_cols):
@@ -306,7 +358,24 @@ def _r3(heights, r0, c0, sensor_height, out):
 # --------------------------------------------------------------------------------------------
 
 
-def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep") -> np.ndarray:
+def range_cells(max_range, shape) -> float:
+    """A horizontal range in domain units as a number of cells (``max_range * max(M, N)``, since
+    ``dx = 1 / max(M, N)``), -1.0 for no range: ``None``, or a range at least the map's diagonal,
+    which every cell is within (so results are bit for bit those without a range)."""
+    if max_range is None:
+        return -1.0
+    try:
+        v = float(max_range)
+    except (TypeError, ValueError):
+        raise ReproError(f"the range must be a number > 0, got {max_range!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ReproError(f"the range must be a finite number > 0 (a horizontal distance), got {max_range!r}")
+    m, n = int(shape[0]), int(shape[1])
+    rc = v * max(m, n)
+    return -1.0 if rc * rc >= (m - 1) ** 2 + (n - 1) ** 2 else rc
+
+
+def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", max_range=None) -> np.ndarray:
     """g for one sensor.
 
     Parameters
@@ -319,22 +388,29 @@ def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep") 
         Height of the sensor above the obstacle top of its cell, domain units (default 0).
     model : {"sweep", "r3"}
         ``"sweep"``: Wang-Robinson-White Edge sweep (GDAL-exact); ``"r3"``: the sight-line reference.
+    max_range : float, optional
+        Horizontal range in domain units: a cell whose centre is farther from the sensor's is
+        never seen (g = +inf there), as ``gdal_viewshed -md`` measures it. None: no range.
 
     Returns
     -------
     g : (M, N) float64 array
-        Lowest visible absolute height over each cell centre, ``g >= heights``.
+        Lowest visible absolute height over each cell centre, ``g >= heights`` (+inf out of range).
     """
     h = _as_heights(heights)
     r0, c0 = _as_sensor(h, sensor)
     sh = float(sensor_height)
     if not np.isfinite(sh) or sh < 0:
         raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
+    rc = range_cells(max_range, h.shape)
     out = np.empty(h.shape, dtype=np.float64)
     if model == "sweep":
-        _sweep(h, r0, c0, sh, np.empty(h.shape, dtype=np.float64), out)
+        _sweep_full(h, r0, c0, sh, rc, np.empty(h.shape, dtype=np.float64), out)
     elif model == "r3":
         _r3(h, r0, c0, sh, out)
+        if rc >= 0:
+            rr, cc = np.ogrid[: h.shape[0], : h.shape[1]]
+            out[(rr - r0) ** 2 + (cc - c0) ** 2 > rc * rc * (1 + RANGE_SLACK)] = np.inf
     else:
         raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
     return out
@@ -350,7 +426,7 @@ def _n_blocks(n: int) -> int:
 
 
 def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndarray | None = None,
-                   model: str = "sweep") -> np.ndarray:
+                   model: str = "sweep", max_range=None) -> np.ndarray:
     """g of every candidate at once, as a float32 table (``model``: "sweep", or "r3", O(M^3) each).
 
     Parameters
@@ -359,6 +435,7 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
     candidates : (n, 2) int array of (row, col), e.g. from :func:`candidate_cells`
     sensor_height : float
     out : optional (n, M, N) float32 C-contiguous array to write into (e.g. a memmap)
+    max_range : optional horizontal range in domain units (see :func:`viewshed`; sweep only)
 
     Returns
     -------
@@ -381,16 +458,20 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
             ) from None
     elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ReproError(f"out must be a C-contiguous float32 array of shape {shape}")
+    rc = range_cells(max_range, h.shape)
+    if rc >= 0 and model != "sweep":
+        raise ReproError("a range goes with the sweep model only in total_viewshed; use viewshed(..., model='r3')")
     if len(cand):
         if model == "sweep":
-            _total_sweep(h, cand, sh, out, _n_blocks(len(cand)))
+            _total_sweep(h, cand, sh, out, _n_blocks(len(cand)), rc)
         else:
             _total_r3(h, cand, sh, out)
     return out
 
 
-def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int = 256):
-    """Stream g for many candidates, ``chunk`` at a time, reusing one float32 buffer.
+def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int = 256, max_range=None):
+    """Stream g for many candidates, ``chunk`` at a time, reusing one float32 buffer
+    (``max_range``: see :func:`viewshed`).
 
     Yields ``(start, block)`` where ``block[j]`` is g of ``candidates[start + j]``; the buffer is
     overwritten by the next chunk, so reduce or copy it before advancing.
@@ -399,11 +480,12 @@ def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int =
     cand = _as_candidates(h, candidates)
     if chunk < 1:
         raise ReproError(f"chunk must be >= 1, got {chunk}")
+    rc = range_cells(max_range, h.shape)
     buf = np.empty((min(chunk, max(len(cand), 1)),) + h.shape, dtype=np.float32)
     for start in range(0, len(cand), chunk):
         part = cand[start : start + chunk]
         block = buf[: len(part)]
-        _total_sweep(h, part, float(sensor_height), block, _n_blocks(len(part)))
+        _total_sweep(h, part, float(sensor_height), block, _n_blocks(len(part)), rc)
         yield start, block
 
 

@@ -28,6 +28,8 @@ def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float =
     from repro.surrogate.train import Surrogate, load_model
 
     _check_run(target, max_sensors, eps)
+    if getattr(problem, "max_range", None) is not None:
+        raise ReproError("the networks were trained on sensors without a range; use an exact method (lazy) with a range")
     net = model if isinstance(model, Surrogate) else load_model(model)
     if problem.k != net.k:
         raise ReproError(f"the network was trained for order {net.k}; run with --k {net.k}")
