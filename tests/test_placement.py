@@ -65,15 +65,17 @@ def test_greedy_follows_the_gain(problems):
     for j, cell in enumerate(r.sensors):
         G = st.evaluate(np.arange(len(pr.candidates))) @ pr.weights
         x = index[tuple(cell)]
-        assert G[x] == pytest.approx(G.max(), rel=1e-12) and r.gains[j] == pytest.approx(G.max(), rel=1e-12)
+        assert G[x] == pytest.approx(G.max(), rel=1e-12)
         st.add(x)
         f = float(pr.weights @ st.volumes())
-        assert f - f_prev == pytest.approx(r.gains[j], rel=1e-4)
+        # the recorded gain is the f_k increase (float64 from Psi); G_k sums rows in float32
+        assert r.gains[j] == pytest.approx(f - f_prev, rel=1e-9, abs=1e-15)
+        assert r.gains[j] == pytest.approx(G[x], rel=1e-5)
         f_prev = f
         assert np.allclose(r.coverage[j], st.fractions(), rtol=1e-12)
     assert r.stop_reason == "target" and r.final()[-1] >= 0.9
     assert np.all(np.diff(np.array(r.coverage), axis=0) >= -1e-12)  # monotone
-    assert np.all(np.diff(r.gains) <= 1e-9)  # eps = 0 on a submodular f: gains never increase
+    assert np.all(np.diff(r.gains) <= 1e-6 * max(r.gains))  # eps = 0 on a submodular f: gains never increase
 
 
 def test_stopping_rules(problems):
@@ -218,3 +220,18 @@ def test_errors(maps):
         Problem.build(h, 2, weights=[0.5, 1.0])
     with pytest.raises(ReproError, match="no street cell"):
         Problem.build(np.full((8, 8), 0.5), 3)
+
+
+@pytest.mark.parametrize("method", ["greedy", "lazy", "stochastic", "parallel", "random"])
+def test_recorded_gains_sum_to_the_objective(method):
+    """Each recorded gain is the increase of f_k its sensor made (not the best candidate's G_k,
+    which the (1 - eps) rule may pass over, nor Algorithm 2's order-1 score): they sum to f_k."""
+    from repro import coverage as cv
+    from repro.visibility import total_viewshed
+
+    env = sample_environment(48, 3, crop_px=96)
+    p = Problem.build(env.heights, 3)
+    r = place(p, method, target=0.9, seed=0, **({} if method == "random" else {"eps": 0.05}))
+    f = cv.objective(cv.psi_of(total_viewshed(env.heights, np.array(r.sensors)), 3), p.weights)
+    assert sum(r.gains) == pytest.approx(f, rel=1e-9)
+    assert all(g >= 0 for g in r.gains)

@@ -181,7 +181,10 @@ def test_gains_are_not_changed_by_the_slack(wide_problem):
     r = place(wide_problem, "lazy", eps=0.0, target=0.6, max_sensors=1, seed=0)
     assert r.n_evaluations < len(wide_problem.candidates)
     V = cv.gains_streamed(wide_problem.heights, wide_problem.candidates, cv.empty_psi(wide_problem.heights.shape, 3))
-    assert r.gains[0] == float(np.max(V @ wide_problem.weights))
+    G = V @ wide_problem.weights
+    x = [tuple(c) for c in wide_problem.candidates.tolist()].index(tuple(r.sensors[0]))
+    assert G[x] == float(np.max(G))  # the first pick is the best, exactly
+    assert r.gains[0] == pytest.approx(float(np.max(G)), rel=1e-6)  # recorded as the f_k increase (float64)
 
 
 # --------------------------------------------------------------------------------------------

@@ -241,10 +241,17 @@ class _Trace:
         self.t0 = time.perf_counter()
         self.progress = progress
 
-    def record(self, cell, fractions, gain):
+    def record(self, cell, fractions, gain=None):
+        """One placed sensor and the order-1..k coverage after it. Its gain is recorded as the
+        increase of f_k it made, V_free * w . (fractions - previous fractions), from Psi in float64
+        (so the gains sum to f_k of the set; ``gain``, a method's own estimate, is not kept: the
+        (1 - eps) rule may choose below the best G_k, and Algorithm 2 scores by its sequences)."""
+        p = self.problem
+        prev = np.asarray(self.coverage[-1]) if self.coverage else np.zeros(len(fractions))
+        w = np.asarray(p.weights, dtype=np.float64)[: len(fractions)]
         self.sensors.append([int(cell[0]), int(cell[1])])
         self.coverage.append([float(v) for v in fractions])
-        self.gains.append(float(gain))
+        self.gains.append(float(p.free_volume * np.dot(w, np.asarray(fractions, dtype=np.float64) - prev)))
         if self.progress is not None:
             self.progress.update(1)
             self.progress.set_postfix_str(f"order-{len(fractions)} {100 * fractions[-1]:.1f}%")
