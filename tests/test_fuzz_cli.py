@@ -741,8 +741,15 @@ def metric_flag_case(draw):
              "plain.npy": npy(base_map(12))}
     cmd = draw(st.sampled_from(["place", "coverage", "viewshed"]))
     args = {"--heights": "{d}/city.npy"}
-    which = draw(st.sampled_from(["mount", "top", "plain", "domain", "sidecar-shape", "sidecar-junk", "top-low"]))
-    if which == "mount":
+    which = draw(st.sampled_from(["mount", "top", "plain", "domain", "sidecar-shape", "sidecar-junk", "top-low",
+                                  "range", "range-m", "range-both"]))
+    if which == "range":
+        args["--max-range"] = draw(bad_float(lambda v: v > 0, float32=False))
+    elif which == "range-m":
+        args["--max-range-m"] = draw(bad_float(lambda v: v > 0, float32=False))
+    elif which == "range-both":
+        args["--max-range"], args["--max-range-m"] = "5", "10"
+    elif which == "mount":
         args["--mount-m"] = draw(bad_float(lambda v: v >= 0))
     elif which == "top":
         args["--top-m"] = draw(bad_float(lambda v: v > 0))
@@ -756,7 +763,8 @@ def metric_flag_case(draw):
         files["city.json"] = json.dumps(side).encode()
     elif which == "sidecar-junk":
         key = draw(st.sampled_from(["cell_m", "top_m", "transform", "shape"]))
-        side[key] = draw(st.sampled_from([None, -1, 0, "x", [1, 2], float("nan")]))
+        # (a sidecar may leave the transform out, None: a plain metric map, not bad input)
+        side[key] = draw(st.sampled_from(([] if key == "transform" else [None]) + [-1, 0, "x", [1, 2], float("nan")]))
         files["city.json"] = json.dumps(side).encode()
     else:  # a top below the buildings (0.14 m here) clips them, which is exact only for sensors below it
         args["--top-m"], args["--mount-m"] = "0.1", "5"

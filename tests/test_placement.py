@@ -235,3 +235,20 @@ def test_recorded_gains_sum_to_the_objective(method):
     f = cv.objective(cv.psi_of(total_viewshed(env.heights, np.array(r.sensors)), 3), p.weights)
     assert sum(r.gains) == pytest.approx(f, rel=1e-9)
     assert all(g >= 0 for g in r.gains)
+
+
+def test_top_order_is_a_prefix_of_the_stable_order():
+    """The lazy step sorts only the top of its candidates: that prefix must be the full stable
+    order's (ties by increasing id), ties at the cut included, whatever k."""
+    from repro.placement import _top_order
+
+    rng = np.random.default_rng(0)
+    for trial in range(50):
+        n = int(rng.integers(1, 400))
+        pool = np.sort(rng.choice(1000, n, replace=False))
+        vals = rng.integers(0, 6, n).astype(float) if trial % 2 else rng.uniform(size=n)  # many ties, or none
+        full = pool[np.argsort(-vals, kind="stable")]
+        for k in (1, 3, 17, n, n + 5):
+            got = _top_order(vals, pool, k)
+            assert len(got) >= min(k, n)
+            np.testing.assert_array_equal(got, full[: len(got)])

@@ -155,6 +155,9 @@ def _run_until(cmd, env, job: str, ready, min_age: float = 0.0, timeout: float =
         while time.monotonic() - t0 < timeout:
             if proc.poll() is not None:
                 raise AssertionError(f"the DAG finished before a {job!r} job could be interrupted")
+            if not min_age and not ready():  # the files on disk first: a scan of /proc is slower than a
+                time.sleep(0.01)             # dataset chunk on the ci profile
+                continue
             procs = _processes()
             now = time.monotonic()
             running = [p for p in _descendants(proc.pid, procs) if job in procs[p][1] and "python" in procs[p][1]]
@@ -173,8 +176,8 @@ def _run_until(cmd, env, job: str, ready, min_age: float = 0.0, timeout: float =
 
 @needs_snakemake
 def test_killed_three_times_and_resumed_gives_the_same_results_as_one_run(ci_run, tmp_path):
-    """A second checkout runs the ci profile; SIGKILL hits the whole process tree during the study
-    batches, during dataset generation (a chunk written, more to come) and during training (a
+    """A second checkout runs the ci profile; SIGKILL hits the whole process tree during dataset
+    generation (a chunk written, more to come), during the study batches and during training (a
     checkpoint written, epochs to go); each time ``snakemake --unlock`` and ``-j2
     --rerun-incomplete`` resume. The results files are byte-identical to the uninterrupted run's
     (a separate folder and checkout: nothing depends on the path either)."""
@@ -199,10 +202,12 @@ def test_killed_three_times_and_resumed_gives_the_same_results_as_one_run(ci_run
     def checkpoint_written():
         return any(not (c.parent / "model.pt").exists() for c in (res / "surrogate" / "nets").glob("*/checkpoint.pt"))
 
-    killed = [_run_until(cmd, env, "repro.study batch", lambda: True, min_age=2.0)]
-    for job, ready in (("repro.surrogate data", chunks_written), ("repro.surrogate train", checkpoint_written)):
+    # the datasets come first: their jobs have no inputs and take about a second on the ci profile,
+    # so a run killed elsewhere first would often find them done already
+    killed = [_run_until(cmd, env, "repro.surrogate data", chunks_written)]
+    for job, ready, age in (("repro.study batch", lambda: True, 2.0), ("repro.surrogate train", checkpoint_written, 0.0)):
         subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)
-        killed.append(_run_until(cmd + ["--rerun-incomplete"], env, job, ready))
+        killed.append(_run_until(cmd + ["--rerun-incomplete"], env, job, ready, min_age=age))
     subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)
     r = subprocess.run(cmd + ["--rerun-incomplete"], env=env, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]

@@ -25,7 +25,8 @@ import numba as nb
 import numpy as np
 
 from repro.errors import ReproError, is_whole
-from repro.visibility import _as_candidates, _as_heights, _n_blocks, _sweep_full, _sweep_window, _window, range_cells
+from repro.visibility import (_as_candidates, _as_heights, _n_blocks, _sweep_full, _sweep_local, _sweep_window, _window,
+                              range_cells)
 
 __all__ = [
     "cell_area",
@@ -161,14 +162,15 @@ def _row_sums(gr, psi, r, top, dst):
 
 
 @nb.njit(cache=True, fastmath=True)
-def _row_sums_window(gr, psi, r, top, dst, ca, cb):
+def _row_sums_window(gr, psi, r, top, dst, ca, cb, off):
     """:func:`_row_sums` over the columns [ca, cb) of row r only (a ranged candidate's window;
-    outside it every term is 0). A separate kernel, so that the unranged sums keep their bits."""
+    outside it every term is 0), with ``gr[c - off]`` its g at column c (off = 0: a map-wide row,
+    off = ca: the window's own). A separate kernel, so that the unranged sums keep their bits."""
     k = psi.shape[0]
     p0 = psi[0, r]
     acc = np.float32(0.0)
     for c in range(ca, cb):
-        e = min(np.float32(gr[c]), top)
+        e = min(np.float32(gr[c - off]), top)
         acc += max(p0[c] - e, np.float32(0.0))
     dst[0] = acc
     for l in range(1, k):
@@ -176,9 +178,27 @@ def _row_sums_window(gr, psi, r, top, dst, ca, cb):
         hi = psi[l, r]
         acc = np.float32(0.0)
         for c in range(ca, cb):
-            e = min(np.float32(gr[c]), top)
+            e = min(np.float32(gr[c - off]), top)
             acc += max(hi[c] - max(lo[c], e), np.float32(0.0))
         dst[l] = acc
+
+
+@nb.njit(cache=True)
+def _eval_local(gw, psi, top, stamp, since, rs, out, ra, rb, ca, cb):
+    """:func:`_eval_one` for a ranged candidate whose g is held window-local (``gw[r - ra, c - ca]``)."""
+    k = psi.shape[0]
+    whole = ca == 0 and cb == psi.shape[2]  # the window spans every column: the whole-row kernel (same bits)
+    for r in range(ra, rb):
+        if stamp[r] > since:
+            if whole:
+                _row_sums(gw[r - ra, : cb], psi, r, top, rs[r - ra])
+            else:
+                _row_sums_window(gw[r - ra], psi, r, top, rs[r - ra], ca, cb, ca)
+    for l in range(k):
+        tot = 0.0
+        for r in range(rb - ra):
+            tot += rs[r, l]
+        out[l] = tot
 
 
 @nb.njit(cache=True)
@@ -201,7 +221,7 @@ def _eval_one(g, psi, top, stamp, since, rs, out, ra=0, rb=-1, ca=0, cb=-1):
             if whole:
                 _row_sums(g[r], psi, r, top, rs[r - ra])
             else:
-                _row_sums_window(g[r], psi, r, top, rs[r - ra], ca, cb)
+                _row_sums_window(g[r], psi, r, top, rs[r - ra], ca, cb, 0)
     for l in range(k):
         tot = 0.0
         for r in range(rb - ra):
@@ -254,16 +274,23 @@ def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs
                    tiles, tile_stamp, last, rc=-1.0):
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
+    # a ranged sensor's buffers are its window's size: small, cache-resident, no map-sized pages
+    ws = min(max(n_rows, n_cols), 2 * int(np.floor(rc * (1.0 + 1e-9))) + 1) if rc >= 0 else 0
+    br, bc = (n_rows, n_cols) if rc < 0 else (min(n_rows, ws), min(n_cols, ws))
     for b in nb.prange(n_blocks):
-        Z = np.empty((n_rows, n_cols), dtype=np.float64)
-        gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
+        Z = np.empty((br, bc), dtype=np.float64)
+        gbuf = np.empty((br, bc), dtype=np.float32)
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
             if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
                 out[q] = last[slot[q]]
                 continue
-            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
-            _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+            if rc < 0:
+                ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
+                _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+            else:
+                ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
+                _eval_local(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             last[slot[q]] = out[q]
 
 

@@ -369,15 +369,32 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
     return trace.done(reason, st.n_evaluations)
 
 
+def _top_order(vals, pool, k):
+    """A prefix, of at least min(k, len(pool)) candidates, of ``pool[argsort(-vals, stable)]``
+    (``vals`` the bounds of ``pool``): the candidates by decreasing bound, ties by increasing id
+    (``pool`` is sorted). Only the top of the order is sorted (a partition finds it), so a step
+    costs O(n + k log k), not O(n log n), on a map with a million candidates."""
+    if k >= len(pool):
+        return pool[np.argsort(-vals, kind="stable")]
+    v = np.partition(vals, len(vals) - k)[len(vals) - k]  # the k-th largest bound
+    sel = np.flatnonzero(vals >= v)  # every tie at the cut too: a prefix of the full order
+    return pool[sel[np.argsort(-vals[sel], kind="stable")]]
+
+
 def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch):
     """Among candidates ``pool``, evaluate in decreasing order of their bounds until every one
     that can be in the (1 - eps) choice set is fresh; ``bound`` is updated in place.
     Returns (fresh candidate ids sorted, their G_k): the choice set of ``pool`` is among them."""
-    order = pool[np.argsort(-bound[pool], kind="stable")]
+    vals = bound[pool]  # the bounds as the step starts: the order is theirs, as one stable sort would give
+    want = 16 * batch
+    order = _top_order(vals, pool, want)
     fresh_ids, fresh_G = [], []
     best = -np.inf
     slack = bound_slack(st.heights.shape[1])
-    for pos in range(0, len(order), batch):
+    for pos in range(0, len(pool), batch):
+        while len(order) < min(pos + batch, len(pool)):
+            want *= 8  # the prefix ran out before the bar: a longer prefix of the same order
+            order = _top_order(vals, pool, want)
         nxt = order[pos : pos + batch]
         if fresh_ids:
             # bounds are sorted, so once one falls short of the bar every later one does too

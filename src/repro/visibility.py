@@ -236,13 +236,33 @@ def _sweep_window(heights, r0, c0, sensor_height, rc, Z, out):
         _sweep(heights, r0, c0, sensor_height, Z, out)
         return ra, rb, ca, cb
     _sweep(heights[ra:rb, ca:cb], r0 - ra, c0 - ca, sensor_height, Z[ra:rb, ca:cb], out[ra:rb, ca:cb])
+    _out_of_range(out[ra:rb, ca:cb], r0 - ra, c0 - ca, rc)
+    return ra, rb, ca, cb
+
+
+@nb.njit(cache=True)
+def _out_of_range(out, r0, c0, rc):
+    """+inf on the cells of ``out`` (a window, the sensor at (r0, c0) in its coordinates) farther
+    than ``rc`` cells from the sensor's centre."""
     lim = rc * rc * (1.0 + RANGE_SLACK)
-    for r in range(ra, rb):
+    for r in range(out.shape[0]):
         dr = r - r0
-        for c in range(ca, cb):
+        for c in range(out.shape[1]):
             dc = c - c0
             if dr * dr + dc * dc > lim:
                 out[r, c] = np.inf
+
+
+@nb.njit(cache=True)
+def _sweep_local(heights, r0, c0, sensor_height, rc, Z, out):
+    """:func:`_sweep_window` into window-sized buffers: ``out[r - ra, c - ca]`` is g at (r, c)
+    (``Z``, ``out``: at least (2w + 1) square, w = floor(rc); rc >= 0). Returns the window."""
+    n_rows, n_cols = heights.shape
+    ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
+    zw = Z[: rb - ra, : cb - ca]
+    ow = out[: rb - ra, : cb - ca]
+    _sweep(heights[ra:rb, ca:cb], r0 - ra, c0 - ca, sensor_height, zw, ow)
+    _out_of_range(ow, r0 - ra, c0 - ca, rc)
     return ra, rb, ca, cb
 
 

@@ -1,0 +1,83 @@
+"""Sensors with a range: exact lazy greedy (eps 0.01, k = 3) to 90% of the street ceiling on
+synthetic maps of side N at 2 m per cell, with a range of ``--range`` cells (default 50 = 100 m)
+and, as the baseline in the same run, without a range where that finishes in minutes. Each case
+runs in its own process, so that its peak memory is its own. Prints, per N: build (ceiling pass)
+and placement seconds, sensors, gain evaluations, peak RSS, and the slope of log time against log N.
+
+    python benchmarks/bench_range.py [--sizes 128,256,512] [--range 50] [--unranged-max 256]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+CASE = r"""
+import json, resource, sys, time
+from repro.environments import sample_environment
+from repro.placement import Problem, place
+n, rc = int(sys.argv[1]), float(sys.argv[2])
+env = sample_environment(n, 0, crop_px=2 * n)
+t0 = time.perf_counter()
+p = Problem.build(env.heights, 3, table=False, max_range=None if rc <= 0 else rc / n)
+t1 = time.perf_counter()
+r = place(p, "lazy", eps=0.01, target=0.9 * float(p.ceiling[-1]), max_sensors=20000, seed=0)
+t2 = time.perf_counter()
+print(json.dumps({"n": n, "range": rc, "candidates": int(len(p.candidates)), "build_s": t1 - t0, "place_s": t2 - t1,
+                  "sensors": r.n_sensors, "stop": r.stop_reason, "evaluations": int(r.n_evaluations),
+                  "peak_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}))
+"""
+
+
+def run(n: int, rc: float) -> dict:
+    out = subprocess.run([sys.executable, "-c", CASE, str(n), str(rc)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def slope(rows):
+    pts = [(math.log(r["n"]), math.log(r["build_s"] + r["place_s"])) for r in rows]
+    if len(pts) < 2:
+        return float("nan")
+    mx = sum(x for x, _ in pts) / len(pts)
+    my = sum(y for _, y in pts) / len(pts)
+    return sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
+
+
+def main() -> None:
+    from _common import machine
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="128,256,512")
+    ap.add_argument("--range", type=float, default=50.0, help="range in cells (50 = 100 m at 2 m per cell)")
+    ap.add_argument("--unranged-max", type=int, default=256, help="largest N also run without a range")
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    ranged, unranged = [], []
+    for n in (int(v) for v in args.sizes.split(",")):
+        for rc, rows in ((args.range, ranged), (0.0, unranged)):
+            if rc <= 0 and n > args.unranged_max:
+                continue
+            r = run(n, rc)
+            rows.append(r)
+            what = f"range {rc:g} cells" if rc > 0 else "no range"
+            print(f"N={n:5d} {what:>16}: {r['candidates']:8d} candidates, build {r['build_s']:7.1f} s, lazy "
+                  f"{r['place_s']:7.1f} s, {r['sensors']:5d} sensors ({r['stop']}), {r['evaluations']:9d} evaluations, "
+                  f"peak {r['peak_gib']:.2f} GiB", flush=True)
+    for a in ranged:
+        b = next((u for u in unranged if u["n"] == a["n"]), None)
+        if b is not None:
+            ta, tb = a["build_s"] + a["place_s"], b["build_s"] + b["place_s"]
+            print(f"N={a['n']}: no range / range = {tb / ta:.2f}x in time (different problems: the ranged one needs "
+                  f"{a['sensors']} sensors, the unranged {b['sensors']})")
+    print(f"slope of log time against log N: range {slope(ranged):.2f}, no range {slope(unranged):.2f} "
+          "(the area is N^2: 2 = linear in the area)")
+
+
+if __name__ == "__main__":
+    main()
