@@ -3,6 +3,7 @@
 import contextlib
 import errno
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -62,3 +63,15 @@ def read_only_folder(folder: Path):
     finally:
         os.open, os.mkdir = real_open, real_mkdir
         os.chmod(folder, 0o755)
+
+
+GDAL_VIEWSHED = shutil.which("gdal_viewshed")
+
+
+@pytest.fixture
+def needs_gdal():
+    """Skip without gdal_viewshed, except in CI, where its absence is a failure."""
+    if GDAL_VIEWSHED is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("gdal_viewshed is missing in CI: .ci/run must install gdal-bin")
+        pytest.skip("gdal_viewshed not installed (apt-get install gdal-bin); GDAL cross-check skipped")

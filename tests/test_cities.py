@@ -2,7 +2,6 @@
 georeferenced outputs, and the checks against outside tools (GDAL's gdal_viewshed, geopandas)."""
 
 import json
-import os
 import shutil
 import subprocess
 
@@ -382,13 +381,9 @@ def test_coverage_raster(nb, placed, capsys):
     assert counts[r, c] >= 1
 
 
-def test_gdal_viewshed_on_the_exported_geotiff(nb, tmp_path, capsys):
+def test_gdal_viewshed_on_the_exported_geotiff(nb, tmp_path, capsys, needs_gdal):
     """GDAL's viewshed on the heights GeoTIFF, with its real georeference and -oz = the mount,
     gives our viewshed in metres (max(GDAL's DEM output, the ground) = g)."""
-    if GDAL is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("gdal_viewshed is missing in CI: .ci/run must install gdal-bin")
-        pytest.skip("gdal_viewshed not installed (apt-get install gdal-bin)")
     meta = metric.load_meta(nb / "nb.npy")
     h = np.load(nb / "nb.npy")
     street = np.argwhere(h == 0)

@@ -3,7 +3,6 @@ distance of it, exactly as ``gdal_viewshed -md`` does; the windowed sweep is the
 the range; every placement method keeps its meaning; a range at least the map's diagonal is no range."""
 
 import json
-import os
 import shutil
 import subprocess
 
@@ -110,14 +109,6 @@ def _gdal(tmp_path, h_m, tr, sensor, oz, md):
     full = np.full((m, n), -7.0)
     full[r0:r0 + out.shape[0], c0:c0 + out.shape[1]] = out
     return np.where(full == -7.0, np.inf, np.maximum(full, h_m))
-
-
-@pytest.fixture
-def needs_gdal():
-    if GDAL is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("gdal_viewshed is missing in CI: .ci/run must install gdal-bin")
-        pytest.skip("gdal_viewshed not installed (apt-get install gdal-bin)")
 
 
 @pytest.mark.parametrize("seed", range(6))

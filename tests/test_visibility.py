@@ -1,6 +1,5 @@
 """Visibility kernels: GDAL cross-check, the R3 reference, tables and streams, 2D segments."""
 
-import os
 import shutil
 import subprocess
 from fractions import Fraction
@@ -51,15 +50,6 @@ def _gdal_version():
         return None
     out = subprocess.run([GDAL, "--version"], capture_output=True, text=True).stdout  # "GDAL 3.6.2, released ..."
     return tuple(int(v) for v in out.split()[1].rstrip(",").split(".")[:2])
-
-
-@pytest.fixture
-def needs_gdal():
-    """Skip without gdal_viewshed, except in CI, where its absence is a failure."""
-    if GDAL is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("gdal_viewshed is missing in CI: .ci/run must install gdal-bin")
-        pytest.skip("gdal_viewshed not installed (apt-get install gdal-bin); GDAL cross-check skipped")
 
 
 @pytest.mark.parametrize("seed", range(6))
