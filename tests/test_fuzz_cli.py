@@ -772,6 +772,77 @@ def metric_flag_case(draw):
     return Case("repro", [cmd, *opts(args), *tail[cmd]], files, None, f"{cmd} {which}")
 
 
+@st.composite
+def constraint_case(draw):
+    """repro place / coverage with one constraint wrong (issue 14): masks of another shape, empty,
+    junk or not 0/1; fixed sensors off the map, on a building, junk or none; a budget below the
+    fixed sensors; --candidates with --anywhere; a mount per kind of place that is not one."""
+    h = base_map(12)
+    good = np.zeros((12, 12), dtype=bool)
+    good[6:9, 6:9] = True
+    files = {"m.npy": npy(h), "good.npy": npy(good), "fx.npy": npy(np.array([[0, 0], [11, 11]])), "adir": DIR}
+    cmd = draw(st.sampled_from(["place", "coverage"]))
+    args = {"--heights": "{d}/m.npy"}
+    flags = ["candidates", "region"] if cmd == "coverage" else ["candidates", "region", "fixed", "budget", "both",
+                                                                 "mount"]
+    which = draw(st.sampled_from(flags))
+    if which in ("candidates", "region"):
+        bad = draw(st.sampled_from(["shape", "empty", "values", "nan", "3d", "junk", "missing", "dir", "ext",
+                                    "vector-plain"]))
+        arr = {"shape": np.ones((12, 11), dtype=bool), "empty": np.zeros((12, 12), dtype=bool),
+               "values": np.full((12, 12), 2.0), "nan": np.full((12, 12), np.nan),
+               "3d": np.ones((2, 12, 12), dtype=bool)}.get(bad)
+        path = {"missing": "{d}/nope.npy", "dir": "{d}/adir", "ext": "{d}/mask.png",
+                "vector-plain": "{d}/mask.geojson"}.get(bad, "{d}/mask.npy")
+        if arr is not None:
+            files["mask.npy"] = npy(arr)
+        elif bad == "junk":
+            files["mask.npy"] = draw(st.binary(max_size=40))
+        elif bad == "ext":
+            files["mask.png"] = b"png"
+        elif bad == "vector-plain":
+            files["mask.geojson"] = GOOD_FP
+        args[f"--{which}"] = path
+        which = f"{which} {bad}"
+    elif which == "fixed":
+        bad = draw(st.sampled_from(["off", "negative", "building", "none", "junk", "csv-cols", "csv-xy", "float"]))
+        content = {"off": npy(np.array([[0, 0], [12, 3]])), "negative": npy(np.array([[-1, 0]])),
+                   "building": npy(np.array([[3, 3]])), "none": npy(np.zeros((0, 2), dtype=np.int64)),
+                   "float": npy(np.array([[1.5, 2.0]]))}
+        if bad in content:
+            files["f.npy"] = content[bad]
+            args["--fixed"] = "{d}/f.npy"
+        elif bad == "junk":
+            files["f.json"] = draw(st.binary(max_size=40))
+            args["--fixed"] = "{d}/f.json"
+        else:
+            files["f.csv"] = b"a,b\n1,2\n" if bad == "csv-cols" else b"x,y\n1,2\n"
+            args["--fixed"] = "{d}/f.csv"
+        which = f"fixed {bad}"
+    elif which == "budget":
+        args["--fixed"] = "{d}/fx.npy"
+        args["--budget"] = draw(st.one_of(st.sampled_from(["0", "1", "-1", "1.5", "x", "nan", ""]),
+                                          st.integers(-5, 1).map(str)))
+    elif which == "both":
+        args["--candidates"] = "{d}/good.npy"
+        args["--anywhere"] = None
+    else:
+        args["--sensor-height"] = draw(st.sampled_from(["pole=1", "street=-1", "street=1,street=2", "roof=x",
+                                                        "street=1,", "=1", "street=nan", "roof=inf"]))
+    argv = [cmd, *opts(args)]
+    if which == "both":
+        argv.append("--anywhere")
+    tail = {"place": ["--out", "{d}/r.json"], "coverage": []}
+    return Case("repro", argv + tail[cmd], files, None, f"{cmd} {which}")
+
+
+@fuzz(60)
+@given(case=constraint_case())
+def test_fuzz_constraints(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("constraints")
+
+
 @fuzz(60)
 @given(case=import_case())
 def test_fuzz_import(base, case):
@@ -1301,7 +1372,7 @@ def test_zz_count(capsys):
     total = sum(TRIED.values())
     with capsys.disabled():
         print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
-    if FUZZ_TESTS >= {"map", "import", "metric", "viewshed", "place", "coverage", "study", "data", "plus", "train",
+    if FUZZ_TESTS >= {"map", "import", "metric", "constraints", "viewshed", "place", "coverage", "study", "data", "plus", "train",
                       "report"}:
         assert total >= MIN_CASES, TRIED
     else:

@@ -192,3 +192,50 @@ def test_bad_ranges(tmp_path, capsys, argv, words):
         err = capsys.readouterr().err
         assert code == 2 and words in err.strip().splitlines()[-1], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.npy"]
+
+
+@pytest.mark.parametrize("cache_gib", [0.0, 1e-4, 1.0])
+def test_window_cache_and_tiles_change_no_bit(cache_gib):
+    """Ranged and streamed: a table of windows (none, a few candidates, every one), window-local
+    tile bits and per-tile-column row stamps give the bits of the table path and of brute force."""
+    h = blocky_map(48, 11)
+    mr = 7.0 / 48
+    tab = Problem.build(h, 3, table=True, max_range=mr)
+    st = Problem.build(h, 3, table=False, max_range=mr, max_table_gib=cache_gib)
+    assert st.window_cache_gib == cache_gib and tab.window_cache_gib == 0.0
+    state = st.state()
+    if cache_gib:
+        assert state._wcache is not None and len(state._wcache) == min(len(st.candidates), int(
+            cache_gib * 2**30 // (15 * 15 * 4)))
+    for method in ("lazy", "greedy", "parallel"):
+        a = place(tab, method, target=0.9, seed=2)
+        b = place(st, method, target=0.9, seed=2)
+        assert a.sensors == b.sensors and a.coverage == b.coverage and a.gains == b.gains
+        assert a.n_evaluations == b.n_evaluations
+    # the gains after some sensors, cache on and off, and from the table: the same bits
+    s1 = st.state()
+    for x in (5, 100, 300):
+        s1.add(x)
+    idx = np.arange(len(st.candidates))
+    first = s1.evaluate(idx)
+    s1.add(200)
+    again = s1.evaluate(idx)  # re-evaluated from cached windows where there are slots
+    s2 = tab.state()
+    for x in (5, 100, 300, 200):
+        s2.add(x)
+    np.testing.assert_array_equal(again, s2.evaluate(idx, full=True))
+    w = cv.default_weights(3)
+    assert np.all(again @ w <= first @ w + 1e-15)  # submodular: no G_k grew
+    # the ranged volumes (per-row sums) agree with numpy's over the map
+    np.testing.assert_allclose(s1.volumes(), cv.order_volumes(s1.psi, 1.0), rtol=1e-13, atol=0)
+
+
+def test_ranged_tiles_fit_one_word():
+    from repro.coverage import tile_size
+
+    for n, rc in ((40, 1.0), (128, 7.5), (512, 50.0), (2048, 50.0), (100, 200.0)):
+        t = tile_size((n, n), rc)
+        w = int(np.floor(rc * (1 + 1e-9)))
+        ws = min(n, 2 * w + 1)
+        for start in range(0, n - ws + 1, max(1, (n - ws) // 17 or 1)):
+            assert (start + ws - 1) // t - start // t + 1 <= 8

@@ -101,7 +101,40 @@ k_arg = whole_number(1, MAX_K, what="k (the order of coverage)")
 target_arg = number(0, 1, lo_open=True, what="target (a fraction of the free volume)")
 eps_arg = number(0, 1, hi_open=True, what="eps")
 top_arg = number(0, lo_open=True, what="top (the domain top)")
-sensor_height_arg = number(0, what="sensor height")
+def mount_arg(what: str):
+    """An argparse type for a mount: one number >= 0 for every sensor, or one per kind of place,
+    ``street=4,roof=1.5`` (street cells, heights 0, and rooftops; a kind left out takes the other's)."""
+    one = number(0, what=what)
+
+    def parse(text: str):
+        if "=" not in text:
+            return one(text)
+        out = {}
+        for part in text.split(","):
+            kind, _, value = part.partition("=")
+            kind = kind.strip()
+            if kind not in ("street", "roof"):
+                raise argparse.ArgumentTypeError(f"{what} per kind of place is street=M,roof=M, got the kind {kind!r}")
+            if kind in out:
+                raise argparse.ArgumentTypeError(f"{what} gives the {kind} mount twice in {text!r}")
+            out[kind] = one(value.strip())
+        return out
+
+    return parse
+
+
+def mount_for(mount, heights, cells) -> np.ndarray | float:
+    """The mount of each sensor at ``cells`` ((n, 2)): a number as it is, a per-kind mount
+    ({"street": s, "roof": r}) as an (n,) array by the kind of each cell (heights > 0: roof)."""
+    if not isinstance(mount, dict):
+        return mount
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    street = mount.get("street", mount.get("roof"))
+    roof = mount.get("roof", street)
+    return np.where(heights[cells[:, 0], cells[:, 1]] > 0, roof, street).astype(np.float64)
+
+
+sensor_height_arg = mount_arg("sensor height")
 
 
 def _bbox_arg(text: str) -> tuple[float, float, float, float]:
@@ -119,7 +152,8 @@ def _metric_args(p, default_top: str = "") -> None:
     """``--mount-m`` and ``--top-m``: metres, for maps with a sidecar (``repro import``); and the
     sensors' range, ``--max-range`` in cells or ``--max-range-m`` in metres."""
     p.add_argument("--mount-m", type=mount_m_arg, default=None,
-                   help=f"sensor mount above its ground in metres (default {default_top}4; metric maps)")
+                   help=f"sensor mount above its ground in metres, or per kind of place, street=4,roof=1.5 "
+                        f"(default {default_top}4; metric maps)")
     p.add_argument("--top-m", type=top_m_arg, default=None,
                    help=f"top of the space to cover in metres (default {default_top}the sidecar's; metric maps)")
     p.add_argument("--max-range", type=number(0, lo_open=True, what="--max-range (cells)", float32=False), default=None,
@@ -250,7 +284,7 @@ def _cmd_map(args) -> int:
 # Map bundles: a heights .npy and, beside it, the sidecar of repro import (then metres are spoken)
 # --------------------------------------------------------------------------------------------
 
-mount_m_arg = number(0, what="--mount-m (metres above the ground)")
+mount_m_arg = mount_arg("--mount-m (metres above the ground)")
 top_m_arg = number(0, lo_open=True, what="--top-m (metres above the ground)")
 
 
@@ -354,8 +388,11 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
                              f"give {alt} in metres instead of {flag}")
     top = float(to_units(top_m, meta)) if top_m is not None else fp.get("top", float(to_units(meta.top_m, meta)))
     top = float(np.float32(top))  # the .npy holds float32 heights clipped to float32(top)
-    sh = float(to_units(mount_m, meta)) if mount_m is not None else fp.get(
-        "sensor_height", float(to_units(DEFAULT_MOUNT_M, meta)))
+    if isinstance(mount_m, dict):
+        sh = {kind: float(to_units(v, meta)) for kind, v in mount_m.items()}
+    else:
+        sh = float(to_units(mount_m, meta)) if mount_m is not None else fp.get(
+            "sensor_height", float(to_units(DEFAULT_MOUNT_M, meta)))
     top32 = np.float32(top)
     clipped = int(np.sum(h > top32))
     if clipped:
@@ -363,8 +400,9 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
             raise ReproError(f"--top-m {top_m if top_m is not None else meta.top_m:g} is below the tallest building "
                              f"({float(np.max(h)) * meta.m_per_unit:.1f} m), which would move a sensor on a roof (--anywhere, or "
                              "repro viewshed); give a --top-m at least that tall")
-        if sh > top:
-            raise ReproError(f"the mount ({sh * meta.m_per_unit:g} m) is above the top ({top * meta.m_per_unit:g} m); "
+        hi = max(sh.values()) if isinstance(sh, dict) else sh
+        if hi > top:
+            raise ReproError(f"the mount ({hi * meta.m_per_unit:g} m) is above the top ({top * meta.m_per_unit:g} m); "
                              "raise --top-m or lower --mount-m")
         h = np.minimum(h, np.float64(top32))
     return MapInput(h, meta, top, sh, clipped, max_range)
@@ -446,7 +484,8 @@ def _cmd_viewshed(args) -> int:
         raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
     top = float(cv.check_top(h, mp.top))
     fv = cv.free_volume(h, top)
-    g = viewshed(h, args.sensor, mp.sensor_height, model=args.model, max_range=mp.max_range)
+    g = viewshed(h, args.sensor, float(np.atleast_1d(mount_for(mp.sensor_height, h, [args.sensor]))[0]),
+                 model=args.model, max_range=mp.max_range)
     seen = cv.cell_area(h.shape) * float(np.sum(top - np.minimum(g, top)))
     save_npy(args.out, g)
     if args.raster is not None:
@@ -499,9 +538,12 @@ def _file_parameters(meta: dict, path) -> dict:
         out["top"] = float(t)
     if "sensor_height" in params:
         sh = params["sensor_height"]
-        if not (_is_number(sh) and sh >= 0):
-            raise ReproError(f"'parameters.sensor_height' {where} must be a finite number >= 0, got {sh!r}"[:200])
-        out["sensor_height"] = float(sh)
+        per_kind = isinstance(sh, dict) and sh and set(sh) <= {"street", "roof"} and all(
+            _is_number(v) and v >= 0 for v in sh.values())
+        if not (per_kind or (_is_number(sh) and sh >= 0)):
+            raise ReproError(f"'parameters.sensor_height' {where} must be a finite number >= 0 or "
+                             f"{{\"street\": s, \"roof\": r}}, got {sh!r}"[:200])
+        out["sensor_height"] = {k: float(v) for k, v in sh.items()} if per_kind else float(sh)
     if "max_range" in params:
         mr = params["max_range"]
         if not (_is_number(mr) and mr > 0):
@@ -509,8 +551,8 @@ def _file_parameters(meta: dict, path) -> dict:
         out["max_range"] = float(mr)
     if "candidates" in params:
         c = params["candidates"]
-        if c not in ("street", "anywhere"):
-            raise ReproError(f"'parameters.candidates' {where} must be 'street' or 'anywhere', got {c!r}"[:200])
+        if c not in ("street", "anywhere", "mask"):
+            raise ReproError(f"'parameters.candidates' {where} must be 'street', 'anywhere' or 'mask', got {c!r}"[:200])
         out["candidates"] = c
     return out
 
@@ -523,16 +565,33 @@ def _cmd_coverage(args) -> int:
     if args.raster is not None:
         distinct_outputs(args.heights, [("--raster", args.raster)])
         check_output(args.raster, "--raster")
+    if args.candidates is not None and args.anywhere:
+        raise ReproError("give --candidates MASK or --anywhere (every cell), not both")
     if args.sensors:
         sensors, meta = load_sensors(args.sensors)
         fp = _file_parameters(meta, args.sensors)
+        if "fixed_sensors" in meta:  # a result with existing sensors: its coverage is that of the union
+            fx = meta["fixed_sensors"]
+            if not (isinstance(fx, list) and all(isinstance(c, list) and len(c) == 2 and all(
+                    _is_number(v) and v == int(v) for v in c) for c in fx)):
+                raise ReproError(f"'fixed_sensors' in {str(args.sensors)!r} must be a list of integer [row, col] pairs")
+            sensors = np.concatenate([np.asarray(fx, dtype=np.int64).reshape(-1, 2), sensors])
     else:
-        sensors, fp = np.zeros((0, 2), dtype=np.int64), {}
-    where = "anywhere" if args.anywhere else fp.get("candidates", "street")
+        sensors, fp, meta = np.zeros((0, 2), dtype=np.int64), {}, {}
+    where = "anywhere" if args.anywhere else ("mask" if args.candidates is not None else fp.get("candidates", "street"))
+    if where == "mask" and args.candidates is None:
+        where = "street"
+        print(f"repro: warning: the sensors in {str(args.sensors)!r} were placed among a --candidates mask; pass the "
+              "same --candidates for their ceiling (this one is over the street cells)", file=sys.stderr)
     mp = load_map(args, anywhere=where == "anywhere", file_params=fp)
     h = mp.heights
     if args.raster is not None and (mp.meta is None or not mp.meta.georeferenced):
         raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
+    mask, region = _masks(args, mp)
+    if region is None and isinstance(meta, dict) and "region_cells" in meta.get("parameters", {}):
+        print(f"repro: warning: the sensors in {str(args.sensors)!r} were placed for a region of "
+              f"{meta['parameters']['region_cells']} cells; pass the same --region to count it (this is the whole map)",
+              file=sys.stderr)
     file_k = fp.get("k", len(fp["weights"]) if "weights" in fp else None)
     k = args.k if args.k is not None else (file_k or 3)
     if args.weights is not None:
@@ -544,8 +603,8 @@ def _cmd_coverage(args) -> int:
     weights = cv.check_weights(weights, k)
     sh = mp.sensor_height
     top = float(cv.check_top(h, mp.top))
-    fv = cv.free_volume(h, top)
-    cand = candidate_cells(h, where)
+    fv = cv.free_volume(h, top, region)
+    cand = np.argwhere(mask).astype(np.int64) if mask is not None else candidate_cells(h, where)
     M, N = h.shape
     warnings = []
     for r, c in sensors:
@@ -567,25 +626,31 @@ def _cmd_coverage(args) -> int:
                              f"{h[r, c]:g}){more}, not a street cell; pass --anywhere to allow rooftop sensors")
     for w in warnings:
         print(f"repro: warning: {w}", file=sys.stderr)
-    psi = cv.psi_of(total_viewshed(h, sensors, sh, max_range=mp.max_range), k, top, shape=h.shape)
-    ceiling = cv.ceiling_psi(h, cand, k, top, sh, max_range=mp.max_range)
-    frac = cv.order_volumes(psi, top) / fv
-    ceil = cv.order_volumes(ceiling, top) / fv
+    psi = cv.psi_of(total_viewshed(h, sensors, mount_for(sh, h, sensors), max_range=mp.max_range), k, top,
+                    shape=h.shape)
+    ceiling = cv.ceiling_psi(h, cand, k, top, mount_for(sh, h, cand), max_range=mp.max_range)
+    if region is not None:  # outside the region nothing counts: Psi there is the surface (see GainState)
+        out_reg = ~region
+        psi[:, out_reg] = h.astype(np.float32)[out_reg]
+    frac = cv.order_volumes(psi, top, region) / fv
+    ceil = cv.order_volumes(ceiling, top, region) / fv
     out = {
         "n_sensors": int(len(sensors)),
         "k": int(k),
         "coverage": [float(v) for v in frac],
         "ceiling": [float(v) for v in ceil],
         "coverage_of_ceiling": [float(a / b) if b > 0 else 0.0 for a, b in zip(frac, ceil)],
-        "f_k": cv.objective(psi, weights, top),
+        "f_k": float(np.dot(weights, cv.order_volumes(psi, top, region))),
         "weights": [float(w) for w in weights],
         "free_volume": fv,
         "top": float(top),
-        "sensor_height": float(sh),
+        "sensor_height": sh if isinstance(sh, dict) else float(sh),
         "candidates": where,
     }
     if mp.max_range is not None:
         out["max_range"] = mp.max_range
+    if region is not None:
+        out["region_cells"] = int(region.sum())
     metric = mp.metric(fv, frac)
     if metric is not None:
         metric["ceiling_m3"] = [metric["free_volume_m3"] * float(v) for v in ceil]
@@ -595,14 +660,31 @@ def _cmd_coverage(args) -> int:
         from repro.metric import to_units
 
         bands = coverage_bands(h, psi, top)
+        if region is not None:
+            bands[:, ~region] = np.nan  # outside the region nothing is counted
         ped = float(to_units(args.pedestrian_m, mp.meta))
-        counts = pedestrian_counts(h, sensors, sh, ped, max_range=mp.max_range).astype(np.float32)
+        counts = pedestrian_counts(h, sensors, mount_for(sh, h, sensors), ped, max_range=mp.max_range).astype(np.float32)
         desc = [f"fraction of the column's free space seen by >= {i} sensor{'s' if i > 1 else ''}" for i in range(1, k + 1)]
         desc.append(f"sensors that see {args.pedestrian_m:g} m above the surface")
         write_raster(args.raster, np.concatenate([bands, counts[None]]).astype(np.float32), mp.meta, desc)
         out["raster"] = {"path": str(args.raster), "bands": desc, "pedestrian_m": args.pedestrian_m}
     print(json.dumps(out))
     return 0
+
+
+def _masks(args, mp):
+    """``--candidates`` and ``--region`` read onto the map's grid (None where not given); a
+    candidate mask that lets a sensor stand on a building clipped to the top is refused, as
+    --anywhere is."""
+    from repro.constraints import read_mask
+
+    shape = mp.heights.shape
+    mask = None if getattr(args, "candidates", None) is None else read_mask(args.candidates, shape, mp.meta, "--candidates")
+    region = None if getattr(args, "region", None) is None else read_mask(args.region, shape, mp.meta, "--region")
+    if mask is not None and mp.clipped and np.any(mask & (mp.heights > 0)):
+        raise ReproError(f"--top-m is below the tallest building, which would move a sensor on a roof that "
+                         f"--candidates {str(args.candidates)!r} allows; give a --top-m at least as tall as the buildings")
+    return mask, region
 
 
 def _cmd_place(args) -> int:
@@ -626,13 +708,29 @@ def _cmd_place(args) -> int:
     distinct_outputs(args.heights, [("--out", args.out)] + [(f"--{f}", p) for f, p in exports])
     for fmt, path in exports:
         check_output(path, f"--{fmt}")
+    if args.candidates is not None and args.anywhere:
+        raise ReproError("give --candidates MASK or --anywhere (every cell), not both")
+    if args.method == "surrogate" and (args.region is not None or isinstance(args.mount_m or args.sensor_height, dict)):
+        raise ReproError("--method surrogate takes neither --region nor a mount per kind of place (the networks were "
+                         "trained without them); use --method lazy")
     mp = load_map(args, anywhere=args.anywhere)
     h = mp.heights
+    mask, region = _masks(args, mp)
+    fixed = None
+    if args.fixed is not None:
+        from repro.constraints import read_fixed
+
+        fixed, dup = read_fixed(args.fixed, h.shape, mp.meta, "--fixed")
+        if dup:
+            print(f"repro: warning: {dup} repeated fixed sensor cell(s) in {args.fixed!r} counted once", file=sys.stderr)
+        if args.budget is not None and args.budget < len(fixed):
+            raise ReproError(f"--budget {args.budget} is below the {len(fixed)} fixed sensors in {args.fixed!r} it "
+                             f"includes; give a --budget of at least {len(fixed)}")
     if exports and (mp.meta is None or not mp.meta.georeferenced):
         raise ReproError(f"--{exports[0][0]} needs a georeferenced map: {str(args.heights)!r} has no sidecar "
                          "from repro import (a plain map has no coordinates)")
     cv.check_top(h, mp.top)
-    fv = cv.free_volume(h, mp.top)
+    fv = cv.free_volume(h, mp.top, region)
     weights = cv.check_weights(args.weights if args.weights is not None else cv.default_weights(args.k), args.k)
     net = None
     if args.model is not None:
@@ -651,21 +749,24 @@ def _cmd_place(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         problem = Problem.build(
-            h, args.k, args.weights, mp.top, mp.sensor_height, "anywhere" if args.anywhere else "street",
+            h, args.k, args.weights, mp.top, mp.sensor_height,
+            "anywhere" if args.anywhere else ("mask" if mask is not None else "street"), candidates=mask,
             # the surrogate sweeps only the sensors it places: no table unless asked for
             table=(False if net is not None else None) if args.memory == "auto" else args.memory == "table",
-            max_table_gib=args.max_table_gib, max_range=mp.max_range,
+            max_table_gib=args.max_table_gib, max_range=mp.max_range, region=region, fixed=fixed,
         )
     for w in caught:
         print(f"repro: warning: {w.message}", file=sys.stderr)
-    kwargs = {"target": args.target, "max_sensors": args.max_sensors, "seed": args.seed}
+    target = args.target if args.target is not None else (1.0 if args.budget is not None else 0.9)
+    kwargs = {"target": target, "max_sensors": args.max_sensors, "seed": args.seed, "budget": args.budget}
     if args.method != "random":
         kwargs["eps"] = args.eps
     if args.method == "stochastic":
         kwargs["sample_eps"] = args.sample_eps
     if net is not None:
         kwargs.update(model=net, gain=args.gain)
-    with tqdm(total=args.max_sensors, desc=f"{args.method} placement", unit="sensor", disable=args.quiet or None,
+    total = args.max_sensors if args.budget is None else args.budget - len(problem.fixed)
+    with tqdm(total=total, desc=f"{args.method} placement", unit="sensor", disable=args.quiet or None,
               file=sys.stderr, leave=False) as bar:
         result = place(problem, args.method, progress=bar, **kwargs)
     out = result.to_dict()
@@ -682,9 +783,13 @@ def _cmd_place(args) -> int:
     if exports:
         from repro.georef import sensor_table, write_sensors
 
-        table = sensor_table(mp.meta, np.asarray(result.sensors, dtype=np.int64).reshape(-1, 2), mp.sensor_height,
-                             np.asarray(result.gains, dtype=np.float64),
-                             np.asarray(result.coverage, dtype=np.float64).reshape(-1, problem.k), heights_units=h)
+        # the fixed sensors first (fixed = True, their coverage and gains as each was added), then the new
+        fcov, fgain = problem.fixed_steps()
+        cells = np.asarray(result.fixed_sensors + result.sensors, dtype=np.int64).reshape(-1, 2)
+        table = sensor_table(mp.meta, cells, mount_for(mp.sensor_height, h, cells),
+                             np.asarray(fgain + result.gains, dtype=np.float64),
+                             np.asarray(fcov + result.coverage, dtype=np.float64).reshape(-1, problem.k),
+                             fixed=np.arange(len(cells)) < len(fcov), heights_units=h)
     with all_or_nothing() as written:
         for fmt, path in exports:
             write_sensors(path, table, mp.meta, fmt)
@@ -694,9 +799,12 @@ def _cmd_place(args) -> int:
     ceil = problem.ceiling[-1]
     of_ceiling = 100 * final[-1] / ceil if ceil > 0 else 0.0
     also = "".join(f", {path}" for _, path in exports)
+    beside = f" beside {len(result.fixed_sensors)} fixed" if result.fixed_sensors else ""
+    where = {"mask": "allowed", "anywhere": "anywhere"}.get(problem.where, problem.where)
+    space = "of the region's free volume" if region is not None else "of the free volume"
     print(
-        f"placed {result.n_sensors} sensors ({args.method}): order-{k} coverage {100 * final[-1]:.1f}% of the free "
-        f"volume{mp.volumes_text(fv, final[-1])} ({of_ceiling:.1f}% of the {100 * ceil:.1f}% that {problem.where} "
+        f"placed {result.n_sensors} sensors{beside} ({args.method}): order-{k} coverage {100 * final[-1]:.1f}% {space}"
+        f"{mp.volumes_text(fv, final[-1])} ({of_ceiling:.1f}% of the {100 * ceil:.1f}% that {where} "
         f"sensors can reach); stopped: {result.stop_reason}; wrote {args.out}{also}"
     )
     return 0
@@ -763,7 +871,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("place", help="place sensors for order-k coverage; writes a result JSON")
     pl.add_argument("--heights", required=True, help="2D .npy height map")
     pl.add_argument("--k", type=k_arg, default=3, help="order of coverage (default 3)")
-    pl.add_argument("--target", type=target_arg, default=0.9, help="order-k coverage to reach, in (0, 1] (default 0.9)")
+    pl.add_argument("--target", type=target_arg, default=None,
+                    help="order-k coverage to reach, in (0, 1] (default 0.9; with --budget, 1)")
     pl.add_argument("--method", choices=METHODS, default="lazy",
                     help="greedy (Algorithm 1, brute force), lazy (the same sensors, faster; default), "
                          "stochastic, parallel (Algorithm 2), random, surrogate (Algorithm 1 choosing by a "
@@ -773,6 +882,18 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--max-sensors", type=_positive_int, default=200, help="stop after this many (default 200)")
     pl.add_argument("--seed", type=seed_arg, default=0, help="random seed, a whole number >= 0 (default 0)")
     pl.add_argument("--anywhere", action="store_true", help="sensors on any cell, rooftops included (default: streets)")
+    pl.add_argument("--candidates", default=None, metavar="MASK",
+                    help="where a sensor may be mounted: a .npy or GeoTIFF mask on the map's grid, or footprints "
+                         "(GeoJSON, GeoPackage, Shapefile) of allowed places (default: the street cells)")
+    pl.add_argument("--region", default=None, metavar="MASK",
+                    help="count only the free space above these cells (a .npy, GeoTIFF or vector mask, like "
+                         "--candidates): V_free, coverage and gains restricted to it")
+    pl.add_argument("--fixed", default=None, metavar="FILE",
+                    help="existing sensors, kept: a repro place result, a .npy of [row, col], a CSV (row,col | x,y | "
+                         "lon,lat) or points (GeoJSON, GeoPackage, Shapefile); each must stand on a candidate cell")
+    pl.add_argument("--budget", type=whole_number(0, what="--budget (sensors in all, fixed included)"), default=None,
+                    help="place this many sensors in all, fixed ones included, for the best order-k coverage "
+                         "(instead of the fewest for --target)")
     pl.add_argument("--sensor-height", type=sensor_height_arg, default=None,
                     help="sensor height above its cell, domain units (default 0; plain maps)")
     pl.add_argument("--top", type=top_arg, default=None, help="domain top (default 1; plain maps)")
@@ -784,8 +905,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stochastic: sample ln(1/eps') n/K candidates")
     pl.add_argument("--memory", choices=["auto", "table", "streamed"], default="auto",
                     help="keep every viewshed in memory (table) or sweep on demand (streamed); auto: table if it fits")
-    pl.add_argument("--max-table-gib", type=number(0, what="max table GiB", float32=False), default=4.0,
-                    help="auto: the largest table kept (default 4 GiB)")
+    pl.add_argument("--max-memory-gib", "--max-table-gib", dest="max_table_gib",
+                    type=number(0, what="--max-memory-gib (max table GiB)", float32=False), default=4.0,
+                    help="memory for viewsheds (default 4 GiB): auto keeps the table if it fits; streamed with a range "
+                         "keeps as many candidates' windows as fit (--max-table-gib: the same)")
     pl.add_argument("--model", default=None, help="surrogate: a trained network (model.pt)")
     pl.add_argument("--gain", choices=["auto", "G", "V"], default="auto",
                     help="surrogate: the network's G channel, or its V_i recombined with --weights (auto: G when "
@@ -813,6 +936,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--pedestrian-m", type=number(0, what="--pedestrian-m"), default=1.5,
                    help="the height above the street or roof at which --raster counts sensors (default 1.5 m)")
     c.add_argument("--anywhere", action="store_true", help="ceiling over all cells, not only streets")
+    c.add_argument("--candidates", default=None, metavar="MASK",
+                   help="the ceiling over these cells (a .npy, GeoTIFF or vector mask; as repro place --candidates)")
+    c.add_argument("--region", default=None, metavar="MASK",
+                   help="count only the free space above these cells (as repro place --region)")
     c.set_defaults(func=_cmd_coverage)
     return p
 

@@ -26,10 +26,11 @@ import numpy as np
 
 from repro.errors import ReproError, is_whole
 from repro.visibility import (_as_candidates, _as_heights, _n_blocks, _sweep_full, _sweep_local, _sweep_window, _window,
-                              range_cells)
+                              RANGE_SLACK, range_cells, sensor_heights)
 
 __all__ = [
     "cell_area",
+    "check_region",
     "check_top",
     "check_weights",
     "default_weights",
@@ -101,19 +102,38 @@ def check_top(heights: np.ndarray, top: float) -> np.float32:
     return np.float32(t)
 
 
-def free_volume(heights, top: float = 1.0) -> float:
-    """V_free = dx^2 * sum(top - heights), heights rounded to float32 like every g.
+def free_volume(heights, top: float = 1.0, region=None) -> float:
+    """V_free = dx^2 * sum(top - heights), heights rounded to float32 like every g; with a
+    ``region`` (bool (M, N)), the free volume above its cells only.
 
     A map whose every column reaches the top has none, and no coverage fraction: an error."""
     h = _as_heights(heights)
     t = check_top(h, top)
     h32 = h.astype(np.float32).astype(np.float64)
+    if region is not None:
+        reg = check_region(region, h.shape)
+        v = cell_area(h.shape) * float(np.sum(np.float64(t) - h32[reg]))
+        if not v > 0:
+            raise ReproError(f"the region has no free volume: every column in it reaches the top ({float(t):g}); "
+                             "choose a region with open space, or raise the top")
+        return v
     v = cell_area(h.shape) * float(np.sum(np.float64(t) - h32))
     if not v > 0:
         raise ReproError(
             f"the map has no free volume: every column reaches the top ({float(t):g}); lower the heights or raise --top"
         )
     return v
+
+
+def check_region(region, shape) -> np.ndarray:
+    """A region mask checked: a C-contiguous bool (M, N) array of the map's ``shape`` that
+    selects at least one cell."""
+    reg = np.asarray(region)
+    if reg.dtype != np.bool_ or reg.shape != tuple(shape):
+        raise ReproError(f"a region must be a bool mask of the map's shape {tuple(shape)}, got {reg.dtype} {reg.shape}")
+    if not reg.any():
+        raise ReproError("the region selects no cell of the map")
+    return np.ascontiguousarray(reg)
 
 
 def empty_psi(shape: tuple[int, int], k: int, top: float = 1.0) -> np.ndarray:
@@ -183,13 +203,24 @@ def _row_sums_window(gr, psi, r, top, dst, ca, cb, off):
         dst[l] = acc
 
 
+@nb.njit(cache=True, inline="always")
+def _row_changed(stamp2, tile, r, ca, cb, since):
+    """Has row r of Psi changed, since step ``since``, within the columns [ca, cb)? (``stamp2[r, j]``:
+    the step of the last change of row r in tile column j: a superset of [ca, cb), so exact.)"""
+    for j in range(ca // tile, (cb - 1) // tile + 1):
+        if stamp2[r, j] > since:
+            return True
+    return False
+
+
 @nb.njit(cache=True)
-def _eval_local(gw, psi, top, stamp, since, rs, out, ra, rb, ca, cb):
-    """:func:`_eval_one` for a ranged candidate whose g is held window-local (``gw[r - ra, c - ca]``)."""
+def _eval_local(gw, psi, top, stamp2, tile, since, rs, out, ra, rb, ca, cb):
+    """:func:`_eval_one` for a ranged candidate whose g is held window-local (``gw[r - ra, c - ca]``);
+    a row's sums are refreshed only when Psi changed in it within the window's columns."""
     k = psi.shape[0]
     whole = ca == 0 and cb == psi.shape[2]  # the window spans every column: the whole-row kernel (same bits)
     for r in range(ra, rb):
-        if stamp[r] > since:
+        if _row_changed(stamp2, tile, r, ca, cb, since):
             if whole:
                 _row_sums(gw[r - ra, : cb], psi, r, top, rs[r - ra])
             else:
@@ -247,8 +278,30 @@ def _stale(tiles, i, tile_stamp, since):
     return False
 
 
+@nb.njit(cache=True, inline="always")
+def _stale_local(word, tr0, tc0, tile_stamp, n_tile_cols, since):
+    """:func:`_stale` for a ranged candidate: bit (tr - tr0) * 8 + (tc - tc0) of ``word`` marks the
+    tiles it sees into, (tr0, tc0) the tile of its window's first cell (a window spans <= 8 x 8 tiles)."""
+    if since < 0:
+        return True
+    if word == 0:
+        return False
+    for b in range(64):
+        if (word >> np.uint64(b)) & np.uint64(1) and tile_stamp[(tr0 + b // 8) * n_tile_cols + tc0 + b % 8] > since:
+            return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
+def _is_stale(tiles, i, tile_stamp, since, rc, tile, n_tile_cols, ra, ca):
+    if rc < 0:
+        return _stale(tiles, i, tile_stamp, since)
+    return _stale_local(tiles[i, 0], ra // tile, ca // tile, tile_stamp, n_tile_cols, since)
+
+
 @nb.njit(cache=True, parallel=True)
-def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, cand, rc):
+def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, cand, rc,
+                tile, n_tile_cols):
     """Gains from the table; with a range (rc >= 0, ``cand`` the table's candidates) each
     candidate is summed over its window only, in the streamed path's order (the same bits)."""
     n = idx.shape[0]
@@ -256,22 +309,26 @@ def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, til
     for b in nb.prange(n_blocks):
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
-            if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
+            ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0] if rc >= 0 else 0, cand[i, 1] if rc >= 0 else 0, rc)
+            if tiles.shape[0] and not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
                 out[q] = last[slot[q]]
                 continue
             # bounds always passed (never the defaults): one compiled _eval_one for every path, so
             # LLVM folds no constant bound into the vectorised sums and every path gives the same bits
-            ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0] if rc >= 0 else 0, cand[i, 1] if rc >= 0 else 0, rc)
             _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             last[slot[q]] = out[q]
 
 
 _NO_CAND = np.zeros((1, 2), dtype=np.int64)
+_NO_CACHE = (np.zeros(0, dtype=np.int64), np.zeros((1, 1, 1), dtype=np.float32), np.zeros(1, dtype=np.bool_))
 
 
 @nb.njit(cache=True, parallel=True)
-def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
-                   tiles, tile_stamp, last, rc=-1.0):
+def _eval_streamed(heights, cand, shs, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
+                   tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled):
+    """Gains without a table: each candidate's g swept and reduced at once. Ranged, a candidate
+    with a slot of the window cache (``wslot[i] >= 0``) keeps its window's g there after its first
+    sweep (``wfilled[i]``), so a re-evaluation sweeps nothing (the same g, so the same bits)."""
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
     # a ranged sensor's buffers are its window's size: small, cache-resident, no map-sized pages
@@ -282,15 +339,25 @@ def _eval_streamed(heights, cand, sensor_height, idx, psi, top, stamp, since, rs
         gbuf = np.empty((br, bc), dtype=np.float32)
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
-            if tiles.shape[0] and not _stale(tiles, i, tile_stamp, since[q]):
-                out[q] = last[slot[q]]
-                continue
+            if tiles.shape[0]:
+                ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+                if not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
+                    out[q] = last[slot[q]]
+                    continue
             if rc < 0:
-                ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
+                ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
                 _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+            elif wslot.shape[0] and wslot[i] >= 0:
+                gw = wcache[wslot[i]]
+                if wfilled[i]:
+                    ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+                else:
+                    ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gw)
+                    wfilled[i] = True
+                _eval_local(gw, psi, top, stamp2, tile, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             else:
-                ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
-                _eval_local(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+                ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
+                _eval_local(gbuf, psi, top, stamp2, tile, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             last[slot[q]] = out[q]
 
 
@@ -314,15 +381,74 @@ def _insert_rows(psi, g, top, changed, tile, changed_tiles):
         changed[r] = hit
 
 
-def tile_size(shape) -> int:
-    """Side of the square tiles that track where Psi changed and where a candidate sees
-    (at most 16 x 16 tiles)."""
-    return max(1, -(-max(int(shape[0]), int(shape[1])) // 16))
+@nb.njit(cache=True)
+def _insert_window(psi, g, gr, gc, top, ra, rb, ca, cb, changed, tile, changed_tiles):
+    """:func:`_insert_rows` within rows [ra, rb) and columns [ca, cb) only (a ranged sensor's
+    window; g[r - gr, c - gc] is its g at (r, c)); ``changed`` and ``changed_tiles`` are written
+    for those rows only. The same insertions, so the same Psi bits."""
+    k = psi.shape[0]
+    for r in range(ra, rb):
+        hit = False
+        for j in range(changed_tiles.shape[1]):
+            changed_tiles[r, j] = False
+        for c in range(ca, cb):
+            e = np.float32(g[r - gr, c - gc])
+            if e > top:
+                e = top
+            if e < psi[k - 1, r, c]:
+                hit = True
+                changed_tiles[r, c // tile] = True
+                _insert_value(psi, r, c, e)
+        changed[r] = hit
 
 
-def _tile_grid(shape):
-    t = tile_size(shape)
+@nb.njit(cache=True)
+def _row_volumes(psi, top, region, out, ra, rb):
+    """out[l, r] = sum over row r of (top - Psi_l) in float64 (over ``region`` only, if given),
+    for rows [ra, rb)."""
+    k, _, n_cols = psi.shape
+    masked = region.shape[0] > 0
+    t = np.float64(top)
+    for r in range(ra, rb):
+        for l in range(k):
+            acc = 0.0
+            for c in range(n_cols):
+                if not masked or region[r, c]:
+                    acc += t - np.float64(psi[l, r, c])
+            out[l, r] = acc
+
+
+def tile_size(shape, rc: float = -1.0) -> int:
+    """Side of the square tiles that track where Psi changed and where a candidate sees: at most
+    16 x 16 tiles without a range; with a range of ``rc`` cells, tiles small enough that a
+    window (2 floor(rc) + 1 cells a side) spans at most 8 x 8 of them (its bits fit one word)."""
+    side = max(int(shape[0]), int(shape[1]))
+    if rc >= 0:
+        ws = min(side, 2 * int(np.floor(rc * (1.0 + RANGE_SLACK))) + 1)
+        return max(1, -(-ws // 7))
+    return max(1, -(-side // 16))
+
+
+def _tile_grid(shape, rc: float = -1.0):
+    t = tile_size(shape, rc)
     return t, -(-int(shape[0]) // t), -(-int(shape[1]) // t)
+
+
+def _tile_words(n_tr, n_tc, rc):
+    """uint64 words of tile bits per candidate: one for a ranged candidate (window-local bits)."""
+    return 1 if rc >= 0 else -(-(n_tr * n_tc) // 64)
+
+
+@nb.njit(cache=True)
+def _mark_tiles_local(g, top, tile, words, ra, rb, ca, cb):
+    """:func:`_mark_tiles` for a ranged candidate: bit (r // tile - tr0) * 8 + (c // tile - tc0) of
+    ``words[0]``, (tr0, tc0) the tile of (ra, ca)."""
+    tr0, tc0 = ra // tile, ca // tile
+    for r in range(ra, rb):
+        for c in range(ca, cb):
+            if np.float32(g[r, c]) < top:
+                t = (r // tile - tr0) * 8 + c // tile - tc0
+                words[0] |= np.uint64(1) << np.uint64(t)
 
 
 @nb.njit(cache=True)
@@ -340,14 +466,19 @@ def _mark_tiles(g, top, tile, n_tile_cols, words, ra=0, rb=-1, ca=0, cb=-1):
                 words[t // 64] |= np.uint64(1) << np.uint64(t % 64)
 
 
+_NO_REGION = np.zeros((0, 0), dtype=np.bool_)
+
+
 @nb.njit(cache=True, inline="always")
-def _kmin_add(g, psi, top, ra=0, rb=-1, ca=0, cb=-1):
-    """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled).
-    Only rows [ra, rb) and columns [ca, cb) (a ranged sensor's window; < 0: to the end)."""
+def _kmin_add(g, psi, top, ra, rb, ca, cb, region):
+    """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled),
+    counted only over ``region`` when one is given (a (M, N) bool mask; an empty array: every
+    cell). Only rows [ra, rb) and columns [ca, cb) (a ranged sensor's window; < 0: to the end)."""
     if rb < 0:
         rb = g.shape[0]
     if cb < 0:
         cb = g.shape[1]
+    masked = region.shape[0] > 0
     vis = 0.0
     for r in range(ra, rb):
         acc = np.float32(0.0)
@@ -355,27 +486,31 @@ def _kmin_add(g, psi, top, ra=0, rb=-1, ca=0, cb=-1):
             e = np.float32(g[r, c])
             if e > top:
                 e = top
-            acc += top - e
+            if not masked or region[r, c]:
+                acc += top - e
             _insert_value(psi, r, c, e)
         vis += acc
     return vis
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, sensor_height, top, acc, vis, tile, n_tile_cols, tiles, rc=-1.0):
+def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     for b in nb.prange(n_blocks):
         Z = np.empty((n_rows, n_cols), dtype=np.float64)
         gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, gbuf)
-            vis[i] = _kmin_add(gbuf, acc[b], top, ra, rb, ca, cb)
-            _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
+            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
+            vis[i] = _kmin_add(gbuf, acc[b], top, ra, rb, ca, cb, region)
+            if rc >= 0:
+                _mark_tiles_local(gbuf, top, tile, tiles[i], ra, rb, ca, cb)
+            else:
+                _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc):
+def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc, region):
     n_blocks = acc.shape[0]
     n, n_rows, n_cols = table.shape
     for b in nb.prange(n_blocks):
@@ -384,8 +519,11 @@ def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc):
                 ra, rb, ca, cb = 0, n_rows, 0, n_cols
             else:
                 ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
-            vis[i] = _kmin_add(table[i], acc[b], top, ra, rb, ca, cb)
-            _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
+            vis[i] = _kmin_add(table[i], acc[b], top, ra, rb, ca, cb, region)
+            if rc >= 0:
+                _mark_tiles_local(table[i], top, tile, tiles[i], ra, rb, ca, cb)
+            else:
+                _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -436,10 +574,14 @@ def psi_of(gs, k: int, top: float = 1.0, shape: tuple[int, int] | None = None) -
     return psi
 
 
-def order_volumes(psi: np.ndarray, top: float = 1.0) -> np.ndarray:
-    """A_i for i = 1..k: the volume seen by at least i sensors, float64 (k,)."""
+def order_volumes(psi: np.ndarray, top: float = 1.0, region=None) -> np.ndarray:
+    """A_i for i = 1..k: the volume seen by at least i sensors, float64 (k,); with a ``region``
+    (bool (M, N)) only the columns above its cells count."""
     _check_psi(psi)
     t = np.float64(np.float32(top))
+    if region is not None:
+        reg = check_region(region, psi.shape[1:])
+        return cell_area(psi.shape[1:]) * np.sum(t - psi[:, reg].astype(np.float64), axis=1)
     sums = np.sum(t - psi.reshape(psi.shape[0], -1).astype(np.float64), axis=1)
     return cell_area(psi.shape[1:]) * sums
 
@@ -507,7 +649,7 @@ def gains_from_table(table: np.ndarray, psi: np.ndarray, top: float = 1.0, idx=N
             raise ReproError("gains_from_table with a max_range needs the table's candidates")
         cand = _NO_CAND if rc < 0 else np.ascontiguousarray(candidates, dtype=np.int64)
         _eval_table(table, idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks, *_NO_TILES(rs, psi),
-                    cand, rc)
+                    cand, rc, 1, 1)
     return out * cell_area(psi.shape[1:])
 
 
@@ -527,27 +669,31 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
     out = np.empty((len(idx), psi.shape[0]), dtype=np.float64)
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
-        _eval_streamed(h, cand, float(sensor_height), idx, psi, np.float32(top), stamp, since, rs, slot, out, n_blocks,
-                       *_NO_TILES(rs, psi), range_cells(max_range, h.shape))
+        side = max(h.shape)  # one tile column: every row counts as changed (since = -1)
+        _eval_streamed(h, cand, sensor_heights(sensor_height, len(cand)), idx, psi, np.float32(top), stamp, since, rs,
+                       slot, out, n_blocks, *_NO_TILES(rs, psi), range_cells(max_range, h.shape),
+                       np.zeros((h.shape[0], 1), dtype=np.int64), side, 1, *_NO_CACHE)
     return out * cell_area(h.shape)
 
 
-def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None):
+def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, region=None):
     h = _as_heights(heights)
+    reg = _NO_REGION if region is None else check_region(region, h.shape)
     cand = _as_candidates(h, candidates)
     if table is not None and (table.dtype != np.float32 or table.ndim != 3 or len(table) != len(cand)):
         raise ReproError("table must be a float32 (n, M, N) array from total_viewshed, one row per candidate")
     n_blocks = max(1, min(len(cand), nb.get_num_threads()))
     acc = np.full((n_blocks, int(k)) + h.shape, np.float32(top), dtype=np.float32)
     vis = np.zeros(len(cand), dtype=np.float64)
-    tile, n_tr, n_tc = _tile_grid(h.shape)
-    tiles = np.zeros((len(cand), -(-(n_tr * n_tc) // 64)), dtype=np.uint64)
+    rc = range_cells(max_range, h.shape)
+    tile, n_tr, n_tc = _tile_grid(h.shape, rc)
+    tiles = np.zeros((len(cand), _tile_words(n_tr, n_tc, rc)), dtype=np.uint64)
     if len(cand):
         if table is None:
-            _kmin_blocks(h, cand, float(sensor_height), np.float32(top), acc, vis, tile, n_tc, tiles,
-                         range_cells(max_range, h.shape))
+            _kmin_blocks(h, cand, sensor_heights(sensor_height, len(cand)), np.float32(top), acc, vis, tile, n_tc, tiles,
+                         rc, reg)
         else:
-            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, range_cells(max_range, h.shape))
+            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, rc, reg)
     return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
 
 
@@ -558,11 +704,12 @@ def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: 
 
 
 def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
-                 max_range=None):
+                 max_range=None, region=None):
     """One pass over every candidate's viewshed: (ceiling Psi (k, M, N), visible volume of each
     candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into).
-    A ``table`` must hold the candidates' g for the same ``max_range`` (which then is not used)."""
-    return _kmin(heights, candidates, k, top, sensor_height, table, max_range)
+    A ``table`` must hold the candidates' g for the same ``max_range`` (which then is not used).
+    With a ``region`` (bool (M, N)) the visible volumes count the region only (Psi is the same)."""
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, region)
 
 
 def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
@@ -597,7 +744,8 @@ class GainState:
     heights : (M, N) float array
     candidates : (n, 2) int array
     k : int, orders tracked
-    top, sensor_height : floats
+    top : float
+    sensor_height : float, or (n,) floats (one per candidate, e.g. a mount per kind of place)
     table : optional (n, M, N) float32 g of every candidate; without it every evaluation sweeps
         the candidate's viewshed afresh (the streamed path, memory O(threads * M * N)).
     tiles : optional (n, words) uint64 from :func:`ceiling_pass`
@@ -606,15 +754,20 @@ class GainState:
     max_range : optional horizontal range in domain units (:func:`repro.visibility.viewshed`): a
         candidate sees only its window, and the streamed path sweeps and sums only that; a
         ``table`` must hold the ranged g.
+    region : optional (M, N) bool mask: only the free space above these cells counts (V_free,
+        A_i and every gain restricted to it). Exact: Psi starts at the surface outside it.
+    window_cache_gib : ranged and streamed: memory for a table of windows, each candidate's g
+        over its window kept after its first sweep (as many candidates as fit, the first met
+        first), so that re-evaluating it sweeps nothing. The same bits with or without.
     """
 
     def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, tiles=None,
-                 cache_rows=True, max_range=None):
+                 cache_rows=True, max_range=None, region=None, window_cache_gib: float = 0.0):
         self.heights = _as_heights(heights)
         self.candidates = _as_candidates(self.heights, candidates)
         self.k = int(k)
         self.top = np.float32(check_top(self.heights, top))
-        self.sensor_height = float(sensor_height)
+        self.sensor_heights = sensor_heights(sensor_height, len(self.candidates))
         self.rc = range_cells(max_range, self.heights.shape)
         n = len(self.candidates)
         m = self.heights.shape[0]
@@ -624,14 +777,19 @@ class GainState:
             raise ReproError("table must be float32 (n_candidates, M, N) for these candidates")
         self.table = table
         self.psi = empty_psi(self.heights.shape, self.k, float(self.top))
+        self.region = None if region is None else check_region(region, self.heights.shape)
+        if self.region is not None:
+            # outside the region Psi starts at the surface: every e_x >= heights (rounded alike),
+            # so no sensor changes it there and every gain term there is max(0, h - max(h, e)) = 0
+            self.psi[:, ~self.region] = self.heights.astype(np.float32)[~self.region]
         self.step = 0
         self.stamp = np.zeros(m, dtype=np.int64)
         self.cache_rows = bool(cache_rows)
         self.since = np.full(n, -1, dtype=np.int64)
         self.rs = np.empty((n, rows, self.k), dtype=np.float32) if self.cache_rows else None
-        self.tile, n_tr, self.n_tile_cols = _tile_grid(self.heights.shape)
+        self.tile, n_tr, self.n_tile_cols = _tile_grid(self.heights.shape, self.rc)
         if tiles is not None and self.cache_rows:
-            if tiles.dtype != np.uint64 or tiles.shape != (n, -(-(n_tr * self.n_tile_cols) // 64)):
+            if tiles.dtype != np.uint64 or tiles.shape != (n, _tile_words(n_tr, self.n_tile_cols, self.rc)):
                 raise ReproError("tiles must come from ceiling_pass for these candidates")
             self.tiles = tiles
         else:
@@ -639,10 +797,30 @@ class GainState:
         self.tile_stamp = np.zeros(n_tr * self.n_tile_cols, dtype=np.int64)
         self.last = np.zeros((n, self.k)) if self.cache_rows else None
         self.area = cell_area(self.heights.shape)
-        self.free_volume = free_volume(self.heights, float(self.top))
+        self.free_volume = free_volume(self.heights, float(self.top), self.region)
         self.n_evaluations = 0
         self._changed = np.empty(m, dtype=np.bool_)
         self._changed_tiles = np.empty((m, self.n_tile_cols), dtype=np.bool_)
+        if self.rc >= 0:
+            # ranged: where each row last changed, per tile column (a re-evaluation refreshes only the
+            # rows that changed within its window), and each row's volumes (a step updates only the
+            # rows of its window: the volumes cost the window, not the map)
+            self.stamp2 = np.zeros((m, self.n_tile_cols), dtype=np.int64)
+            self._row_vol = np.empty((self.k, m), dtype=np.float64)
+            _row_volumes(self.psi, self.top, _NO_REGION if self.region is None else self.region, self._row_vol, 0, m)
+            ws = min(max(self.heights.shape), 2 * int(np.floor(self.rc * (1.0 + RANGE_SLACK))) + 1)
+            self._gw = np.empty((ws, ws), dtype=np.float32)
+            self._zw = np.empty((ws, ws), dtype=np.float64)
+        else:
+            self.stamp2 = np.zeros((m, 1), dtype=np.int64)
+        self._wcache = None
+        if self.rc >= 0 and table is None and self.cache_rows and window_cache_gib > 0:
+            n_slots = min(n, int(window_cache_gib * 2**30 // (ws * ws * 4)))
+            if n_slots > 0:
+                self._wcache = np.empty((n_slots, ws, ws), dtype=np.float32)
+                self._wslot = np.full(n, -1, dtype=np.int64)
+                self._wfilled = np.zeros(n, dtype=np.bool_)
+                self._wnext = 0
 
     def g(self, i: int) -> np.ndarray:
         """g of candidate ``i`` (a table row, or swept now)."""
@@ -650,7 +828,7 @@ class GainState:
             return self.table[i]
         out = np.empty(self.heights.shape, dtype=np.float32)
         r, c = self.candidates[i]
-        _sweep_full(self.heights, r, c, self.sensor_height, self.rc, np.empty(self.heights.shape), out)
+        _sweep_full(self.heights, r, c, self.sensor_heights[i], self.rc, np.empty(self.heights.shape), out)
         return out
 
     def evaluate(self, idx, full: bool = False) -> np.ndarray:
@@ -668,11 +846,13 @@ class GainState:
             tiles, tile_stamp, last = _NO_TILES(rs, self.psi)
         if self.table is not None:
             _eval_table(self.table, idx, self.psi, self.top, stamp, since, rs, slot, out, n_blocks,
-                        tiles, tile_stamp, last, self.candidates, self.rc)
+                        tiles, tile_stamp, last, self.candidates, self.rc, self.tile, self.n_tile_cols)
         else:
             _eval_streamed(
-                self.heights, self.candidates, self.sensor_height, idx, self.psi, self.top,
+                self.heights, self.candidates, self.sensor_heights, idx, self.psi, self.top,
                 stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, self.rc,
+                self.stamp2, self.tile if self.rc >= 0 else max(self.heights.shape), self.n_tile_cols,
+                *self._window_cache(idx),
             )
         if self.cache_rows:
             self.since[idx] = self.step
@@ -681,6 +861,9 @@ class GainState:
 
     def add(self, i: int, g: np.ndarray | None = None) -> None:
         """Add candidate ``i`` to P (``g``: its viewshed, if already at hand)."""
+        if self.rc >= 0:
+            self._add_window(i, g)
+            return
         g = self.g(i) if g is None else g
         _insert_rows(self.psi, np.ascontiguousarray(g), self.top, self._changed, self.tile, self._changed_tiles)
         self.step += 1
@@ -691,9 +874,50 @@ class GainState:
         ct = np.pad(self._changed_tiles, ((0, pad), (0, 0))).reshape(n_tr, t, self.n_tile_cols).any(axis=1)
         self.tile_stamp[ct.ravel()] = self.step
 
+    def _window_cache(self, idx):
+        """(slot of each candidate, the cache, filled flags) for :func:`_eval_streamed`: candidates
+        met for the first time take free slots, in order, while there are any."""
+        if self._wcache is None:
+            return _NO_CACHE
+        new = idx[self._wslot[idx] < 0]
+        free = len(self._wcache) - self._wnext
+        if len(new) and free > 0:
+            new = np.unique(new)[:free]
+            self._wslot[new] = np.arange(self._wnext, self._wnext + len(new))
+            self._wnext += len(new)
+        return self._wslot, self._wcache, self._wfilled
+
+    def _add_window(self, i, g):
+        """:meth:`add` for a ranged sensor: only its window of Psi, its stamps and its rows' volumes."""
+        m, n_cols = self.heights.shape
+        r0, c0 = self.candidates[i]
+        if g is not None or self.table is not None:  # a map-wide g
+            g = np.ascontiguousarray(self.table[i] if g is None else g)
+            ra, rb, ca, cb = _window(m, n_cols, r0, c0, self.rc)
+            gr, gc = 0, 0
+        else:
+            ra, rb, ca, cb = _sweep_local(self.heights, r0, c0, self.sensor_heights[i], self.rc, self._zw, self._gw)
+            g, gr, gc = self._gw, ra, ca
+        _insert_window(self.psi, g, gr, gc, self.top, ra, rb, ca, cb, self._changed, self.tile, self._changed_tiles)
+        self.step += 1
+        rows = self._changed[ra:rb]
+        self.stamp[ra:rb][rows] = self.step
+        ct = self._changed_tiles[ra:rb]
+        self.stamp2[ra:rb][ct] = self.step
+        t = self.tile
+        for tr in range(ra // t, (rb - 1) // t + 1):
+            lo, hi = max(tr * t, ra), min((tr + 1) * t, rb)
+            hit = ct[lo - ra : hi - ra].any(axis=0)
+            self.tile_stamp[tr * self.n_tile_cols + np.flatnonzero(hit)] = self.step
+        _row_volumes(self.psi, self.top, _NO_REGION if self.region is None else self.region, self._row_vol, ra, rb)
+
     def volumes(self) -> np.ndarray:
-        """A_1..A_k of P."""
-        return order_volumes(self.psi, float(self.top))
+        """A_1..A_k of P (within the region, if any). Ranged: the sum of per-row volumes, each row
+        summed in float64 (updated where a sensor changed Psi), not numpy's pairwise sum over the
+        map: the two agree to rounding (~1e-16 relative)."""
+        if self.rc >= 0:
+            return self.area * self._row_vol.sum(axis=1)
+        return order_volumes(self.psi, float(self.top), self.region)
 
     def fractions(self) -> np.ndarray:
         """Order-1..k coverage of P: A_i / V_free."""

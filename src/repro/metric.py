@@ -196,7 +196,7 @@ def cell_centres(meta: MapMeta, rows, cols) -> tuple[np.ndarray, np.ndarray]:
     return a * cc + b * rr + c, d * cc + e * rr + f
 
 
-def metric_summary(meta: MapMeta, free_volume: float, fractions, mount_units: float, top_units: float) -> dict:
+def metric_summary(meta: MapMeta, free_volume: float, fractions, mount_units, top_units: float) -> dict:
     """The metric block of a result: the free volume and the volume seen by at least i sensors in
     m^3, beside the fractions, and the scale they come from."""
     fv = volume_m3(free_volume, meta)
@@ -204,7 +204,8 @@ def metric_summary(meta: MapMeta, free_volume: float, fractions, mount_units: fl
         "cell_m": meta.cell_m,
         "m_per_unit": meta.m_per_unit,
         "top_m": round(to_metres(top_units, meta), 4),
-        "mount_m": round(to_metres(mount_units, meta), 4),
+        "mount_m": ({kind: round(to_metres(v, meta), 4) for kind, v in mount_units.items()}
+                    if isinstance(mount_units, dict) else round(to_metres(mount_units, meta), 4)),
         "free_volume_m3": fv,
         "covered_m3": [fv * float(v) for v in fractions],
         "crs": meta.crs,

@@ -100,6 +100,10 @@ class Problem:
     tiles: np.ndarray  # (n, words) uint64: the tiles each candidate sees into (see GainState)
     timings: dict = field(default_factory=dict)
     max_range: float | None = None  # horizontal range of every sensor, domain units (None: unlimited)
+    region: np.ndarray | None = None  # (M, N) bool: only the free space above these cells counts
+    fixed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # existing sensors (candidate ids)
+    sensor_heights: np.ndarray | None = None  # (n,) each candidate's mount, domain units
+    window_cache_gib: float = 0.0  # ranged, streamed: memory for the windows of g (GainState)
 
     @classmethod
     def build(
@@ -115,6 +119,8 @@ class Problem:
         max_table_gib: float = 4.0,
         model: str = "sweep",
         max_range: float | None = None,
+        region=None,
+        fixed=None,
     ) -> "Problem":
         """Check the inputs, pick candidates, build the table (or not) and the ceiling.
 
@@ -123,6 +129,13 @@ class Problem:
         with the R3 reference instead of the sweep (slow; the table path only). ``max_range``: a
         horizontal range in domain units (:func:`repro.visibility.viewshed`); a range at least the
         map's diagonal is no range, bit for bit.
+
+        ``sensor_height``: one mount for every candidate, or ``{"street": s, "roof": r}`` (a mount
+        per kind of place: street cells, heights == 0, and rooftops), or one per candidate.
+        ``candidates``: an (n, 2) array of cells or an (M, N) bool mask of allowed cells.
+        ``region``: an (M, N) bool mask; only the free space above it counts (V_free, coverage,
+        gains, the ceiling). ``fixed``: (m, 2) cells of existing sensors, each a candidate; every
+        method starts from them (Psi includes them) and never places them again.
         """
         h = _as_heights(heights)
         if int(k) != k or k < 1:
@@ -136,12 +149,16 @@ class Problem:
                 stacklevel=2,
             )
         cv.check_top(h, top)
-        sh = float(sensor_height)
-        if not np.isfinite(sh) or sh < 0:
-            raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
+        if candidates is not None and np.ndim(candidates) == 2 and np.shape(candidates) == h.shape \
+                and np.asarray(candidates).dtype == np.bool_:
+            candidates = np.argwhere(candidates).astype(np.int64)  # a mask of allowed cells
         cand = candidate_cells(h, where) if candidates is None else _as_candidates(h, candidates)
         if len(cand) == 0:
             raise ReproError("no candidate cell to place a sensor on")
+        sh, shs = _mounts(sensor_height, h, cand)
+        mount = sh if shs is None else shs
+        reg = None if region is None else cv.check_region(region, h.shape)
+        fixed_ids = _fixed_ids(fixed, cand, h.shape)
         max_range = None if range_cells(max_range, h.shape) < 0 else float(max_range)
         if max_range is not None and model != "sweep":
             raise ReproError(f"a range goes with the sweep visibility model, not {model!r}")
@@ -151,21 +168,48 @@ class Problem:
         use_table = need <= max_table_gib if table is None else bool(table)
         if model != "sweep" and not use_table:
             raise ReproError(f"the {model} visibility model needs the in-memory table (streamed is sweep only)")
-        tab = total_viewshed(h, cand, sh, model=model, max_range=max_range) if use_table else None
+        tab = total_viewshed(h, cand, mount, model=model, max_range=max_range) if use_table else None
         timings["viewsheds_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, sh, table=tab, max_range=max_range)
+        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range, region=reg)
         timings["ceiling_s"] = time.perf_counter() - t
-        fv = cv.free_volume(h, top)
-        ceiling = cv.order_volumes(ceil_psi, top) / fv
-        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range)
+        fv = cv.free_volume(h, top, reg)
+        ceiling = cv.order_volumes(ceil_psi, top, reg) / fv
+        # ranged and streamed: what the table would have had, for a table of windows instead (as many
+        # candidates' windows as fit; beyond it they are swept again when re-evaluated)
+        wc = float(max_table_gib) if tab is None and max_range is not None else 0.0
+        return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range, reg,
+                   fixed_ids, shs, wc)
 
-    def state(self, k: int | None = None) -> cv.GainState:
-        """A fresh GainState (empty sensor set) tracking ``k`` orders (default the problem's)."""
-        return cv.GainState(
-            self.heights, self.candidates, self.k if k is None else k, self.top, self.sensor_height, self.table,
-            self.tiles, max_range=self.max_range,
+    def state(self, k: int | None = None, share: int = 1) -> cv.GainState:
+        """A GainState tracking ``k`` orders (default the problem's) whose set holds the fixed
+        (existing) sensors, if any, and nothing else (``share``: how many states split the memory
+        for windows)."""
+        st = cv.GainState(
+            self.heights, self.candidates, self.k if k is None else k, self.top,
+            self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
+            self.tiles, max_range=self.max_range, region=self.region, window_cache_gib=self.window_cache_gib / share,
         )
+        for x in self.fixed:
+            st.add(int(x))
+        return st
+
+    def fixed_steps(self) -> tuple[list, list]:
+        """The fixed sensors added one by one, in their order: (order-1..k coverage after each,
+        the f_k increase each made), as :class:`Placement` records the new ones."""
+        st = cv.GainState(
+            self.heights, self.candidates, self.k, self.top,
+            self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
+            max_range=self.max_range, region=self.region,
+        )
+        cov, gains, prev = [], [], np.zeros(self.k)
+        for x in self.fixed:
+            st.add(int(x))
+            frac = st.fractions()
+            cov.append([float(v) for v in frac])
+            gains.append(float(self.free_volume * np.dot(self.weights, frac - prev)))
+            prev = frac
+        return cov, gains
 
     def parameters(self) -> dict:
         out = {
@@ -180,7 +224,68 @@ class Problem:
         }
         if self.max_range is not None:  # only when set: results without a range stay byte for byte as before
             out["max_range"] = self.max_range
+        if self.region is not None:
+            out["region_cells"] = int(self.region.sum())
+        if len(self.fixed):
+            out["n_fixed"] = int(len(self.fixed))
         return out
+
+
+def _mounts(sensor_height, h, cand):
+    """(the mount as given: a float, or {"street": s, "roof": r}; each candidate's, (n,) float64)."""
+    if isinstance(sensor_height, dict):
+        kinds = set(sensor_height)
+        if not kinds or not kinds <= {"street", "roof"}:
+            raise ReproError(f"a mount per kind of place takes the kinds 'street' and 'roof', got {sorted(kinds)}")
+        spec = {}
+        for kind in ("street", "roof"):
+            if kind in sensor_height:
+                v = sensor_height[kind]
+                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0):
+                    raise ReproError(f"the {kind} mount must be a finite number >= 0, got {v!r}")
+                spec[kind] = float(v)
+        on_roof = h[cand[:, 0], cand[:, 1]] > 0
+        street = spec.get("street", spec.get("roof"))
+        roof = spec.get("roof", street)
+        return spec, np.where(on_roof, roof, street).astype(np.float64)
+    if np.ndim(sensor_height) == 0:
+        try:
+            sh = float(sensor_height)
+        except (TypeError, ValueError):
+            raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}") from None
+        if not np.isfinite(sh) or sh < 0:
+            raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
+        return sh, None
+    from repro.visibility import sensor_heights
+
+    return "per candidate", sensor_heights(sensor_height, len(cand))
+
+
+def _fixed_ids(fixed, cand, shape) -> np.ndarray:
+    """Candidate ids of the fixed (existing) sensors ``fixed`` ((m, 2) cells), in their order;
+    each must be on the map and a candidate cell; a cell given twice is one sensor."""
+    if fixed is None:
+        return np.zeros(0, dtype=np.int64)
+    f = np.asarray(fixed)
+    if f.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if f.ndim != 2 or f.shape[1] != 2 or not np.issubdtype(f.dtype, np.integer):
+        raise ReproError("fixed sensors must be an (m, 2) integer array of ROW, COL cells")
+    M, N = shape
+    ids = np.full(M * N, -1, dtype=np.int64)
+    ids[cand[:, 0] * N + cand[:, 1]] = np.arange(len(cand))
+    out, seen = [], set()
+    for j, (r, c) in enumerate(f):
+        if not (0 <= r < M and 0 <= c < N):
+            raise ReproError(f"fixed sensor {j + 1} at row {r}, col {c} is off the {M} x {N} map")
+        i = ids[r * N + c]
+        if i < 0:
+            raise ReproError(f"fixed sensor {j + 1} at row {r}, col {c} is on a cell the candidates exclude (a building, "
+                             "or outside --candidates); allow it with --candidates or --anywhere")
+        if int(i) not in seen:
+            seen.add(int(i))
+            out.append(int(i))
+    return np.asarray(out, dtype=np.int64)
 
 
 # --------------------------------------------------------------------------------------------
@@ -208,13 +313,17 @@ class Placement:
     timings: dict
     n_evaluations: int
     extra: dict = field(default_factory=dict)
+    fixed_sensors: list = field(default_factory=list)  # existing sensors, [[row, col], ...]: not in ``sensors``
+    fixed_coverage: list | None = None  # order-1..k coverage of the fixed sensors alone
 
     @property
     def n_sensors(self) -> int:
         return len(self.sensors)
 
     def final(self) -> np.ndarray:
-        return np.asarray(self.coverage[-1]) if self.coverage else np.zeros(len(self.ceiling))
+        if self.coverage:
+            return np.asarray(self.coverage[-1])
+        return np.asarray(self.fixed_coverage) if self.fixed_coverage else np.zeros(len(self.ceiling))
 
     def sensors_needed(self, target: float, order: int | None = None) -> int | None:
         """Sensors needed for order-``order`` coverage >= ``target`` (None: not reached)."""
@@ -227,6 +336,10 @@ class Placement:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["n_sensors"] = self.n_sensors
+        if not self.fixed_sensors:  # without fixed sensors a result is what it always was
+            del d["fixed_sensors"], d["fixed_coverage"]
+        else:
+            d["n_fixed"] = len(self.fixed_sensors)
         return d
 
 
@@ -240,6 +353,11 @@ class _Trace:
         self.sensors, self.coverage, self.gains = [], [], []
         self.t0 = time.perf_counter()
         self.progress = progress
+        self.base = None  # coverage of the fixed sensors, before the first new one
+
+    def start(self, fractions):
+        """The coverage the fixed sensors give (the state every method starts from)."""
+        self.base = [float(v) for v in fractions]
 
     def record(self, cell, fractions, gain=None):
         """One placed sensor and the order-1..k coverage after it. Its gain is recorded as the
@@ -247,7 +365,7 @@ class _Trace:
         (so the gains sum to f_k of the set; ``gain``, a method's own estimate, is not kept: the
         (1 - eps) rule may choose below the best G_k, and Algorithm 2 scores by its sequences)."""
         p = self.problem
-        prev = np.asarray(self.coverage[-1]) if self.coverage else np.zeros(len(fractions))
+        prev = np.asarray(self.coverage[-1] if self.coverage else (self.base or np.zeros(len(fractions))))
         w = np.asarray(p.weights, dtype=np.float64)[: len(fractions)]
         self.sensors.append([int(cell[0]), int(cell[1])])
         self.coverage.append([float(v) for v in fractions])
@@ -263,6 +381,7 @@ class _Trace:
             of_ceiling = [[float(v) for v in np.where(ceil > 0, np.asarray(c) / ceil, 0.0)] for c in self.coverage]
         timings = dict(p.timings)
         timings["placement_s"] = time.perf_counter() - self.t0
+        fixed = [[int(v) for v in p.candidates[x]] for x in p.fixed]
         return Placement(
             method=self.method,
             sensors=self.sensors,
@@ -275,7 +394,20 @@ class _Trace:
             timings=timings,
             n_evaluations=int(n_evaluations),
             extra=extra or {},
+            fixed_sensors=fixed,
+            fixed_coverage=self.base if fixed else None,
         )
+
+
+def _start_fixed(problem: Problem, st, trace: _Trace, chosen: np.ndarray, target: float) -> bool:
+    """Start a run from the fixed sensors (``st`` holds them, from problem.state()): mark them
+    chosen, record their coverage as the trace's start. True when they reach the target already."""
+    if not len(problem.fixed):
+        return False
+    chosen[problem.fixed] = True
+    frac = st.fractions()
+    trace.start(frac)
+    return bool(frac[-1] >= target)
 
 
 def _check_run(target: float, max_sensors: int, eps: float) -> None:
@@ -334,9 +466,14 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
     trace = _Trace(problem, params["method"], params, progress)
     chosen = np.zeros(n, dtype=bool)
     # lazy: the last computed G_k bounds the current one; before any, G_k(x, {}) = w_1 V_1(x, {})
+    # (with fixed sensors too: a gain only shrinks as the set grows)
     bound = problem.visible * w[0]
     batch = batch or max(64, 32 * _threads())
     reason = "max_sensors"
+    if _start_fixed(problem, st, trace, chosen, target):
+        return trace.done("target", st.n_evaluations)
+    n_chosen = int(chosen.sum())
+    shortlist = _Shortlist(bound, chosen) if mode == "lazy" else None
     for _ in range(int(max_sensors)):
         if mode in ("greedy", "greedy_full"):
             pool = np.flatnonzero(~chosen)
@@ -344,6 +481,8 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
             if observer is not None:
                 observer(st, pool, V)
             G = V @ w
+        elif shortlist is not None:
+            pool, G = _lazy_choice_set(st, w, bound, n - n_chosen, eps, batch, shortlist)
         else:
             remaining = np.flatnonzero(~chosen)
             pool = remaining
@@ -360,6 +499,7 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
             break
         x, gx = _choose(G, pool, eps, rng)
         chosen[x] = True
+        n_chosen += 1
         st.add(x)
         frac = st.fractions()
         trace.record(problem.candidates[x], frac, gx)
@@ -381,20 +521,74 @@ def _top_order(vals, pool, k):
     return pool[sel[np.argsort(-vals[sel], kind="stable")]]
 
 
-def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch):
+class _Shortlist:
+    """The candidates not chosen yet whose bounds are the highest, kept across the steps of lazy
+    greedy so that a step costs its evaluations, not a pass over every candidate.
+
+    Bounds only decrease, so the candidates that had a bound >= ``cut`` when the list was drawn
+    are all that can have one now: those of them still >= ``cut``, sorted by decreasing bound
+    (ties by id), are exactly a prefix of the order of every remaining candidate (what
+    :func:`_top_order` gives). When a step needs more of the order, the list is drawn again."""
+
+    def __init__(self, bound, chosen):
+        self.bound, self.chosen = bound, chosen
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.cut = np.inf
+        self.n = int(len(bound) - chosen.sum())
+
+    def step(self, n_remaining: int):
+        """The order as this step starts: a callable want -> a prefix of >= min(want, n) candidates.
+        Every prefix is of the bounds as the step started, however many the step has refreshed since
+        (they are all on the list: a step evaluates only candidates of the order it was given)."""
+        self.n = n_remaining
+        self.ids = self.ids[~self.chosen[self.ids]]
+        at_start = {"ids": self.ids, "vals": self.bound[self.ids]}  # the list's bounds as the step starts
+
+        def prefix(want):
+            ids, vals = at_start["ids"], at_start["vals"]
+            ok = vals >= self.cut
+            if int(ok.sum()) >= min(want, self.n):
+                sel = ids[ok]
+                return sel[np.argsort(-vals[ok], kind="stable")]
+            # draw the list again: every remaining candidate's bound as the step started (those
+            # refreshed in this step are on the list, whose values at the start are at hand)
+            pool = np.flatnonzero(~self.chosen)
+            pv = self.bound[pool]
+            pv[np.searchsorted(pool, ids)] = vals
+            order = _top_order(pv, pool, max(want, 4096))
+            new_ids = np.sort(order)
+            at_start["ids"], at_start["vals"] = new_ids, pv[np.searchsorted(pool, new_ids)]
+            self.ids = new_ids
+            self.cut = float(pv[np.searchsorted(pool, order[-1])]) if len(order) < self.n else -np.inf
+            return order
+
+        return prefix
+
+
+def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch, shortlist=None):
     """Among candidates ``pool``, evaluate in decreasing order of their bounds until every one
     that can be in the (1 - eps) choice set is fresh; ``bound`` is updated in place.
-    Returns (fresh candidate ids sorted, their G_k): the choice set of ``pool`` is among them."""
-    vals = bound[pool]  # the bounds as the step starts: the order is theirs, as one stable sort would give
+    Returns (fresh candidate ids sorted, their G_k): the choice set of ``pool`` is among them.
+    ``shortlist`` (a :class:`_Shortlist`; ``pool`` then is the number of remaining candidates)
+    gives the same order without a pass over every candidate."""
+    if shortlist is not None:
+        n_pool = int(pool)
+        order_of = shortlist.step(n_pool)
+    else:
+        n_pool = len(pool)
+        vals = bound[pool]  # the bounds as the step starts: the order is theirs, as one stable sort would give
+
+        def order_of(want):
+            return _top_order(vals, pool, want)
     want = 16 * batch
-    order = _top_order(vals, pool, want)
+    order = order_of(want)
     fresh_ids, fresh_G = [], []
     best = -np.inf
     slack = bound_slack(st.heights.shape[1])
-    for pos in range(0, len(pool), batch):
-        while len(order) < min(pos + batch, len(pool)):
+    for pos in range(0, n_pool, batch):
+        while len(order) < min(pos + batch, n_pool):
             want *= 8  # the prefix ran out before the bar: a longer prefix of the same order
-            order = _top_order(vals, pool, want)
+            order = order_of(want)
         nxt = order[pos : pos + batch]
         if fresh_ids:
             # bounds are sorted, so once one falls short of the bar every later one does too
@@ -452,27 +646,35 @@ def parallel_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, ma
     goal = 1.0 - delta / k
     w1 = np.ones(1)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(k)]
-    states = [problem.state(k=1) for _ in range(k)]
+    states = [problem.state(k=1, share=k + 1) for _ in range(k)]
     chosen = [np.zeros(n, dtype=bool) for _ in range(k)]
     bounds = [problem.visible.copy() for _ in range(k)]  # G_1(x, {}) bounds every later G_1
     running = [True] * k
     seq_sensors = [[] for _ in range(k)]
     seq_stop = [None] * k
     batch = batch or max(64, 32 * _threads())
-    union = problem.state()
+    union = problem.state(share=k + 1)
     in_union = np.zeros(n, dtype=bool)
     params = {"method": "parallel", "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
               "seed": int(seed), "sequence_goal": goal, "stop_at_target": bool(stop_at_target)}
     trace = _Trace(problem, "parallel", params, progress)
     duplicates = 0
     reason = None
+    if _start_fixed(problem, union, trace, in_union, target):
+        reason = "target"
+    for c in chosen:  # every sequence starts from the fixed sensors (problem.state() holds them)
+        c[problem.fixed] = True
     while reason is None and any(running):
         for i in range(k):
             if not running[i]:
                 continue
             st = states[i]
             if not seq_sensors[i]:
-                x = int(rngs[i].integers(n))
+                if len(problem.fixed):  # a random first sensor among those not yet placed
+                    free = np.flatnonzero(~chosen[i])
+                    x = int(free[rngs[i].integers(len(free))])
+                else:
+                    x = int(rngs[i].integers(n))
                 gx = float(st.evaluate([x])[0, 0])
             else:
                 pool, G = _lazy_choice_set(st, w1, bounds[i], np.flatnonzero(~chosen[i]), eps, batch)
@@ -520,9 +722,13 @@ def random_placement(problem: Problem, target: float = 0.9, max_sensors: int = 2
     _check_run(target, max_sensors, 0.0)
     st = problem.state()
     rng = np.random.default_rng(seed)
-    order = rng.permutation(len(problem.candidates))[: int(max_sensors)]
+    order = rng.permutation(len(problem.candidates))
     trace = _Trace(problem, "random", {"method": "random", "target": float(target),
                                        "max_sensors": int(max_sensors), "seed": int(seed)}, progress)
+    chosen = np.zeros(len(problem.candidates), dtype=bool)
+    if _start_fixed(problem, st, trace, chosen, target):
+        return trace.done("target", 0)
+    order = order[~chosen[order]][: int(max_sensors)]  # the fixed sensors are placed already
     w = problem.weights
     reason = "max_sensors"
     f_prev = 0.0
@@ -537,7 +743,7 @@ def random_placement(problem: Problem, target: float = 0.9, max_sensors: int = 2
             break
     else:
         if len(order) < max_sensors:
-            reason = "candidates_exhausted"
+            reason = "candidates_exhausted"  # (the fixed sensors count as placed)
     return trace.done(reason, 0)
 
 
@@ -550,8 +756,34 @@ def _threads() -> int:
     return numba.get_num_threads()
 
 
-def place(problem: Problem, method: str, **kwargs) -> Placement:
-    """Run a placement method by name (see METHODS)."""
+def place(problem: Problem, method: str, budget: int | None = None, **kwargs) -> Placement:
+    """Run a placement method by name (see METHODS).
+
+    ``budget``: the sensors in all, the fixed ones included: the method places ``budget - fixed``
+    new sensors (fewer only if coverage saturates, or reaches a ``target`` given with it; the target
+    defaults to 1 then), the paper's f_k maximized at a fixed count. Without it a method places
+    the fewest sensors it finds for ``target`` (at most ``max_sensors``).
+    """
+    if budget is not None:
+        if isinstance(budget, bool) or int(budget) != budget or budget < 0:
+            raise ReproError(f"the budget must be a whole number of sensors >= 0, got {budget!r}")
+        n_fixed = len(problem.fixed)
+        if budget < n_fixed:
+            raise ReproError(f"a budget of {int(budget)} sensors is below the {n_fixed} fixed sensors it includes; "
+                             f"give a --budget of at least {n_fixed}")
+        kwargs["max_sensors"] = int(budget) - n_fixed
+        kwargs.setdefault("target", 1.0)
+        if kwargs["max_sensors"] == 0:  # the budget is spent on the fixed sensors: nothing to place
+            _check_run(kwargs["target"], 1, kwargs.get("eps", 0.0))
+            trace = _Trace(problem, method, {"method": method, "target": float(kwargs["target"]), "max_sensors": 0})
+            trace.start(problem.state().fractions())
+            result = trace.done("budget", 0)
+        else:
+            result = place(problem, method, **kwargs)
+            if result.stop_reason == "max_sensors":
+                result.stop_reason = "budget"
+        result.parameters["budget"] = int(budget)
+        return result
     funcs = {
         "greedy": greedy,
         "lazy": lazy_greedy,

@@ -37,6 +37,7 @@ __all__ = [
     "viewshed_r3",
     "total_viewshed",
     "iter_viewsheds",
+    "sensor_heights",
     "range_cells",
     "visibility_2d",
     "table_nbytes",
@@ -279,7 +280,7 @@ def _sweep_full(heights, r0, c0, sensor_height, rc, Z, out):
 
 
 @nb.njit(cache=True, parallel=True)
-def _total_sweep(heights, cand, sensor_height, out, n_blocks, rc=-1.0):
+def _total_sweep(heights, cand, shs, out, n_blocks, rc=-1.0):
     n = cand.shape[0]
     n_rows, n_cols = heights.shape
     for b in nb.prange(n_blocks):
@@ -290,7 +291,7 @@ def _total_sweep(heights, cand, sensor_height, out, n_blocks, rc=-1.0):
         lo = b * n // n_blocks
         hi = (b + 1) * n // n_blocks
         for i in range(lo, hi):
-            _sweep_full(heights, cand[i, 0], cand[i, 1], sensor_height, rc, Z, buf)
+            _sweep_full(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, buf)
             dst = out[i]
             for r in range(n_rows):
                 for c in range(n_cols):
@@ -344,11 +345,11 @@ def _r3_target(heights, r0, c0, zo, r1, c1):
 
 
 @nb.njit(cache=True, parallel=True)
-def _total_r3(heights, cand, sensor_height, out):
+def _total_r3(heights, cand, shs, out):
     n_rows, n_cols = heights.shape
     for i in nb.prange(cand.shape[0]):
         r0, c0 = cand[i, 0], cand[i, 1]
-        zo = heights[r0, c0] + sensor_height
+        zo = heights[r0, c0] + shs[i]
         for r1 in range(n_rows):
             for c1 in range(n_cols):
                 h = heights[r1, c1]
@@ -376,6 +377,21 @@ def _r3(heights, r0, c0, sensor_height, out):
 # --------------------------------------------------------------------------------------------
 # Public API
 # --------------------------------------------------------------------------------------------
+
+
+def sensor_heights(sensor_height, n: int) -> np.ndarray:
+    """Each candidate's sensor height above its cell's surface, (n,) float64, domain units:
+    ``sensor_height`` is one number for every candidate or one per candidate (a mount per kind
+    of place, e.g. street poles and rooftops). Each must be finite and >= 0."""
+    try:
+        a = None if isinstance(sensor_height, str) else np.asarray(sensor_height, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.ndim > 1 or (a.ndim == 1 and len(a) != int(n)):
+        raise ReproError(f"sensor height must be a number or one number per candidate ({n}), got {sensor_height!r}"[:200])
+    if a.size and (not np.all(np.isfinite(a)) or np.any(a < 0)):
+        raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}"[:200])
+    return np.ascontiguousarray(np.broadcast_to(a, (int(n),)), dtype=np.float64)
 
 
 def range_cells(max_range, shape) -> float:
@@ -464,7 +480,7 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
     """
     h = _as_heights(heights)
     cand = _as_candidates(h, candidates)
-    sh = float(sensor_height)
+    sh = sensor_heights(sensor_height, len(cand))
     if model not in ("sweep", "r3"):
         raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
     shape = (len(cand),) + h.shape
@@ -501,11 +517,12 @@ def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int =
     if chunk < 1:
         raise ReproError(f"chunk must be >= 1, got {chunk}")
     rc = range_cells(max_range, h.shape)
+    shs = sensor_heights(sensor_height, len(cand))
     buf = np.empty((min(chunk, max(len(cand), 1)),) + h.shape, dtype=np.float32)
     for start in range(0, len(cand), chunk):
         part = cand[start : start + chunk]
         block = buf[: len(part)]
-        _total_sweep(h, part, float(sensor_height), block, _n_blocks(len(part)), rc)
+        _total_sweep(h, part, shs[start : start + chunk], block, _n_blocks(len(part)), rc)
         yield start, block
 
 

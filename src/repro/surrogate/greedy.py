@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from repro.errors import ReproError
-from repro.placement import Problem, Placement, _check_run, _Trace, choice_threshold
+from repro.placement import Problem, Placement, _check_run, _start_fixed, _Trace, choice_threshold
 
 __all__ = ["surrogate_greedy"]
 
@@ -30,6 +30,11 @@ def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float =
     _check_run(target, max_sensors, eps)
     if getattr(problem, "max_range", None) is not None:
         raise ReproError("the networks were trained on sensors without a range; use an exact method (lazy) with a range")
+    if getattr(problem, "region", None) is not None:
+        raise ReproError("the networks were trained on whole maps, not a region; use an exact method (lazy) with --region")
+    if getattr(problem, "sensor_heights", None) is not None:
+        raise ReproError("the networks were trained on one mount for every sensor; use an exact method (lazy) with a "
+                         "mount per kind of place")
     net = model if isinstance(model, Surrogate) else load_model(model)
     if problem.k != net.k:
         raise ReproError(f"the network was trained for order {net.k}; run with --k {net.k}")
@@ -52,6 +57,8 @@ def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float =
     trace = _Trace(problem, "surrogate", params, progress)
     predicted, forward_s = [], 0.0
     reason = "max_sensors"
+    if _start_fixed(problem, st, trace, chosen, target):
+        return trace.done("target", 0, extra={"predicted_gains": [], "forward_s": 0.0})
     for _ in range(int(max_sensors)):
         pool = np.flatnonzero(~chosen)
         if len(pool) == 0:
