@@ -6,7 +6,7 @@ placement seconds, sensors, gain evaluations, peak RSS, and the slope of log tim
 
 ``--source synthetic`` (default): the synthetic generator (seed 0, footprints drawn at 1 m).
 ``--source bundled:kotka`` or ``bundled:helsinki``: real OSM footprints imported at 2 m per cell
-(repro.cities.import_map), the N x N crop at the extract's north-west corner (sizes larger than
+(repro.cities.import_map), the N x N crop at the extract's centre (sizes larger than
 the extract are skipped; N = 0: the whole extract), street sensors on ``--mount-m`` poles (4 m)
 under a top at the tallest building.
 
@@ -42,7 +42,8 @@ else:
         if min(hm.shape) < n:
             print(json.dumps({"skip": f"{source} is {hm.shape[0]} x {hm.shape[1]} cells at 2 m, smaller than {n}"}))
             sys.exit(0)
-        hm = hm[:n, :n]
+        r0, c0 = (hm.shape[0] - n) // 2, (hm.shape[1] - n) // 2  # the centre of the extract
+        hm = hm[r0:r0 + n, c0:c0 + n]
     m_per_unit = 2.0 * max(hm.shape)
     top = default_top_m(hm) / m_per_unit
     h, sh = hm / m_per_unit, mount_m / m_per_unit

@@ -338,17 +338,17 @@ def test_fixed_json(tmp_path):
 
 
 def test_fixed_json_result_with_fixed_sensors(tmp_path):
-    """A previous run's result: its fixed sensors first, then its full set (which repeats them)."""
-    res = {"fixed_sensors": [[9, 9], [1, 1]], "sensors": [[9, 9], [1, 1], [4, 5], [6, 7]]}
+    """A previous run's result: its fixed sensors first, then its new ones (apart from them)."""
+    res = {"fixed_sensors": [[9, 9], [1, 1]], "sensors": [[4, 5], [6, 7]]}
     (tmp_path / "r.json").write_text(json.dumps(res))
     cells, dropped = read_fixed(tmp_path / "r.json", (M, N))
     np.testing.assert_array_equal(cells, [[9, 9], [1, 1], [4, 5], [6, 7]])
     assert dropped == 0
-    res = {"fixed_sensors": [[6, 7]], "sensors": [[4, 5], [6, 7], [4, 5]]}  # one real duplicate
+    res = {"fixed_sensors": [[6, 7]], "sensors": [[4, 5], [6, 7], [4, 5]]}  # two duplicates
     (tmp_path / "d.json").write_text(json.dumps(res))
     cells, dropped = read_fixed(tmp_path / "d.json", (M, N))
     np.testing.assert_array_equal(cells, [[6, 7], [4, 5]])
-    assert dropped == 1
+    assert dropped == 2
     (tmp_path / "b.json").write_text(json.dumps({"fixed_sensors": [[1, 2.5]], "sensors": [[1, 2]]}))
     assert "'fixed_sensors' in --fixed" in err(read_fixed, tmp_path / "b.json", (M, N))
 

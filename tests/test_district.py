@@ -283,3 +283,95 @@ def test_cli_metric_constraints_and_exports(tmp_path, capsys):
 
     reg = read_mask(tmp_path / "sq.geojson", np.load(npy).shape, load_meta(npy, np.load(npy).shape), "--region")
     assert r["parameters"]["region_cells"] == int(reg.sum()) > 0
+
+
+def test_parallel_with_fixed_sensors_keeps_its_sequences_apart(h):
+    """Algorithm 2 with existing sensors: each sequence starts empty and never takes a fixed
+    sensor (shared by all k, they would count k times towards the sequences' goals but once in
+    the union); the union starts from them and still reaches the target."""
+    street = candidate_cells(h)
+    fixed = street[np.random.default_rng(1).choice(len(street), 8, replace=False)]
+    p = Problem.build(h, 3, fixed=fixed)
+    r = place(p, "parallel", target=0.9, seed=0)
+    assert r.stop_reason == "target" and r.coverage[-1][-1] >= 0.9
+    fx = set(map(tuple, fixed.tolist()))
+    for seq in r.extra["sequences"]:
+        assert not fx & set(map(tuple, seq))
+    assert place(p, "parallel", target=0.9, seed=0, stop_at_target=False).coverage[-1][-1] >= 0.9
+
+
+def test_budget_greedy_picks_the_brute_force_best(h):
+    """--budget with fixed sensors, eps = 0: each new sensor has the largest f_k increase of the
+    union, computed by numpy from the viewsheds."""
+    cand = candidate_cells(h)
+    tab = total_viewshed(h, cand, 0.0)
+    fixed = [10, 400]
+    p = Problem.build(h, 3, fixed=cand[fixed], table=True)
+    r = place(p, "greedy", eps=0.0, budget=5)
+    assert len(r.sensors) == 3 and r.stop_reason == "budget"
+    chosen = list(fixed)
+    for s in r.sensors:
+        f0 = W @ cv.order_volumes(cv.psi_of([tab[i] for i in chosen], 3, 1.0), 1.0)
+        G = np.array([W @ cv.order_volumes(cv.psi_of([tab[i] for i in chosen + [x]], 3, 1.0), 1.0) - f0
+                      for x in range(len(cand))])
+        x = int(np.flatnonzero((cand[:, 0] == s[0]) & (cand[:, 1] == s[1]))[0])
+        assert G[x] >= G.max() * (1 - 1e-6) and x not in chosen
+        chosen.append(x)
+    assert r.sensors_needed(0.5, order=1) == 0  # the fixed sensors alone see half of the free volume
+    assert r.sensors_needed(0.01) == 1  # order 3 needs a third sensor
+
+
+def test_mount_per_kind_coverage_is_brute_force(h):
+    mounts = {"street": 0.03, "roof": 0.004}
+    fixed = np.array([np.argwhere(h == 0)[40], np.argwhere(h > 0)[7]])  # one of each kind, kept
+    p = Problem.build(h, 3, where="anywhere", sensor_height=mounts, table=False, fixed=fixed)
+    r = place(p, "lazy", target=0.9, seed=0)
+    every = r.fixed_sensors + r.sensors
+    gs = [viewshed(h, (a, b), mounts["roof"] if h[a, b] > 0 else mounts["street"]) for a, b in every]
+    np.testing.assert_allclose(r.coverage[-1], cv.coverage_fractions(cv.psi_of(gs, 3), h), rtol=0, atol=1e-12)
+
+
+def test_budget_spent_on_fixed_keeps_the_parameters(h):
+    p = Problem.build(h, 3, fixed=candidate_cells(h)[[3, 5]])
+    r = place(p, "lazy", budget=2, eps=0.02, seed=7)
+    assert r.sensors == [] and r.parameters["eps"] == 0.02 and r.parameters["seed"] == 7
+    with pytest.raises(ReproError, match="unknown method"):
+        place(p, "nope", budget=2)
+    with pytest.raises(ReproError, match="needs a trained network"):
+        place(p, "surrogate", budget=2)
+
+
+def test_cli_bad_constraint_files_are_one_line_errors(tmp_path, capsys):
+    import json
+
+    h = sample_environment(32, seed=1).heights
+    np.save(tmp_path / "m.npy", h)
+    rc, _, err = _run(["viewshed", "--heights", tmp_path / "m.npy", "--sensor", "200,200", "--sensor-height",
+                       "street=0.1,roof=0.01", "--out", tmp_path / "g.npy"], capsys)
+    assert rc == 2 and "outside the 32 x 32 map" in err and "Traceback" not in err
+    for bad in ([[1e300, 1]], [[10**30, 1]], [[1.5, 2]], "x"):
+        (tmp_path / "r.json").write_text(json.dumps({"sensors": [[0, 0]], "fixed_sensors": bad}))
+        rc, _, err = _run(["coverage", "--heights", tmp_path / "m.npy", "--sensors", tmp_path / "r.json"], capsys)
+        assert rc == 2 and "'fixed_sensors'" in err and len(err.strip().splitlines()) == 1
+    (tmp_path / "r.json").write_text(json.dumps({"sensors": [[0, 0]], "parameters": {"sensor_height": {"street": 10**400}}}))
+    rc, _, err = _run(["coverage", "--heights", tmp_path / "m.npy", "--sensors", tmp_path / "r.json"], capsys)
+    assert rc == 2 and "sensor_height" in err
+    # a fixed sensor on a roof names the file and the fix
+    np.save(tmp_path / "fx.npy", np.argwhere(h > 0)[:1])
+    rc, _, err = _run(["place", "--heights", tmp_path / "m.npy", "--fixed", tmp_path / "fx.npy", "--out",
+                       tmp_path / "o.json"], capsys)
+    assert rc == 2 and "fx.npy" in err and "--anywhere" in err and not (tmp_path / "o.json").exists()
+
+
+def test_cli_target_of_the_ceiling(tmp_path, capsys):
+    import json
+
+    h = sample_environment(48, seed=4).heights
+    np.save(tmp_path / "m.npy", h)
+    rc, out, _ = _run(["place", "--heights", tmp_path / "m.npy", "--target", "0.95", "--target-of", "ceiling",
+                       "--max-range", "12", "--quiet", "--out", tmp_path / "r.json"], capsys)
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert rc == 0 and r["parameters"]["target_of_ceiling"] == 0.95
+    assert r["parameters"]["target"] == pytest.approx(0.95 * r["ceiling"][-1], rel=1e-15)
+    assert r["stop_reason"] == "target" and r["coverage"][-1][-1] >= 0.95 * r["ceiling"][-1]
+    assert r["coverage"][-2][-1] < 0.95 * r["ceiling"][-1]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
@@ -400,7 +401,8 @@ def load_map(args, anywhere: bool = False, file_params: dict | None = None) -> M
             raise ReproError(f"--top-m {top_m if top_m is not None else meta.top_m:g} is below the tallest building "
                              f"({float(np.max(h)) * meta.m_per_unit:.1f} m), which would move a sensor on a roof (--anywhere, or "
                              "repro viewshed); give a --top-m at least that tall")
-        hi = max(sh.values()) if isinstance(sh, dict) else sh
+        # the mounts that stand on the street (rooftop ones are refused with a clipped top anyway)
+        hi = (max(sh.values()) if anywhere else sh.get("street", sh.get("roof"))) if isinstance(sh, dict) else sh
         if hi > top:
             raise ReproError(f"the mount ({hi * meta.m_per_unit:g} m) is above the top ({top * meta.m_per_unit:g} m); "
                              "raise --top-m or lower --mount-m")
@@ -484,6 +486,9 @@ def _cmd_viewshed(args) -> int:
         raise ReproError(f"--raster needs a georeferenced map: {str(args.heights)!r} has no sidecar from repro import")
     top = float(cv.check_top(h, mp.top))
     fv = cv.free_volume(h, top)
+    from repro.visibility import _as_sensor
+
+    _as_sensor(h, args.sensor)  # on the map, before its kind of place is looked up
     g = viewshed(h, args.sensor, float(np.atleast_1d(mount_for(mp.sensor_height, h, [args.sensor]))[0]),
                  model=args.model, max_range=mp.max_range)
     seen = cv.cell_area(h.shape) * float(np.sum(top - np.minimum(g, top)))
@@ -505,7 +510,12 @@ def _cmd_viewshed(args) -> int:
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:  # an int beyond float's range
+        return False
 
 
 def _file_parameters(meta: dict, path) -> dict:
@@ -573,13 +583,14 @@ def _cmd_coverage(args) -> int:
         if "fixed_sensors" in meta:  # a result with existing sensors: its coverage is that of the union
             fx = meta["fixed_sensors"]
             if not (isinstance(fx, list) and all(isinstance(c, list) and len(c) == 2 and all(
-                    _is_number(v) and v == int(v) for v in c) for c in fx)):
+                    _is_number(v) and v == int(v) and abs(v) < 2**62 for v in c) for c in fx)):
                 raise ReproError(f"'fixed_sensors' in {str(args.sensors)!r} must be a list of integer [row, col] pairs")
             sensors = np.concatenate([np.asarray(fx, dtype=np.int64).reshape(-1, 2), sensors])
     else:
         sensors, fp, meta = np.zeros((0, 2), dtype=np.int64), {}, {}
     where = "anywhere" if args.anywhere else ("mask" if args.candidates is not None else fp.get("candidates", "street"))
-    if where == "mask" and args.candidates is None:
+    unknown_mask = where == "mask" and args.candidates is None
+    if unknown_mask:  # the result does not hold the mask: the ceiling over the streets, the sensors as they are
         where = "street"
         print(f"repro: warning: the sensors in {str(args.sensors)!r} were placed among a --candidates mask; pass the "
               "same --candidates for their ceiling (this one is over the street cells)", file=sys.stderr)
@@ -617,7 +628,14 @@ def _cmd_coverage(args) -> int:
             warnings.append(f"{len(sensors) - len(first)} repeated sensor location(s) in {str(args.sensors)!r} "
                             "counted once (a sensor set has each location once)")
             sensors = sensors[np.sort(first)]
-    if where == "street":
+    if mask is not None:
+        out_of = [(int(r), int(c)) for r, c in sensors if not mask[r, c]]
+        if out_of:
+            r, c = out_of[0]
+            more = f" (and {len(out_of) - 1} more)" if len(out_of) > 1 else ""
+            raise ReproError(f"sensor ({r}, {c}) in {str(args.sensors)!r} is outside --candidates "
+                             f"{str(args.candidates)!r}{more}; pass the mask the sensors were placed with")
+    if where == "street" and not unknown_mask:
         on_roof = [(int(r), int(c)) for r, c in sensors if h[r, c] > 0]
         if on_roof:
             r, c = on_roof[0]
@@ -723,6 +741,14 @@ def _cmd_place(args) -> int:
         fixed, dup = read_fixed(args.fixed, h.shape, mp.meta, "--fixed")
         if dup:
             print(f"repro: warning: {dup} repeated fixed sensor cell(s) in {args.fixed!r} counted once", file=sys.stderr)
+        allowed = mask if mask is not None else (np.ones(h.shape, dtype=bool) if args.anywhere else h == 0)
+        off = [j for j, (r, c) in enumerate(fixed) if not allowed[r, c]]
+        if off:
+            r, c = fixed[off[0]]
+            more = f" (and {len(off) - 1} more)" if len(off) > 1 else ""
+            why = "outside --candidates" if mask is not None else "on a building (height > 0), not a street cell"
+            fix = "add it to --candidates" if mask is not None else "pass --anywhere to allow rooftop sensors"
+            raise ReproError(f"--fixed {args.fixed!r}: sensor {off[0] + 1} at row {r}, col {c} stands {why}{more}; {fix}")
         if args.budget is not None and args.budget < len(fixed):
             raise ReproError(f"--budget {args.budget} is below the {len(fixed)} fixed sensors in {args.fixed!r} it "
                              f"includes; give a --budget of at least {len(fixed)}")
@@ -758,6 +784,11 @@ def _cmd_place(args) -> int:
     for w in caught:
         print(f"repro: warning: {w.message}", file=sys.stderr)
     target = args.target if args.target is not None else (1.0 if args.budget is not None else 0.9)
+    if args.target_of == "ceiling":  # a fraction of what the candidates can see at best
+        target = float(target * problem.ceiling[-1])
+        if not target > 0:
+            raise ReproError("the candidates see nothing of the free volume (their ceiling is 0); --target-of ceiling "
+                             "has no target to reach")
     kwargs = {"target": target, "max_sensors": args.max_sensors, "seed": args.seed, "budget": args.budget}
     if args.method != "random":
         kwargs["eps"] = args.eps
@@ -770,6 +801,9 @@ def _cmd_place(args) -> int:
               file=sys.stderr, leave=False) as bar:
         result = place(problem, args.method, progress=bar, **kwargs)
     out = result.to_dict()
+    if args.target_of == "ceiling":
+        out["parameters"]["target_of_ceiling"] = args.target if args.target is not None else (
+            1.0 if args.budget is not None else 0.9)
     out["map"] = {"path": str(args.heights), "shape": list(h.shape)}
     final = result.final()
     metric = mp.metric(fv, final)
@@ -873,6 +907,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--k", type=k_arg, default=3, help="order of coverage (default 3)")
     pl.add_argument("--target", type=target_arg, default=None,
                     help="order-k coverage to reach, in (0, 1] (default 0.9; with --budget, 1)")
+    pl.add_argument("--target-of", choices=["free", "ceiling"], default="free",
+                    help="--target as a fraction of the free volume (default), or of the ceiling: what the "
+                         "candidates can see at best (0.9 of the ceiling)")
     pl.add_argument("--method", choices=METHODS, default="lazy",
                     help="greedy (Algorithm 1, brute force), lazy (the same sensors, faster; default), "
                          "stochastic, parallel (Algorithm 2), random, surrogate (Algorithm 1 choosing by a "
@@ -893,7 +930,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "lon,lat) or points (GeoJSON, GeoPackage, Shapefile); each must stand on a candidate cell")
     pl.add_argument("--budget", type=whole_number(0, what="--budget (sensors in all, fixed included)"), default=None,
                     help="place this many sensors in all, fixed ones included, for the best order-k coverage "
-                         "(instead of the fewest for --target)")
+                         "(instead of the fewest for --target; --max-sensors does not apply)")
     pl.add_argument("--sensor-height", type=sensor_height_arg, default=None,
                     help="sensor height above its cell, domain units (default 0; plain maps)")
     pl.add_argument("--top", type=top_arg, default=None, help="domain top (default 1; plain maps)")

@@ -135,8 +135,8 @@ def _read_vector(p: Path, what: str, meta: MapMeta):
 
 
 def _nothing(p: Path, what: str, why: str = "") -> ReproError:
-    return ReproError(f"{what} {str(p)!r} selects no cell of the map{why}; give a mask with at least one cell "
-                      "where sensors may stand")
+    role = "of the region to cover" if what == "--region" else "where sensors may stand"
+    return ReproError(f"{what} {str(p)!r} selects no cell of the map{why}; give a mask with at least one cell {role}")
 
 
 def _shape_error(p: Path, what: str, got, shape, extra: str = "") -> ReproError:
@@ -356,11 +356,8 @@ def _fixed_json(p: Path, meta, what: str):
         raise ReproError(f"{what}: {err}") from None
     if "fixed_sensors" in obj and obj["fixed_sensors"] is not None:
         fixed = _pairs_list(obj["fixed_sensors"], "fixed_sensors", p, what)
-        # a result's 'sensors' is its full set, the fixed ones included: those are the same
-        # sensors, not duplicates
-        fset = {tuple(s) for s in fixed.tolist()}
-        repeats = len(fset & {tuple(s) for s in sensors.tolist()})
-        return np.concatenate([fixed, sensors]), None, repeats
+        # a result's 'sensors' are its new sensors, apart from its fixed ones: together, the set
+        return np.concatenate([fixed, sensors]), None, 0
     return sensors, None, 0
 
 
@@ -455,8 +452,8 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed") 
 
         - ``.json``: a ``repro place`` result or any ``{"sensors": [[row, col], ...]}`` (or a bare
           list of pairs). If it also holds ``fixed_sensors`` (a list of [row, col]), those come
-          first, then ``sensors`` (a previous run's full set, the fixed ones included: a fixed
-          cell listed again in ``sensors`` is the same sensor and is not counted as a duplicate).
+          first, then ``sensors`` (a previous run's new sensors: together, its whole set; a cell in
+          both counts as a duplicate).
           A GeoJSON FeatureCollection under ``.json`` is read like ``.geojson``;
         - ``.npy``: an (n, 2) array of integer (or whole float) [row, col] cells;
         - ``.csv``: a header with ``row,col`` (integer cells), else ``x,y`` (metres in the map's

@@ -181,16 +181,16 @@ class Problem:
         return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range, reg,
                    fixed_ids, shs, wc)
 
-    def state(self, k: int | None = None, share: int = 1) -> cv.GainState:
+    def state(self, k: int | None = None, share: int = 1, with_fixed: bool = True) -> cv.GainState:
         """A GainState tracking ``k`` orders (default the problem's) whose set holds the fixed
-        (existing) sensors, if any, and nothing else (``share``: how many states split the memory
-        for windows)."""
+        (existing) sensors, if any (``with_fixed``), and nothing else (``share``: how many states
+        split the memory for windows)."""
         st = cv.GainState(
             self.heights, self.candidates, self.k if k is None else k, self.top,
             self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
             self.tiles, max_range=self.max_range, region=self.region, window_cache_gib=self.window_cache_gib / share,
         )
-        for x in self.fixed:
+        for x in self.fixed if with_fixed else ():
             st.add(int(x))
         return st
 
@@ -241,7 +241,8 @@ def _mounts(sensor_height, h, cand):
         for kind in ("street", "roof"):
             if kind in sensor_height:
                 v = sensor_height[kind]
-                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0):
+                if not (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                        and np.isfinite(v) and v >= 0):
                     raise ReproError(f"the {kind} mount must be a finite number >= 0, got {v!r}")
                 spec[kind] = float(v)
         on_roof = h[cand[:, 0], cand[:, 1]] > 0
@@ -328,6 +329,8 @@ class Placement:
     def sensors_needed(self, target: float, order: int | None = None) -> int | None:
         """Sensors needed for order-``order`` coverage >= ``target`` (None: not reached)."""
         i = (order or len(self.ceiling)) - 1
+        if self.fixed_coverage and self.fixed_coverage[i] >= target:
+            return 0  # the fixed sensors reach it: no new one is needed
         for j, row in enumerate(self.coverage):
             if row[i] >= target:
                 return j + 1
@@ -646,7 +649,9 @@ def parallel_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, ma
     goal = 1.0 - delta / k
     w1 = np.ones(1)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(k)]
-    states = [problem.state(k=1, share=k + 1) for _ in range(k)]
+    # each sequence starts empty (a fixed sensor shared by all k of them would count k times towards
+    # their goals but once in the union) and never takes a fixed sensor; the union starts from them
+    states = [problem.state(k=1, share=k + 1, with_fixed=False) for _ in range(k)]
     chosen = [np.zeros(n, dtype=bool) for _ in range(k)]
     bounds = [problem.visible.copy() for _ in range(k)]  # G_1(x, {}) bounds every later G_1
     running = [True] * k
@@ -764,6 +769,8 @@ def place(problem: Problem, method: str, budget: int | None = None, **kwargs) ->
     defaults to 1 then), the paper's f_k maximized at a fixed count. Without it a method places
     the fewest sensors it finds for ``target`` (at most ``max_sensors``).
     """
+    if method not in METHODS:
+        raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if budget is not None:
         if isinstance(budget, bool) or int(budget) != budget or budget < 0:
             raise ReproError(f"the budget must be a whole number of sensors >= 0, got {budget!r}")
@@ -774,8 +781,12 @@ def place(problem: Problem, method: str, budget: int | None = None, **kwargs) ->
         kwargs["max_sensors"] = int(budget) - n_fixed
         kwargs.setdefault("target", 1.0)
         if kwargs["max_sensors"] == 0:  # the budget is spent on the fixed sensors: nothing to place
+            if method == "surrogate" and "model" not in kwargs:
+                raise ReproError("method 'surrogate' needs a trained network: model=PATH (repro place --model PATH)")
             _check_run(kwargs["target"], 1, kwargs.get("eps", 0.0))
-            trace = _Trace(problem, method, {"method": method, "target": float(kwargs["target"]), "max_sensors": 0})
+            params = {"method": method, **{key: kwargs[key] for key in ("eps", "target", "seed", "sample_eps")
+                                           if key in kwargs}, "max_sensors": 0}
+            trace = _Trace(problem, method, params)
             trace.start(problem.state().fractions())
             result = trace.done("budget", 0)
         else:
