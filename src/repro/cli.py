@@ -127,12 +127,9 @@ def mount_arg(what: str):
 def mount_for(mount, heights, cells) -> np.ndarray | float:
     """The mount of each sensor at ``cells`` ((n, 2)): a number as it is, a per-kind mount
     ({"street": s, "roof": r}) as an (n,) array by the kind of each cell (heights > 0: roof)."""
-    if not isinstance(mount, dict):
-        return mount
-    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    street = mount.get("street", mount.get("roof"))
-    roof = mount.get("roof", street)
-    return np.where(heights[cells[:, 0], cells[:, 1]] > 0, roof, street).astype(np.float64)
+    from repro.visibility import kind_mounts
+
+    return kind_mounts(mount, heights, cells) if isinstance(mount, dict) else mount
 
 
 sensor_height_arg = mount_arg("sensor height")

@@ -365,20 +365,28 @@ def _eval_streamed(heights, cand, shs, idx, psi, top, stamp, since, rs, slot, ou
 def _insert_rows(psi, g, top, changed, tile, changed_tiles):
     """Insert one sensor's g into Psi in place. changed[r]: row r of Psi changed;
     changed_tiles[r, j]: it changed in tile column j (tiles of ``tile`` x ``tile`` cells)."""
-    k, n_rows, n_cols = psi.shape
+    n_rows, n_cols = psi.shape[1], psi.shape[2]
     for r in nb.prange(n_rows):
-        hit = False
-        for j in range(changed_tiles.shape[1]):
-            changed_tiles[r, j] = False
-        for c in range(n_cols):
-            e = np.float32(g[r, c])
-            if e > top:
-                e = top
-            if e < psi[k - 1, r, c]:
-                hit = True
-                changed_tiles[r, c // tile] = True
-                _insert_value(psi, r, c, e)
-        changed[r] = hit
+        _insert_row(psi, g, 0, 0, top, r, 0, n_cols, changed, tile, changed_tiles)
+
+
+@nb.njit(cache=True, inline="always")
+def _insert_row(psi, g, gr, gc, top, r, ca, cb, changed, tile, changed_tiles):
+    """Insert row r of one g (``g[r - gr, c - gc]`` at (r, c)) into Psi over columns [ca, cb),
+    and mark where it changed."""
+    k = psi.shape[0]
+    hit = False
+    for j in range(changed_tiles.shape[1]):
+        changed_tiles[r, j] = False
+    for c in range(ca, cb):
+        e = np.float32(g[r - gr, c - gc])
+        if e > top:
+            e = top
+        if e < psi[k - 1, r, c]:
+            hit = True
+            changed_tiles[r, c // tile] = True
+            _insert_value(psi, r, c, e)
+    changed[r] = hit
 
 
 @nb.njit(cache=True)
@@ -386,20 +394,8 @@ def _insert_window(psi, g, gr, gc, top, ra, rb, ca, cb, changed, tile, changed_t
     """:func:`_insert_rows` within rows [ra, rb) and columns [ca, cb) only (a ranged sensor's
     window; g[r - gr, c - gc] is its g at (r, c)); ``changed`` and ``changed_tiles`` are written
     for those rows only. The same insertions, so the same Psi bits."""
-    k = psi.shape[0]
     for r in range(ra, rb):
-        hit = False
-        for j in range(changed_tiles.shape[1]):
-            changed_tiles[r, j] = False
-        for c in range(ca, cb):
-            e = np.float32(g[r - gr, c - gc])
-            if e > top:
-                e = top
-            if e < psi[k - 1, r, c]:
-                hit = True
-                changed_tiles[r, c // tile] = True
-                _insert_value(psi, r, c, e)
-        changed[r] = hit
+        _insert_row(psi, g, gr, gc, top, r, ca, cb, changed, tile, changed_tiles)
 
 
 @nb.njit(cache=True)

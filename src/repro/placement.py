@@ -37,7 +37,8 @@ import numpy as np
 
 from repro import coverage as cv
 from repro.errors import ReproError
-from repro.visibility import _as_candidates, _as_heights, candidate_cells, range_cells, table_nbytes, total_viewshed
+from repro.visibility import (_as_candidates, _as_heights, candidate_cells, kind_mounts, range_cells, sensor_heights,
+                              table_nbytes, total_viewshed)
 
 __all__ = ["Problem", "Placement", "METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
@@ -234,21 +235,8 @@ class Problem:
 def _mounts(sensor_height, h, cand):
     """(the mount as given: a float, or {"street": s, "roof": r}; each candidate's, (n,) float64)."""
     if isinstance(sensor_height, dict):
-        kinds = set(sensor_height)
-        if not kinds or not kinds <= {"street", "roof"}:
-            raise ReproError(f"a mount per kind of place takes the kinds 'street' and 'roof', got {sorted(kinds)}")
-        spec = {}
-        for kind in ("street", "roof"):
-            if kind in sensor_height:
-                v = sensor_height[kind]
-                if not (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-                        and np.isfinite(v) and v >= 0):
-                    raise ReproError(f"the {kind} mount must be a finite number >= 0, got {v!r}")
-                spec[kind] = float(v)
-        on_roof = h[cand[:, 0], cand[:, 1]] > 0
-        street = spec.get("street", spec.get("roof"))
-        roof = spec.get("roof", street)
-        return spec, np.where(on_roof, roof, street).astype(np.float64)
+        shs = kind_mounts(sensor_height, h, cand)  # checks the kinds and values
+        return {kind: float(sensor_height[kind]) for kind in ("street", "roof") if kind in sensor_height}, shs
     if np.ndim(sensor_height) == 0:
         try:
             sh = float(sensor_height)
@@ -257,8 +245,6 @@ def _mounts(sensor_height, h, cand):
         if not np.isfinite(sh) or sh < 0:
             raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}")
         return sh, None
-    from repro.visibility import sensor_heights
-
     return "per candidate", sensor_heights(sensor_height, len(cand))
 
 

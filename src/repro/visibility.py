@@ -38,6 +38,7 @@ __all__ = [
     "total_viewshed",
     "iter_viewsheds",
     "sensor_heights",
+    "kind_mounts",
     "range_cells",
     "visibility_2d",
     "table_nbytes",
@@ -392,6 +393,22 @@ def sensor_heights(sensor_height, n: int) -> np.ndarray:
     if a.size and (not np.all(np.isfinite(a)) or np.any(a < 0)):
         raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}"[:200])
     return np.ascontiguousarray(np.broadcast_to(a, (int(n),)), dtype=np.float64)
+
+
+def kind_mounts(spec: dict, heights, cells) -> np.ndarray:
+    """A mount per kind of place, ``{"street": s, "roof": r}`` (a kind left out takes the other's),
+    as each cell's: (n,) float64, ``roof`` where ``heights[cell] > 0``, else ``street``."""
+    kinds = set(spec)
+    if not kinds or not kinds <= {"street", "roof"}:
+        raise ReproError(f"a mount per kind of place takes the kinds 'street' and 'roof', got {sorted(kinds)}")
+    for kind, v in spec.items():
+        if not (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                and np.isfinite(v) and v >= 0):
+            raise ReproError(f"the {kind} mount must be a finite number >= 0, got {v!r}")
+    street = float(spec.get("street", spec.get("roof")))
+    roof = float(spec.get("roof", street))
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    return np.where(np.asarray(heights)[c[:, 0], c[:, 1]] > 0, roof, street).astype(np.float64)
 
 
 def range_cells(max_range, shape) -> float:
