@@ -194,19 +194,28 @@ def test_bad_ranges(tmp_path, capsys, argv, words):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.npy"]
 
 
-@pytest.mark.parametrize("cache_gib", [0.0, 1e-4, 1.0])
-def test_window_cache_and_tiles_change_no_bit(cache_gib):
-    """Ranged and streamed: a table of windows (none, a few candidates, every one), window-local
-    tile bits and per-tile-column row stamps give the bits of the table path and of brute force."""
+@pytest.mark.parametrize("ranged", [True, False])
+@pytest.mark.parametrize("extra_gib", [-1.0, 1e-4, 1.0])
+def test_window_cache_and_tiles_change_no_bit(extra_gib, ranged):
+    """Streamed: a table of windows (none, a few candidates', every one;
+    with a range or with the whole map as the window), window-local tile bits and per-tile-column
+    row stamps give the bits of the table path and of brute force."""
     h = blocky_map(48, 11)
-    mr = 7.0 / 48
+    mr = 7.0 / 48 if ranged else None
     tab = Problem.build(h, 3, table=True, max_range=mr)
+    rows_gib = cv.streamed_nbytes(h.shape, len(tab.candidates), 3, mr) / 2**30
+    cache_gib = max(0.0, rows_gib + extra_gib)
     st = Problem.build(h, 3, table=False, max_range=mr, max_table_gib=cache_gib)
-    assert st.window_cache_gib == cache_gib and tab.window_cache_gib == 0.0
+    # the budget less what every candidate keeps anyway
+    assert st.window_cache_gib == pytest.approx(max(0.0, cache_gib - rows_gib), abs=1e-12)
+    assert tab.window_cache_gib == 0.0
+    cells = 15 * 15 if ranged else 48 * 48
     state = st.state()
-    if cache_gib:
+    if extra_gib > 0:
         assert state._wcache is not None and len(state._wcache) == min(len(st.candidates), int(
-            cache_gib * 2**30 // (15 * 15 * 4)))
+            st.window_cache_gib * 2**30 // (cells * 4)))
+    else:
+        assert state._wcache is None
     for method in ("lazy", "greedy", "parallel"):
         a = place(tab, method, target=0.9, seed=2)
         b = place(st, method, target=0.9, seed=2)
@@ -228,6 +237,8 @@ def test_window_cache_and_tiles_change_no_bit(cache_gib):
     assert np.all(again @ w <= first @ w + 1e-15)  # submodular: no G_k grew
     # the ranged volumes (per-row sums) agree with numpy's over the map
     np.testing.assert_allclose(s1.volumes(), cv.order_volumes(s1.psi, 1.0), rtol=1e-13, atol=0)
+    if extra_gib == 1e-4:  # a few slots, all taken, by as many candidates
+        assert (s1._owner >= 0).all() and (s1._wslot >= 0).sum() == len(s1._wcache)
 
 
 def test_ranged_tiles_fit_one_word():

@@ -297,3 +297,52 @@ def test_sweep_vs_r3_wall_shadow(row):
     assert acc["sweep"][0] == pytest.approx(expect, abs=1e-12)
     assert acc["r3"][0] == pytest.approx(expect, abs=1e-12)
     assert acc["gained"][0] == pytest.approx(0, abs=1e-12) and acc["lost"][0] == pytest.approx(0, abs=1e-12)
+
+
+def _edge_sweep_reference(h, r0, c0, sh):
+    """GDAL's "Edge" recurrence cell by cell, ring by ring, in plain Python: the reference for the
+    vectorised kernel (row runs, and the x-major octants swept on the transposed map)."""
+    m, n = h.shape
+    zo = h[r0, c0] + sh
+    Z = np.full((m, n), np.nan)
+    g = np.full((m, n), np.nan)
+
+    def settle(r, c, dfz):
+        v = dfz + zo
+        g[r, c] = v if v > h[r, c] else h[r, c]
+        own = h[r, c] - zo
+        Z[r, c] = dfz if dfz > own else own
+
+    Z[r0, c0], g[r0, c0] = h[r0, c0] - zo, h[r0, c0]
+    for ring in range(1, max(m, n)):
+        for r in range(max(r0 - ring, 0), min(r0 + ring + 1, m)):
+            for c in range(max(c0 - ring, 0), min(c0 + ring + 1, n)):
+                yo, xo = abs(r - r0), abs(c - c0)
+                if max(yo, xo) != ring:
+                    continue
+                sr, sc = np.sign(r - r0), np.sign(c - c0)
+                if max(yo, xo) == 1:
+                    dfz = h[r, c] - zo
+                elif xo == 0 or yo == 0 or xo == yo:  # axes and diagonals: straight lines
+                    d = max(yo, xo)
+                    prev = Z[r - sr, c - sc]
+                    dfz = prev * d / (d - 1) if xo != yo else prev * d * (1.0 / (d - 1))
+                elif xo < yo:  # y-major: parents on the previous row
+                    dfz = (Z[r - sr, c - sc] * xo + Z[r - sr, c] * (yo - xo)) * (1.0 / (yo - 1))
+                else:  # x-major: parents on the previous column
+                    dfz = (Z[r - sr, c - sc] * yo + Z[r, c - sc] * (xo - yo)) * (1.0 / (xo - 1))
+                settle(r, c, dfz)
+    return g
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_vectorised_sweep_is_the_edge_recurrence_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(12):
+        m, n = (int(v) for v in rng.integers(2, 30, 2))
+        h = rng.random((m, n)) * rng.choice([0.05, 1.0, 20.0])
+        if rng.random() < 0.5:  # flat runs and plateaus, as real maps have
+            h = np.round(h, 1)
+        s = (int(rng.integers(0, m)), int(rng.integers(0, n)))
+        sh = float(rng.choice([0.0, 0.03, 2.0]))
+        np.testing.assert_array_equal(viewshed(h, s, sh), _edge_sweep_reference(h, *s, sh))

@@ -941,8 +941,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep every viewshed in memory (table) or sweep on demand (streamed); auto: table if it fits")
     pl.add_argument("--max-memory-gib", "--max-table-gib", dest="max_table_gib",
                     type=number(0, what="--max-memory-gib (max table GiB)", float32=False), default=4.0,
-                    help="memory for viewsheds (default 4 GiB): auto keeps the table if it fits; streamed with a range "
-                         "keeps as many candidates' windows as fit (--max-table-gib: the same)")
+                    help="memory for viewsheds (default 4 GiB): auto keeps the table if it fits; streamed keeps as "
+                         "many candidates' windows (their range's square, or the map) as fit (--max-table-gib: the same)")
     pl.add_argument("--model", default=None, help="surrogate: a trained network (model.pt)")
     pl.add_argument("--gain", choices=["auto", "G", "V"], default="auto",
                     help="surrogate: the network's G channel, or its V_i recombined with --weights (auto: G when "

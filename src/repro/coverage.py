@@ -25,8 +25,8 @@ import numba as nb
 import numpy as np
 
 from repro.errors import ReproError, is_whole
-from repro.visibility import (_as_candidates, _as_heights, _n_blocks, _sweep_full, _sweep_local, _sweep_window, _window,
-                              RANGE_SLACK, range_cells, sensor_heights)
+from repro.visibility import (_as_candidates, _as_heights, _disc_half, _n_blocks, _scratch, _sweep_full, _sweep_ws,
+                              _transpose, _window, _window_cells, RANGE_SLACK, range_cells, sensor_heights)
 
 __all__ = [
     "cell_area",
@@ -182,24 +182,48 @@ def _row_sums(gr, psi, r, top, dst):
 
 
 @nb.njit(cache=True, fastmath=True)
-def _row_sums_window(gr, psi, r, top, dst, ca, cb, off):
-    """:func:`_row_sums` over the columns [ca, cb) of row r only (a ranged candidate's window;
-    outside it every term is 0), with ``gr[c - off]`` its g at column c (off = 0: a map-wide row,
-    off = ca: the window's own). A separate kernel, so that the unranged sums keep their bits."""
+def _row_sums_window(gr, psi, r, top, dst, ca, cb, off, r0, c0, lim):
+    """:func:`_row_sums` over the columns [ca, cb) of row r only, and of those only the ones within
+    the range's disc (``lim``: the squared range in cells, about the sensor at (r0, c0)): a ranged
+    candidate's window, outside which every term is 0 (g = +inf there). ``gr[c - off]`` is its g
+    at column c (off = 0: a map-wide row, off = ca: the window's own). A separate kernel, so that
+    the unranged sums keep their bits; for k = 3 one pass over the columns computes all three."""
     k = psi.shape[0]
+    xl = _disc_half(r - r0, lim)
+    ca = max(ca, c0 - xl)
+    cb = min(cb, c0 + xl + 1)
+    z = np.float32(0.0)
+    if k == 3:
+        p0 = psi[0, r]
+        p1 = psi[1, r]
+        p2 = psi[2, r]
+        a0 = z
+        a1 = z
+        a2 = z
+        for c in range(ca, cb):
+            e = min(np.float32(gr[c - off]), top)
+            x0 = p0[c]
+            x1 = p1[c]
+            a0 += max(x0 - e, z)
+            a1 += max(x1 - max(x0, e), z)
+            a2 += max(p2[c] - max(x1, e), z)
+        dst[0] = a0
+        dst[1] = a1
+        dst[2] = a2
+        return
     p0 = psi[0, r]
-    acc = np.float32(0.0)
+    acc = z
     for c in range(ca, cb):
         e = min(np.float32(gr[c - off]), top)
-        acc += max(p0[c] - e, np.float32(0.0))
+        acc += max(p0[c] - e, z)
     dst[0] = acc
     for l in range(1, k):
         lo = psi[l - 1, r]
         hi = psi[l, r]
-        acc = np.float32(0.0)
+        acc = z
         for c in range(ca, cb):
             e = min(np.float32(gr[c - off]), top)
-            acc += max(hi[c] - max(lo[c], e), np.float32(0.0))
+            acc += max(hi[c] - max(lo[c], e), z)
         dst[l] = acc
 
 
@@ -214,9 +238,10 @@ def _row_changed(stamp2, tile, r, ca, cb, since):
 
 
 @nb.njit(cache=True)
-def _eval_local(gw, psi, top, stamp2, tile, since, rs, out, ra, rb, ca, cb):
-    """:func:`_eval_one` for a ranged candidate whose g is held window-local (``gw[r - ra, c - ca]``);
-    a row's sums are refreshed only when Psi changed in it within the window's columns."""
+def _eval_local(gw, psi, top, stamp2, tile, since, rs, out, ra, rb, ca, cb, r0, c0, lim):
+    """:func:`_eval_one` for a ranged candidate at (r0, c0) whose g is held window-local
+    (``gw[r - ra, c - ca]``); a row's sums are refreshed only when Psi changed in it within the
+    window's columns."""
     k = psi.shape[0]
     whole = ca == 0 and cb == psi.shape[2]  # the window spans every column: the whole-row kernel (same bits)
     for r in range(ra, rb):
@@ -224,7 +249,7 @@ def _eval_local(gw, psi, top, stamp2, tile, since, rs, out, ra, rb, ca, cb):
             if whole:
                 _row_sums(gw[r - ra, : cb], psi, r, top, rs[r - ra])
             else:
-                _row_sums_window(gw[r - ra], psi, r, top, rs[r - ra], ca, cb, ca)
+                _row_sums_window(gw[r - ra], psi, r, top, rs[r - ra], ca, cb, ca, r0, c0, lim)
     for l in range(k):
         tot = 0.0
         for r in range(rb - ra):
@@ -233,14 +258,15 @@ def _eval_local(gw, psi, top, stamp2, tile, since, rs, out, ra, rb, ca, cb):
 
 
 @nb.njit(cache=True)
-def _eval_one(g, psi, top, stamp, since, rs, out, ra=0, rb=-1, ca=0, cb=-1):
+def _eval_one(g, psi, top, stamp, since, rs, out, ra=0, rb=-1, ca=0, cb=-1, r0=0, c0=0, lim=-1.0):
     """V (unscaled) of one candidate: refresh its row sums ``rs`` on the rows of Psi that changed
     after step ``since`` (``stamp[r]`` = step of row r's last change), then add the rows in order
     in float64. A full evaluation is the case since = -1; both give the same bits.
 
     A ranged candidate sees only its window, rows [ra, rb) and columns [ca, cb) (rb, cb < 0: the
-    whole map); outside it every term is 0, so only the window is summed, and ``rs[r - ra]``
-    holds the sums of row r (``rs`` has at least rb - ra rows)."""
+    whole map); outside it every term is 0, so only the window is summed (within ``lim`` of
+    (r0, c0), :func:`_row_sums_window`), and ``rs[r - ra]`` holds the sums of row r (``rs`` has at
+    least rb - ra rows)."""
     k = psi.shape[0]
     if rb < 0:
         rb = psi.shape[1]
@@ -252,7 +278,7 @@ def _eval_one(g, psi, top, stamp, since, rs, out, ra=0, rb=-1, ca=0, cb=-1):
             if whole:
                 _row_sums(g[r], psi, r, top, rs[r - ra])
             else:
-                _row_sums_window(g[r], psi, r, top, rs[r - ra], ca, cb, 0)
+                _row_sums_window(g[r], psi, r, top, rs[r - ra], ca, cb, 0, r0, c0, lim)
     for l in range(k):
         tot = 0.0
         for r in range(rb - ra):
@@ -306,58 +332,60 @@ def _eval_table(table, idx, psi, top, stamp, since, rs, slot, out, n_blocks, til
     candidate is summed over its window only, in the streamed path's order (the same bits)."""
     n = idx.shape[0]
     n_rows, n_cols = table.shape[1], table.shape[2]
+    lim = rc * rc * (1.0 + RANGE_SLACK) if rc >= 0 else -1.0
     for b in nb.prange(n_blocks):
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
-            ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0] if rc >= 0 else 0, cand[i, 1] if rc >= 0 else 0, rc)
+            r0, c0 = (cand[i, 0], cand[i, 1]) if rc >= 0 else (0, 0)
+            ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
             if tiles.shape[0] and not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
                 out[q] = last[slot[q]]
                 continue
             # bounds always passed (never the defaults): one compiled _eval_one for every path, so
             # LLVM folds no constant bound into the vectorised sums and every path gives the same bits
-            _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+            _eval_one(table[i], psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb, r0, c0, lim)
             last[slot[q]] = out[q]
 
 
 _NO_CAND = np.zeros((1, 2), dtype=np.int64)
-_NO_CACHE = (np.zeros(0, dtype=np.int64), np.zeros((1, 1, 1), dtype=np.float32), np.zeros(1, dtype=np.bool_))
+_NO_CACHE = (np.zeros(0, dtype=np.int64), np.zeros((1, 1), dtype=np.float32), np.zeros(1, dtype=np.bool_))
 
 
 @nb.njit(cache=True, parallel=True)
-def _eval_streamed(heights, cand, shs, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
+def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
                    tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled):
-    """Gains without a table: each candidate's g swept and reduced at once. Ranged, a candidate
-    with a slot of the window cache (``wslot[i] >= 0``) keeps its window's g there after its first
-    sweep (``wfilled[i]``), so a re-evaluation sweeps nothing (the same g, so the same bits)."""
+    """Gains without a table: each candidate's g swept and reduced at once. A candidate with a
+    slot of the table of windows (``wslot[i] >= 0``; without a range the window is the map) keeps
+    its g there after its first sweep (``wfilled[i]``), so a re-evaluation sweeps nothing (the
+    same g, so the same bits)."""
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
+    lim = rc * rc * (1.0 + RANGE_SLACK) if rc >= 0 else -1.0
     # a ranged sensor's buffers are its window's size: small, cache-resident, no map-sized pages
-    ws = min(max(n_rows, n_cols), 2 * int(np.floor(rc * (1.0 + 1e-9))) + 1) if rc >= 0 else 0
-    br, bc = (n_rows, n_cols) if rc < 0 else (min(n_rows, ws), min(n_cols, ws))
+    cells = _window_cells(n_rows, n_cols, rc)
     for b in nb.prange(n_blocks):
-        Z = np.empty((br, bc), dtype=np.float64)
-        gbuf = np.empty((br, bc), dtype=np.float32)
+        ws = _scratch(n_rows, n_cols, rc)
+        gbuf = np.empty(cells, dtype=np.float32)
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
-            if tiles.shape[0]:
-                ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
-                if not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
-                    out[q] = last[slot[q]]
-                    continue
-            if rc < 0:
-                ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
-                _eval_one(gbuf, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
-            elif wslot.shape[0] and wslot[i] >= 0:
-                gw = wcache[wslot[i]]
-                if wfilled[i]:
-                    ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
-                else:
-                    ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gw)
+            r0, c0 = cand[i, 0], cand[i, 1]
+            ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
+            if tiles.shape[0] and not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
+                out[q] = last[slot[q]]
+                continue
+            if wslot.shape[0] and wslot[i] >= 0:
+                o = wcache[wslot[i]]
+                if not wfilled[i]:
+                    _sweep_ws(heights, heights_t, r0, c0, shs[i], rc, ws, o)
                     wfilled[i] = True
-                _eval_local(gw, psi, top, stamp2, tile, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
             else:
-                ra, rb, ca, cb = _sweep_local(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
-                _eval_local(gbuf, psi, top, stamp2, tile, since[q], rs[slot[q]], out[q], ra, rb, ca, cb)
+                o = gbuf
+                _sweep_ws(heights, heights_t, r0, c0, shs[i], rc, ws, o)
+            gw = o[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+            if rc < 0:
+                _eval_one(gw, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb, 0, 0, lim)
+            else:
+                _eval_local(gw, psi, top, stamp2, tile, since[q], rs[slot[q]], out[q], ra, rb, ca, cb, r0, c0, lim)
             last[slot[q]] = out[q]
 
 
@@ -414,6 +442,19 @@ def _row_volumes(psi, top, region, out, ra, rb):
             out[l, r] = acc
 
 
+def streamed_nbytes(shape, n_candidates: int, k: int, max_range=None, threads: int | None = None) -> int:
+    """Bytes a streamed :class:`GainState` holds besides its table of windows: per candidate the
+    per-row partial sums over its window's rows (float32) and its last gains, for re-evaluations;
+    the transposed map; the sweep scratch of each parallel block of an evaluation."""
+    m, n = int(shape[0]), int(shape[1])
+    rc = range_cells(max_range, shape)
+    rows = m if rc < 0 else min(m, 2 * _window(m, 1, 0, 0, rc)[1] - 1)
+    per_candidate = rows * int(k) * 4 + int(k) * 8 + 8
+    blocks = 8 * (nb.get_num_threads() if threads is None else int(threads))
+    scratch = blocks * _window_cells(m, n, rc) * (6 * 8 + 4)
+    return int(n_candidates) * per_candidate + m * n * 8 + scratch
+
+
 def tile_size(shape, rc: float = -1.0) -> int:
     """Side of the square tiles that track where Psi changed and where a candidate sees: at most
     16 x 16 tiles without a range; with a range of ``rc`` cells, tiles small enough that a
@@ -436,13 +477,13 @@ def _tile_words(n_tr, n_tc, rc):
 
 
 @nb.njit(cache=True)
-def _mark_tiles_local(g, top, tile, words, ra, rb, ca, cb):
+def _mark_tiles_local(g, top, tile, words, ra, rb, ca, cb, gr=0, gc=0):
     """:func:`_mark_tiles` for a ranged candidate: bit (r // tile - tr0) * 8 + (c // tile - tc0) of
-    ``words[0]``, (tr0, tc0) the tile of (ra, ca)."""
+    ``words[0]``, (tr0, tc0) the tile of (ra, ca); g at (r, c) is ``g[r - gr, c - gc]``."""
     tr0, tc0 = ra // tile, ca // tile
     for r in range(ra, rb):
         for c in range(ca, cb):
-            if np.float32(g[r, c]) < top:
+            if np.float32(g[r - gr, c - gc]) < top:
                 t = (r // tile - tr0) * 8 + c // tile - tc0
                 words[0] |= np.uint64(1) << np.uint64(t)
 
@@ -466,43 +507,63 @@ _NO_REGION = np.zeros((0, 0), dtype=np.bool_)
 
 
 @nb.njit(cache=True, inline="always")
-def _kmin_add(g, psi, top, ra, rb, ca, cb, region):
+def _kmin_add(g, psi, top, ra, rb, ca, cb, region, gr=0, gc=0):
     """Insert one g into a k-min accumulator; returns its visible volume sum(top - e) (unscaled),
     counted only over ``region`` when one is given (a (M, N) bool mask; an empty array: every
-    cell). Only rows [ra, rb) and columns [ca, cb) (a ranged sensor's window; < 0: to the end)."""
-    if rb < 0:
-        rb = g.shape[0]
-    if cb < 0:
-        cb = g.shape[1]
+    cell). Only rows [ra, rb) and columns [ca, cb) (a ranged sensor's window); g at (r, c) is
+    ``g[r - gr, c - gc]``."""
     masked = region.shape[0] > 0
     vis = 0.0
+    k = psi.shape[0]
     for r in range(ra, rb):
         acc = np.float32(0.0)
-        for c in range(ca, cb):
-            e = np.float32(g[r, c])
-            if e > top:
-                e = top
-            if not masked or region[r, c]:
-                acc += top - e
-            _insert_value(psi, r, c, e)
+        if k == 3:  # branch-free insertion, vectorised; the sum stays a sequential pass (same bits)
+            _kmin3_row(psi[0, r, ca:cb], psi[1, r, ca:cb], psi[2, r, ca:cb], g[r - gr, ca - gc:cb - gc], top)
+            for c in range(ca, cb):
+                if not masked or region[r, c]:
+                    acc += top - min(np.float32(g[r - gr, c - gc]), top)
+        else:
+            for c in range(ca, cb):
+                e = np.float32(g[r - gr, c - gc])
+                if e > top:
+                    e = top
+                if not masked or region[r, c]:
+                    acc += top - e
+                _insert_value(psi, r, c, e)
         vis += acc
     return vis
+
+
+@nb.njit(cache=True, inline="always")
+def _kmin3_row(p0, p1, p2, gr, top):
+    """Insert min(g, top) into the three smallest values p0 <= p1 <= p2 of a run of cells (1D
+    slices): p0' = min(p0, e), p1' = min(p1, max(p0, e)), p2' = min(p2, max(p1, e)), which is the
+    sorted insertion (nothing changes where e >= p2) without a branch."""
+    for j in range(p0.shape[0]):
+        e = min(np.float32(gr[j]), top)
+        a = p0[j]
+        b = p1[j]
+        p0[j] = min(a, e)
+        p1[j] = min(b, max(a, e))
+        p2[j] = min(p2[j], max(b, e))
 
 
 @nb.njit(cache=True, parallel=True)
 def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
+    heights_t = _transpose(heights)
     for b in nb.prange(n_blocks):
-        Z = np.empty((n_rows, n_cols), dtype=np.float64)
-        gbuf = np.empty((n_rows, n_cols), dtype=np.float32)
+        ws = _scratch(n_rows, n_cols, rc)
+        gbuf = np.empty(_window_cells(n_rows, n_cols, rc), dtype=np.float32)
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            ra, rb, ca, cb = _sweep_window(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, gbuf)
-            vis[i] = _kmin_add(gbuf, acc[b], top, ra, rb, ca, cb, region)
+            ra, rb, ca, cb = _sweep_ws(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, gbuf)
+            g = gbuf[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+            vis[i] = _kmin_add(g, acc[b], top, ra, rb, ca, cb, region, ra, ca)
             if rc >= 0:
-                _mark_tiles_local(gbuf, top, tile, tiles[i], ra, rb, ca, cb)
+                _mark_tiles_local(g, top, tile, tiles[i], ra, rb, ca, cb, ra, ca)
             else:
-                _mark_tiles(gbuf, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
+                _mark_tiles(g, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -666,7 +727,8 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
     if len(idx):
         stamp, since, rs, slot, n_blocks = _one_shot(len(idx), psi)
         side = max(h.shape)  # one tile column: every row counts as changed (since = -1)
-        _eval_streamed(h, cand, sensor_heights(sensor_height, len(cand)), idx, psi, np.float32(top), stamp, since, rs,
+        _eval_streamed(h, _transpose(h), cand, sensor_heights(sensor_height, len(cand)), idx, psi, np.float32(top),
+                       stamp, since, rs,
                        slot, out, n_blocks, *_NO_TILES(rs, psi), range_cells(max_range, h.shape),
                        np.zeros((h.shape[0], 1), dtype=np.int64), side, 1, *_NO_CACHE)
     return out * cell_area(h.shape)
@@ -721,6 +783,36 @@ def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: fl
 # --------------------------------------------------------------------------------------------
 # A growing sensor set with incrementally exact gains
 # --------------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True)
+def _stale_of(idx, since, tiles, tile_stamp, rc, tile, n_tile_cols, cand, n_rows, n_cols):
+    """Which candidates of ``idx`` an evaluation now would look at (:func:`_is_stale`)."""
+    out = np.empty(idx.shape[0], dtype=np.bool_)
+    for q in range(idx.shape[0]):
+        i = idx[q]
+        ra, rb, ca, cb = _window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+        out[q] = _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca)
+    return out
+
+
+@nb.njit(cache=True)
+def _cache_slots(idx, wslot, wfilled, owner, hand):
+    """Give each candidate of ``idx`` without one a free slot of the table of windows, in order,
+    while there are any (``hand[0]``: the next free slot; ``owner[s]``: slot s's candidate). The
+    first met are lazy greedy's highest bounds, the candidates it keeps coming back to; evicting
+    for later ones (clock, or counts of use) churned: at 256^2 without a range 24,000 of 290,000
+    evaluations found their window against 113,000 this way, and lazy took 1.6x as long."""
+    n_slots = owner.shape[0]
+    for q in range(idx.shape[0]):
+        if hand[0] >= n_slots:
+            return
+        i = idx[q]
+        if wslot[i] < 0:
+            owner[hand[0]] = i
+            wslot[i] = hand[0]
+            wfilled[i] = False
+            hand[0] += 1
 
 
 class GainState:
@@ -804,19 +896,21 @@ class GainState:
             self.stamp2 = np.zeros((m, self.n_tile_cols), dtype=np.int64)
             self._row_vol = np.empty((self.k, m), dtype=np.float64)
             _row_volumes(self.psi, self.top, _NO_REGION if self.region is None else self.region, self._row_vol, 0, m)
-            ws = min(max(self.heights.shape), 2 * int(np.floor(self.rc * (1.0 + RANGE_SLACK))) + 1)
-            self._gw = np.empty((ws, ws), dtype=np.float32)
-            self._zw = np.empty((ws, ws), dtype=np.float64)
+            self._ws = _scratch(m, self.heights.shape[1], self.rc)
+            self._gw = np.empty(_window_cells(m, self.heights.shape[1], self.rc), dtype=np.float32)
         else:
             self.stamp2 = np.zeros((m, 1), dtype=np.int64)
+        self.heights_t = _transpose(self.heights) if table is None else None
         self._wcache = None
-        if self.rc >= 0 and table is None and self.cache_rows and window_cache_gib > 0:
-            n_slots = min(n, int(window_cache_gib * 2**30 // (ws * ws * 4)))
+        if table is None and self.cache_rows and window_cache_gib > 0:
+            cells = _window_cells(m, self.heights.shape[1], self.rc)
+            n_slots = min(n, int(window_cache_gib * 2**30 // (cells * 4)))
             if n_slots > 0:
-                self._wcache = np.empty((n_slots, ws, ws), dtype=np.float32)
+                self._wcache = np.empty((n_slots, cells), dtype=np.float32)
                 self._wslot = np.full(n, -1, dtype=np.int64)
                 self._wfilled = np.zeros(n, dtype=np.bool_)
-                self._wnext = 0
+                self._owner = np.full(n_slots, -1, dtype=np.int64)
+                self._hand = np.zeros(1, dtype=np.int64)
 
     def g(self, i: int) -> np.ndarray:
         """g of candidate ``i`` (a table row, or swept now)."""
@@ -824,7 +918,9 @@ class GainState:
             return self.table[i]
         out = np.empty(self.heights.shape, dtype=np.float32)
         r, c = self.candidates[i]
-        _sweep_full(self.heights, r, c, self.sensor_heights[i], self.rc, np.empty(self.heights.shape), out)
+        h = self.heights
+        _sweep_full(h, _transpose(h) if self.heights_t is None else self.heights_t, r, c, self.sensor_heights[i],
+                    self.rc, _scratch(h.shape[0], h.shape[1], self.rc), out)
         return out
 
     def evaluate(self, idx, full: bool = False) -> np.ndarray:
@@ -845,7 +941,7 @@ class GainState:
                         tiles, tile_stamp, last, self.candidates, self.rc, self.tile, self.n_tile_cols)
         else:
             _eval_streamed(
-                self.heights, self.candidates, self.sensor_heights, idx, self.psi, self.top,
+                self.heights, self.heights_t, self.candidates, self.sensor_heights, idx, self.psi, self.top,
                 stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, self.rc,
                 self.stamp2, self.tile if self.rc >= 0 else max(self.heights.shape), self.n_tile_cols,
                 *self._window_cache(idx),
@@ -871,16 +967,14 @@ class GainState:
         self.tile_stamp[ct.ravel()] = self.step
 
     def _window_cache(self, idx):
-        """(slot of each candidate, the cache, filled flags) for :func:`_eval_streamed`: candidates
-        met for the first time take free slots, in order, while there are any."""
+        """(slot of each candidate, the cache, filled flags) for :func:`_eval_streamed`: the
+        candidates of ``idx`` that this evaluation sweeps take free slots (:func:`_cache_slots`)."""
         if self._wcache is None:
             return _NO_CACHE
-        new = idx[self._wslot[idx] < 0]
-        free = len(self._wcache) - self._wnext
-        if len(new) and free > 0:
-            new = np.unique(new)[:free]
-            self._wslot[new] = np.arange(self._wnext, self._wnext + len(new))
-            self._wnext += len(new)
+        live = idx if not self.tiles.shape[0] else idx[_stale_of(
+            idx, self.since[idx], self.tiles, self.tile_stamp, self.rc, self.tile, self.n_tile_cols, self.candidates,
+            self.heights.shape[0], self.heights.shape[1])]
+        _cache_slots(live, self._wslot, self._wfilled, self._owner, self._hand)
         return self._wslot, self._wcache, self._wfilled
 
     def _add_window(self, i, g):
@@ -892,8 +986,9 @@ class GainState:
             ra, rb, ca, cb = _window(m, n_cols, r0, c0, self.rc)
             gr, gc = 0, 0
         else:
-            ra, rb, ca, cb = _sweep_local(self.heights, r0, c0, self.sensor_heights[i], self.rc, self._zw, self._gw)
-            g, gr, gc = self._gw, ra, ca
+            ra, rb, ca, cb = _sweep_ws(self.heights, self.heights_t, r0, c0, self.sensor_heights[i], self.rc, self._ws,
+                                       self._gw)
+            g, gr, gc = self._gw[: (rb - ra) * (cb - ca)].reshape(rb - ra, cb - ca), ra, ca
         _insert_window(self.psi, g, gr, gc, self.top, ra, rb, ca, cb, self._changed, self.tile, self._changed_tiles)
         self.step += 1
         rows = self._changed[ra:rb]

@@ -176,9 +176,11 @@ class Problem:
         timings["ceiling_s"] = time.perf_counter() - t
         fv = cv.free_volume(h, top, reg)
         ceiling = cv.order_volumes(ceil_psi, top, reg) / fv
-        # ranged and streamed: what the table would have had, for a table of windows instead (as many
-        # candidates' windows as fit; beyond it they are swept again when re-evaluated)
-        wc = float(max_table_gib) if tab is None and max_range is not None else 0.0
+        # streamed: the budget the table would have had, less what the state holds anyway (per-row
+        # sums of every candidate, sweep scratch), for a table of windows instead (each candidate's
+        # g over its window, the map without a range; as many as fit, the first met first)
+        wc = max(0.0, float(max_table_gib) - cv.streamed_nbytes(h.shape, len(cand), k, max_range) / 2**30) \
+            if tab is None else 0.0
         return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range, reg,
                    fixed_ids, shs, wc)
 

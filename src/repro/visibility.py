@@ -60,6 +60,8 @@ def _as_heights(heights) -> np.ndarray:
     if not np.issubdtype(h.dtype, np.number) or np.issubdtype(h.dtype, np.complexfloating):
         raise ReproError(f"heights must be real numbers, got dtype {h.dtype}")
     h = np.ascontiguousarray(h, dtype=np.float64)
+    if not h.flags.writeable:  # one compiled signature for the kernels
+        h = h.copy()
     if not np.all(np.isfinite(h)):
         raise ReproError("heights contain NaN or infinite values; fill them (e.g. with 0 for street)")
     if h.min() < 0:
@@ -141,72 +143,133 @@ def _settle(Z, out, heights, r, c, dfz, zo):
     Z[r, c] = dfz if dfz > own else own
 
 
-@nb.njit(cache=True)
-def _sweep(heights, r0, c0, sensor_height, Z, out):
-    """g for one sensor into ``out`` (any float dtype), using ``Z`` (float64, map-shaped) as scratch.
+@nb.njit(cache=True, inline="always")
+def _ring_row(zp, zs, hr, orow, zr, w, yf, inv, zo):
+    """:func:`_settle` for a run of cells of one ring row (1D C-contiguous slices, no dependency
+    between them, so the loop vectorises): cell j takes its horizon from its two parents on the
+    previous row, ``zp[j]`` (diagonal) and ``zs[j]`` (straight), weighted by its offset across
+    ``w[j]`` and along ``yf - w[j]``; ``inv`` = 1 / (yf - 1)."""
+    for j in range(hr.shape[0]):
+        a = w[j]
+        dfz = (zp[j] * a + zs[j] * (yf - a)) * inv
+        h = hr[j]
+        v = dfz + zo
+        orow[j] = v if v > h else h
+        own = h - zo
+        zr[j] = dfz if dfz > own else own
 
-    ``Z`` holds the effective surface relative to the observer, max(terrain, horizon) - zo. A cell
-    at offsets (xoff, yoff) takes its horizon from its two parents on the previous ring, as GDAL's
-    "Edge" mode does: y-major cells (xoff < yoff) from the previous row, x-major cells from the
-    previous column, diagonal and axis cells by straight-line extrapolation. Those dependencies
-    let the y-major octants run row by row and the x-major ones column by column with no chain
-    inside a row or column (GDAL scans lines, so its x-major cells wait on their left neighbour);
-    the values are GDAL's up to rounding of a division.
-    """
-    n_rows, n_cols = heights.shape
-    zo = heights[r0, c0] + sensor_height
-    Z[r0, c0] = heights[r0, c0] - zo
-    out[r0, c0] = heights[r0, c0]
+
+@nb.njit(cache=True, inline="always")
+def _disc_half(y, lim):
+    """A bound >= the largest x >= 0 with x^2 + y^2 <= lim (-1: none; lim < 0: no range)."""
+    if lim < 0:
+        return 1 << 40
+    d = lim - y * y
+    if d < 0:
+        return -1
+    return int(np.sqrt(d)) + 1
+
+
+@nb.njit(cache=True)
+def _rows_pass(H, r0, c0, zo, Z, O, wa, wd, lim, diagonals):
+    """The ring rows of the two y-major octants (|column offset| < row offset), row by row, on
+    C-contiguous arrays; the diagonals too when ``diagonals``. Within ``lim`` (squared range in
+    cells, < 0: none) of the sensor only: a cell's parents are nearer the sensor than itself, so
+    the cells of the range's disc need no cell outside it (those are left unset)."""
+    n_rows, n_cols = H.shape
+    L = wd.shape[0]
     left, right, up, down = c0, n_cols - 1 - c0, r0, n_rows - 1 - r0
+    for sr in (-1, 1):
+        nr = up if sr < 0 else down
+        for yoff in range(1 if diagonals else 2, nr + 1):
+            r = r0 + sr * yoff
+            last = r - sr
+            yf = np.float64(yoff)
+            inv = 1.0 / (yoff - 1) if yoff > 1 else 0.0
+            xl = _disc_half(yoff, lim)
+            m = min(yoff - 1, right, xl)
+            if m > 0:
+                _ring_row(Z[last, c0:c0 + m], Z[last, c0 + 1:c0 + m + 1], H[r, c0 + 1:c0 + m + 1],
+                          O[r, c0 + 1:c0 + m + 1], Z[r, c0 + 1:c0 + m + 1], wa[1:m + 1], yf, inv, zo)
+            m = min(yoff - 1, left, xl)
+            if m > 0:
+                _ring_row(Z[last, c0 - m + 1:c0 + 1], Z[last, c0 - m:c0], H[r, c0 - m:c0],
+                          O[r, c0 - m:c0], Z[r, c0 - m:c0], wd[L - m:L], yf, inv, zo)
+            if diagonals and yoff <= xl:
+                if yoff <= right:
+                    c = c0 + yoff
+                    _settle(Z, O, H, r, c, H[r, c] - zo if yoff == 1 else Z[last, c - 1] * yoff * inv, zo)
+                if yoff <= left:
+                    c = c0 - yoff
+                    _settle(Z, O, H, r, c, H[r, c] - zo if yoff == 1 else Z[last, c + 1] * yoff * inv, zo)
+
+
+@nb.njit(cache=True)
+def _sweep(H, Ht, r0, c0, sensor_height, Z, Zt, O, Ot, lim=-1.0):
+    """g for one sensor into ``O`` (any float dtype), GDAL's "Edge" mode.
+
+    ``H`` (M, N) and its transpose ``Ht`` (N, M) float64, ``Z``/``Zt`` float64 scratch of the same
+    shapes, ``O``/``Ot`` the output and its scratch: all C-contiguous. ``Z`` holds the effective
+    surface relative to the observer, max(terrain, horizon) - zo. A cell at offsets (xoff, yoff)
+    takes its horizon from its two parents on the previous ring: y-major cells (xoff < yoff) from
+    the previous row, x-major cells from the previous column, diagonal and axis cells by straight
+    extrapolation. Those dependencies let the y-major octants run row by row with no chain inside
+    a row; the x-major ones run the same way on the transposed arrays, so every inner loop is a
+    contiguous, vectorised run (GDAL scans lines, so its x-major cells wait on their left
+    neighbour); the values are GDAL's up to rounding of a division. ``lim`` >= 0: only the cells
+    within sqrt(lim) cells of the sensor (and a rim) are set, the rest left for the caller to mask.
+    """
+    n_rows, n_cols = H.shape
+    zo = H[r0, c0] + sensor_height
+    Z[r0, c0] = H[r0, c0] - zo
+    O[r0, c0] = H[r0, c0]
     # the observer's row and column: straight lines; the four neighbours see their own top
     for c in range(c0 - 1, -1, -1):
         d = c0 - c
-        _settle(Z, out, heights, r0, c, heights[r0, c] - zo if d == 1 else Z[r0, c + 1] * d / (d - 1), zo)
+        _settle(Z, O, H, r0, c, H[r0, c] - zo if d == 1 else Z[r0, c + 1] * d / (d - 1), zo)
     for c in range(c0 + 1, n_cols):
         d = c - c0
-        _settle(Z, out, heights, r0, c, heights[r0, c] - zo if d == 1 else Z[r0, c - 1] * d / (d - 1), zo)
+        _settle(Z, O, H, r0, c, H[r0, c] - zo if d == 1 else Z[r0, c - 1] * d / (d - 1), zo)
     for r in range(r0 - 1, -1, -1):
         d = r0 - r
-        _settle(Z, out, heights, r, c0, heights[r, c0] - zo if d == 1 else Z[r + 1, c0] * d / (d - 1), zo)
+        _settle(Z, O, H, r, c0, H[r, c0] - zo if d == 1 else Z[r + 1, c0] * d / (d - 1), zo)
     for r in range(r0 + 1, n_rows):
         d = r - r0
-        _settle(Z, out, heights, r, c0, heights[r, c0] - zo if d == 1 else Z[r - 1, c0] * d / (d - 1), zo)
-    # y-major octants and the diagonals, row by row
-    for sr in (-1, 1):
-        nr = up if sr < 0 else down
-        for yoff in range(1, nr + 1):
-            r = r0 + sr * yoff
-            last = r - sr
-            inv = 1.0 / (yoff - 1) if yoff > 1 else 0.0
-            m = min(yoff - 1, right)
-            for c in range(c0 + 1, c0 + m + 1):
-                xoff = c - c0
-                _settle(Z, out, heights, r, c, (Z[last, c - 1] * xoff + Z[last, c] * (yoff - xoff)) * inv, zo)
-            m = min(yoff - 1, left)
-            for c in range(c0 - m, c0):
-                xoff = c0 - c
-                _settle(Z, out, heights, r, c, (Z[last, c + 1] * xoff + Z[last, c] * (yoff - xoff)) * inv, zo)
-            if yoff <= right:
-                c = c0 + yoff
-                _settle(Z, out, heights, r, c, heights[r, c] - zo if yoff == 1 else Z[last, c - 1] * yoff * inv, zo)
-            if yoff <= left:
-                c = c0 - yoff
-                _settle(Z, out, heights, r, c, heights[r, c] - zo if yoff == 1 else Z[last, c + 1] * yoff * inv, zo)
-    # x-major octants, column by column
-    for sc in (-1, 1):
-        nc = left if sc < 0 else right
-        for xoff in range(2, nc + 1):
-            c = c0 + sc * xoff
-            prev = c - sc
-            inv = 1.0 / (xoff - 1)
-            m = min(xoff - 1, down)
-            for r in range(r0 + 1, r0 + m + 1):
-                yoff = r - r0
-                _settle(Z, out, heights, r, c, (Z[r - 1, prev] * yoff + Z[r, prev] * (xoff - yoff)) * inv, zo)
-            m = min(xoff - 1, up)
-            for r in range(r0 - m, r0):
-                yoff = r0 - r
-                _settle(Z, out, heights, r, c, (Z[r + 1, prev] * yoff + Z[r, prev] * (xoff - yoff)) * inv, zo)
+        _settle(Z, O, H, r, c0, H[r, c0] - zo if d == 1 else Z[r - 1, c0] * d / (d - 1), zo)
+    L = max(n_rows, n_cols) + 1
+    wa = np.arange(L).astype(np.float64)  # offsets 0, 1, ...
+    wd = wa[::-1].copy()[: L - 1]  # wd[len - m:] = m, ..., 1
+    _rows_pass(H, r0, c0, zo, Z, O, wa, wd, lim, True)
+    # x-major octants: the y-major interiors of the transposed arrays, which read the observer's
+    # row and the diagonals settled above
+    for c in range(n_cols):
+        Zt[c, r0] = Z[r0, c]
+    for d in range(1, max(n_rows, n_cols)):
+        for r in (r0 - d, r0 + d):
+            for c in (c0 - d, c0 + d):
+                if 0 <= r < n_rows and 0 <= c < n_cols:
+                    Zt[c, r] = Z[r, c]
+    _rows_pass(Ht, c0, r0, zo, Zt, Ot, wa, wd, lim, False)
+    # back to O, row by row: row r's x-major cells are the columns beyond |r - r0| on either side
+    for r in range(n_rows):
+        if r == r0:
+            continue
+        dr = abs(r - r0)
+        xl = min(_disc_half(dr, lim), n_cols)
+        for c in range(c0 + dr + 1, min(c0 + xl + 1, n_cols)):
+            O[r, c] = Ot[c, r]
+        for c in range(max(c0 - xl, 0), c0 - dr):
+            O[r, c] = Ot[c, r]
+
+
+@nb.njit(cache=True)
+def _transpose(a):
+    """A C-contiguous transposed copy of a 2D array."""
+    out = np.empty((a.shape[1], a.shape[0]), dtype=a.dtype)
+    for c in range(a.shape[1]):
+        for r in range(a.shape[0]):
+            out[c, r] = a[r, c]
+    return out
 
 
 #: Relative slack of the range test: a cell at exactly the range (in cells, after a metres or
@@ -224,21 +287,52 @@ def _window(n_rows, n_cols, r0, c0, rc):
     return max(r0 - w, 0), min(r0 + w + 1, n_rows), max(c0 - w, 0), min(c0 + w + 1, n_cols)
 
 
+@nb.njit(cache=True, inline="always")
+def _window_cells(n_rows, n_cols, rc):
+    """The most cells a window (:func:`_window`) of this map and range holds."""
+    if rc < 0:
+        return n_rows * n_cols
+    w = int(np.floor(rc * (1.0 + RANGE_SLACK)))
+    return min(n_rows, 2 * w + 1) * min(n_cols, 2 * w + 1)
+
+
 @nb.njit(cache=True)
-def _sweep_window(heights, r0, c0, sensor_height, rc, Z, out):
-    """g for one sensor with a horizontal range of ``rc`` cells (rc < 0: none), written only
-    inside its window (:func:`_window`, returned): the sweep confined to the window, +inf on the
-    cells of the window farther than ``rc`` from the sensor's centre.
+def _scratch(n_rows, n_cols, rc):
+    """float64 scratch for one thread's sweeps (:func:`_sweep_ws`, :func:`_sweep_full`): six
+    windows' worth (heights and their transpose, Z and its transpose, the transposed output, and
+    an output for :func:`_sweep_full`)."""
+    return np.empty(6 * _window_cells(n_rows, n_cols, rc), dtype=np.float64)
+
+
+@nb.njit(cache=True)
+def _sweep_ws(heights, heights_t, r0, c0, sensor_height, rc, ws, o):
+    """g for one sensor with a horizontal range of ``rc`` cells (rc < 0: none) over its window
+    (:func:`_window`, returned) into ``o[:cells]`` (1D, any float dtype): g at (r, c) is
+    ``o[(r - ra) * (cb - ca) + c - ca]``, +inf on the window's cells farther than ``rc`` from
+    the sensor's centre. ``heights_t``: the map transposed, C-contiguous (:func:`_transpose`);
+    ``ws``: :func:`_scratch`.
 
     Confining the sweep changes no value inside the window: a cell's horizon comes from its
     parents on the previous ring, which lie in the rectangle spanned by the sensor and the cell."""
     n_rows, n_cols = heights.shape
     ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
-    if rc < 0:
-        _sweep(heights, r0, c0, sensor_height, Z, out)
-        return ra, rb, ca, cb
-    _sweep(heights[ra:rb, ca:cb], r0 - ra, c0 - ca, sensor_height, Z[ra:rb, ca:cb], out[ra:rb, ca:cb])
-    _out_of_range(out[ra:rb, ca:cb], r0 - ra, c0 - ca, rc)
+    nr, nc = rb - ra, cb - ca
+    s = nr * nc
+    if nr == n_rows and nc == n_cols:
+        H, Ht = heights, heights_t
+    else:  # the window's heights, contiguous, and their transpose
+        H = ws[:s].reshape((nr, nc))
+        Ht = ws[s:2 * s].reshape((nc, nr))
+        for r in range(nr):
+            H[r, :] = heights[ra + r, ca:cb]
+        for c in range(nc):
+            Ht[c, :] = heights_t[ca + c, ra:rb]
+    g = o[:s].reshape((nr, nc))
+    lim = rc * rc * (1.0 + RANGE_SLACK) if rc >= 0 else -1.0
+    _sweep(H, Ht, r0 - ra, c0 - ca, sensor_height, ws[2 * s:3 * s].reshape((nr, nc)),
+           ws[3 * s:4 * s].reshape((nc, nr)), g, ws[4 * s:5 * s].reshape((nc, nr)), lim)
+    if rc >= 0:
+        _out_of_range(g, r0 - ra, c0 - ca, rc)
     return ra, rb, ca, cb
 
 
@@ -256,47 +350,38 @@ def _out_of_range(out, r0, c0, rc):
 
 
 @nb.njit(cache=True)
-def _sweep_local(heights, r0, c0, sensor_height, rc, Z, out):
-    """:func:`_sweep_window` into window-sized buffers: ``out[r - ra, c - ca]`` is g at (r, c)
-    (``Z``, ``out``: at least (2w + 1) square, w = floor(rc); rc >= 0). Returns the window."""
+def _sweep_full(heights, heights_t, r0, c0, sensor_height, rc, ws, out):
+    """:func:`_sweep_ws` into a map-shaped ``out`` (C-contiguous, any float dtype): +inf outside
+    the window too. The sweep goes to a window-sized buffer of ``ws`` first and is copied out row
+    by row: the transposed half of a sweep lands column-wise, which in a large table thrashes the
+    cache."""
     n_rows, n_cols = heights.shape
-    ra, rb, ca, cb = _window(n_rows, n_cols, r0, c0, rc)
-    zw = Z[: rb - ra, : cb - ca]
-    ow = out[: rb - ra, : cb - ca]
-    _sweep(heights[ra:rb, ca:cb], r0 - ra, c0 - ca, sensor_height, zw, ow)
-    _out_of_range(ow, r0 - ra, c0 - ca, rc)
-    return ra, rb, ca, cb
-
-
-@nb.njit(cache=True)
-def _sweep_full(heights, r0, c0, sensor_height, rc, Z, out):
-    """:func:`_sweep_window` on the whole map: +inf outside the window too."""
-    ra, rb, ca, cb = _sweep_window(heights, r0, c0, sensor_height, rc, Z, out)
-    if rc >= 0:
-        n_rows, n_cols = heights.shape
-        for r in range(n_rows):
-            for c in range(n_cols):
-                if r < ra or r >= rb or c < ca or c >= cb:
-                    out[r, c] = np.inf
+    cells = ws.shape[0] // 6
+    o = ws[5 * cells:]
+    ra, rb, ca, cb = _sweep_ws(heights, heights_t, r0, c0, sensor_height, rc, ws, o)
+    nc = cb - ca
+    for r in range(n_rows):
+        if r < ra or r >= rb:
+            out[r, :] = np.inf
+            continue
+        q = (r - ra) * nc
+        out[r, :ca] = np.inf
+        for c in range(ca, cb):
+            out[r, c] = o[q + c - ca]
+        out[r, cb:] = np.inf
 
 
 @nb.njit(cache=True, parallel=True)
 def _total_sweep(heights, cand, shs, out, n_blocks, rc=-1.0):
     n = cand.shape[0]
     n_rows, n_cols = heights.shape
+    heights_t = _transpose(heights)
     for b in nb.prange(n_blocks):
-        Z = np.empty((n_rows, n_cols), dtype=np.float64)
-        # sweep into a cache-resident buffer, then copy it out in one contiguous pass: the sweep
-        # writes x-major cells column-wise, which thrashes the cache when aimed at a large table
-        buf = np.empty((n_rows, n_cols), dtype=out.dtype)
+        ws = _scratch(n_rows, n_cols, rc)
         lo = b * n // n_blocks
         hi = (b + 1) * n // n_blocks
         for i in range(lo, hi):
-            _sweep_full(heights, cand[i, 0], cand[i, 1], shs[i], rc, Z, buf)
-            dst = out[i]
-            for r in range(n_rows):
-                for c in range(n_cols):
-                    dst[r, c] = buf[r, c]
+            _sweep_full(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, out[i])
 
 
 # --------------------------------------------------------------------------------------------
@@ -458,7 +543,7 @@ def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", 
     rc = range_cells(max_range, h.shape)
     out = np.empty(h.shape, dtype=np.float64)
     if model == "sweep":
-        _sweep_full(h, r0, c0, sh, rc, np.empty(h.shape, dtype=np.float64), out)
+        _sweep_full(h, _transpose(h), r0, c0, sh, rc, _scratch(h.shape[0], h.shape[1], rc), out)
     elif model == "r3":
         _r3(h, r0, c0, sh, out)
         if rc >= 0:
