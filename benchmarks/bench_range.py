@@ -4,7 +4,9 @@ baseline in the same run, without a range where that finishes in minutes. Each c
 own process, so that its peak memory is its own. Prints, per N: build (ceiling pass) and
 placement seconds, sensors, gain evaluations, peak RSS, and the slope of log time against log N.
 
-``--source synthetic`` (default): the synthetic generator (seed 0, footprints drawn at 1 m).
+``--source synthetic`` (default): the synthetic generator (seed 0, footprints drawn at 1 m); beyond
+1024 cells (the generator's crops stop at 2048 px) a mosaic of 1024^2 maps, seeds 0, 1, ... row by
+row (N a multiple of 1024).
 ``--source bundled:kotka`` or ``bundled:helsinki``: real OSM footprints imported at 2 m per cell
 (repro.cities.import_map), the N x N crop at the extract's centre (sizes larger than
 the extract are skipped; N = 0: the whole extract), street sensors on ``--mount-m`` poles (4 m)
@@ -32,8 +34,13 @@ from repro.environments import sample_environment
 from repro.placement import Problem, place
 n, rc, source, gib, mount_m = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
 top, sh = 1.0, 0.0
-if source == "synthetic":
+if source == "synthetic" and n <= 1024:
     h = sample_environment(n, 0, crop_px=2 * n).heights
+elif source == "synthetic":  # the generator's crops stop at 2048 px: a mosaic of 1024^2 maps (seeds 0, 1, ...)
+    if n % 1024:
+        sys.exit(f"synthetic maps beyond 1024 cells are mosaics of 1024^2 maps: N must be a multiple of 1024, got {n}")
+    t = n // 1024
+    h = np.block([[sample_environment(1024, i * t + j, crop_px=2048).heights for j in range(t)] for i in range(t)])
 else:
     from repro.cities import import_map
     from repro.metric import default_top_m
