@@ -3,6 +3,7 @@
 import json
 import shlex
 
+from repro.analyses import REGISTRY
 from repro.report import stamp
 
 PROFILE = config["profile"]
@@ -10,7 +11,8 @@ RES = f"results/{PROFILE}"
 REPORTS = config["reports_dir"]
 NOTEBOOKS = os.path.join(workflow.basedir, "notebooks")
 COMMIT = stamp(PROFILE, cwd=workflow.basedir)["commit"]
-ANALYSES = ["visibility", "bounds", "examples", "study", "surrogate", "geometry"]
+# the reports of `snakemake -j2`, in the registry's order (the calibration has its own target)
+ANALYSES = [a.name for a in REGISTRY.values() if a.in_all]
 
 
 def nb_params(name, **extra):

@@ -71,8 +71,8 @@ rule analysis:
         p=analysis_params,
         timeout=config["timeout"],
         env=lambda wildcards, threads: threads_env(threads),
-    # the surrogate report times kernels: it gets the machine to itself
-    threads: lambda wildcards: config["threads"] if wildcards.name in ("examples", "calibration", "surrogate", "geometry") else 1
+    # the registry's threads: "all" for the reports that time kernels or run them in parallel
+    threads: lambda wildcards: config["threads"] if REGISTRY[wildcards.name].threads == "all" else 1
     log:
         f"{RES}/logs/{{name}}.log",
     shell:

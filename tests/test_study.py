@@ -76,6 +76,25 @@ def test_paired_tests():
     assert ac["p"] < 1e-5 and ac["median a - b"] < 0 and ac["a better on"] == 30
 
 
+def test_non_inferiority_within_a_margin():
+    rng = np.random.default_rng(1)
+    rows = []
+    for m in range(40):
+        base = int(rng.integers(20, 60))
+        rows += [{"map": m, "method": "ref", "n90": base},
+                 {"map": m, "method": "same", "n90": base + int(rng.integers(-2, 3))},  # within +-2
+                 {"map": m, "method": "worse", "n90": base + 8 + int(rng.integers(0, 3))}]
+    df = pd.DataFrame(rows)
+    ok = study.non_inferiority(df, "n90", "ref", "same", censor=201, margin=4)
+    assert ok["p"] < 1e-4 and ok["maps"] == 40 and ok["margin"] == 4
+    bad = study.non_inferiority(df, "n90", "ref", "worse", censor=201, margin=4)
+    assert bad["p"] > 0.99 and bad["median other - ref"] >= 8
+    # a margin the data sit on: no evidence either way
+    assert study.non_inferiority(df, "n90", "ref", "worse", censor=201, margin=9)["p"] > 0.01
+    with pytest.raises(ValueError, match="needs runs"):
+        study.non_inferiority(df, "n90", "ref", "nobody", censor=201, margin=4)
+
+
 def test_batch_command(tmp_path):
     s, t = tmp_path / "s.parquet", tmp_path / "t.parquet"
     r = subprocess.run([sys.executable, "-m", "repro.study", "batch", "--batch", "1", "--n-batches", "2",

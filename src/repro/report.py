@@ -1,10 +1,14 @@
 """Reports: the stamp every report carries, claims files, and the claims table (index.html).
 
 Each analysis notebook writes a claims file: a JSON list of rows
-``{"id", "claim", "paper", "reproduced", "status", "report", "note"}`` where ``claim`` quotes the
-paper, ``paper`` and ``reproduced`` are short values, and ``status`` is one of :data:`STATUSES`.
+``{"id", "claim", "paper", "reproduced", "status", "report", "note", "class", "where", "criterion",
+"maps", "stamp"}`` where ``claim`` quotes the paper, ``paper`` and ``reproduced`` are short values,
+``status`` is one of :data:`STATUSES`, and ``class``, ``where`` (the paper's figure, table or
+proposition) and ``criterion`` come from the claim's entry in :mod:`repro.analyses`; ``maps`` says
+where the maps came from and ``stamp`` is the report's own (profile, commit, date).
 :func:`render_index` gathers them into one HTML table, adds the rows of analyses that have not
-run yet as "not yet", and stamps the page with the profile, the commit and the date.
+run yet as "not yet", marks rows whose report is older than the code it depends on, and stamps
+the page with the profile, the commit and the date.
 """
 
 from __future__ import annotations
@@ -15,12 +19,25 @@ import json
 import subprocess
 from pathlib import Path
 
+from repro.analyses import CLASSES, analysis_of, claim_spec
 from repro.io import atomic_path
 
-__all__ = ["STATUSES", "stamp", "claim", "write_claims", "read_claims", "varying_path", "VARYING", "results_files",
-           "file_digests", "results_digest", "render_index", "status_within", "PENDING"]
+__all__ = ["STATUSES", "STATUS_MEANING", "stamp", "claim", "write_claims", "read_claims", "varying_path", "stamp_path",
+           "VARYING", "results_files", "file_digests", "results_digest", "render_index", "stale_reports",
+           "status_within", "PENDING", "DEPENDS"]
 
-STATUSES = ("reproduced", "differs", "not reproduced", "not yet", "assumption")
+STATUSES = ("reproduced", "differs", "not reproduced", "inconclusive", "not yet", "assumption")
+
+#: What each status means (the index's legend).
+STATUS_MEANING = {
+    "reproduced": "measured, and within the claim's criterion",
+    "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
+    "not reproduced": "measured at a scale that can decide, and contrary to the claim",
+    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs: the note gives "
+                    "the ratio; not a refutation",
+    "not yet": "the analysis has not run in this profile",
+    "assumption": "a convention the paper leaves open: measured, not judged",
+}
 
 # Claims of analyses still to come; an analysis's own claims file replaces its rows.
 PENDING = [
@@ -67,13 +84,21 @@ def stamp(profile: str, commit: str | None = None, cwd=None) -> dict:
 
 
 def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report: str, note: str = "",
-          varies: bool = False) -> dict:
-    """One row of the claims table. ``varies``: the row's values are measurements that change from
-    run to run (timings); :func:`write_claims` keeps such rows in a file of their own."""
+          varies: bool = False, maps: str | None = None) -> dict:
+    """One row of the claims table, joined with the claim's registered class, place in the paper
+    and criterion (:mod:`repro.analyses`; an unregistered id is a ValueError). ``maps``: where
+    the row's maps came from (default: its analysis's). ``varies``: the row's values are
+    measurements that change from run to run (timings); :func:`write_claims` keeps such rows in
+    a file of their own."""
     if status not in STATUSES:
         raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+    try:
+        spec, an = claim_spec(id), analysis_of(id)
+    except KeyError as err:
+        raise ValueError(str(err).strip('"')) from None
     row = {"id": id, "claim": claim, "paper": paper, "reproduced": reproduced, "status": status,
-           "report": report, "note": note}
+           "report": report, "note": note, "class": spec.cls, "where": spec.where, "criterion": spec.criterion,
+           "maps": maps or an.maps}
     if varies:
         row["varies"] = True
     return row
@@ -95,9 +120,21 @@ def varying_path(path) -> Path:
     return p.with_name(f"{p.stem}.varying{p.suffix}")
 
 
-def write_claims(path, rows: list[dict]) -> None:
+def stamp_path(path) -> Path:
+    """Where the stamp of a claims file's report lives: ``x.json`` -> ``x.stamp.json`` (apart from
+    the rows, which repeat bit for bit between runs; the stamp has the date and the commit)."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.stamp{p.suffix}")
+
+
+def write_claims(path, rows: list[dict], stamp_: dict | None = None) -> None:
     """Write claim rows atomically: the rows that repeat bit for bit to ``path``, those flagged
-    ``varies`` (timings) to :func:`varying_path` (removed when there are none)."""
+    ``varies`` (timings) to :func:`varying_path` (removed when there are none), and ``stamp_``
+    (the report's :func:`stamp`) to :func:`stamp_path`; :func:`read_claims` puts it back into
+    every row."""
+    if stamp_ is not None:
+        with atomic_path(stamp_path(path)) as tmp:
+            Path(tmp).write_text(json.dumps(stamp_, indent=1) + "\n")
     fixed = [r for r in rows if not r.get("varies")]
     varying = [r for r in rows if r.get("varies")]
     with atomic_path(path) as tmp:
@@ -111,12 +148,15 @@ def write_claims(path, rows: list[dict]) -> None:
 
 
 def read_claims(paths) -> list[dict]:
-    """The rows of claims files, each followed by its varying rows (when it has any)."""
+    """The rows of claims files, each followed by its varying rows (when it has any), each with
+    its report's stamp (when the file has one)."""
     rows = []
     for p in paths:
+        sp = stamp_path(p)
+        st = json.loads(sp.read_text()) if sp.exists() else None
         for q in (Path(p), varying_path(p)):
             if q == Path(p) or q.exists():
-                rows.extend(json.loads(q.read_text()))
+                rows.extend(dict(r, stamp=st) if st else r for r in json.loads(q.read_text()))
     return rows
 
 
@@ -132,6 +172,7 @@ VARYING = (
     "*timings*.parquet",    # seconds per map and method (study, calibration, network study)
     "*/timings.json",       # seconds per training epoch, and the machine
     "*.varying.json",       # claim rows that are measurements of time
+    "*.stamp.json",         # the commit and date each report was made at
     "city/result.json",     # repro place's result holds its timings; its sensors are in sensors.geojson (checked)
     ".*",                   # temporary files of an interrupted write
     "*/.*",
@@ -175,51 +216,119 @@ def results_digest(root) -> dict:
 
 
 _CSS = """
-body{font-family:system-ui,sans-serif;max-width:75em;margin:2em auto;padding:0 1em;color:#222}
+body{font-family:system-ui,sans-serif;max-width:90em;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em .6em;vertical-align:top}
-th{background:#f3f3f3;text-align:left}td.claim{font-style:italic;max-width:28em}
+th{background:#f3f3f3;text-align:left}td.claim{font-style:italic;max-width:26em}td.crit{max-width:20em;color:#444}
 .reproduced{background:#e3f6e3}.differs{background:#fdf2d0}.not-reproduced{background:#f8dcdc}
-.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}.stamp{color:#555}
+.inconclusive{background:#efe6f7}.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}
+.stamp{color:#555}.stale{color:#a33;font-weight:bold}dl.legend dt{font-weight:bold}dl.legend dd{margin:0 0 .3em 1.5em}
 """
+
+_CHECKOUT = Path(__file__).resolve().parents[2]  # the checkout of an editable install (git answers None elsewhere)
+
+#: Where a report's results come from, for its freshness: a change to these paths after the
+#: commit it was rendered at makes it stale (the package, its notebook, the profiles).
+DEPENDS = ("src/repro", "notebooks/{name}.ipynb", "params", "rules", "Snakefile")
+
+
+def stale_reports(rows: list[dict], head: str | None, cwd=None) -> dict[str, str]:
+    """report -> why it is stale, for the reports of ``rows`` whose stamp is not ``head``: the
+    code, notebook or parameters it depends on (:data:`DEPENDS`) changed since its commit (by
+    ``git diff``), its commit is unknown here, or it was rendered from uncommitted changes.
+    Reports at ``head`` are fresh; without a checkout (``head`` None) nothing is judged."""
+    out = {}
+    if not head or head == "unknown":
+        return out
+    head_c = head.split("+")[0]
+    for r in rows:
+        rep, st = r.get("report"), r.get("stamp")
+        if not rep or not st or rep in out:
+            continue
+        c = str(st.get("commit", "unknown"))
+        if c == head:
+            continue
+        name = rep.removesuffix(".html")
+        if c == "unknown" or c.endswith("+dirty"):
+            out[rep] = f"rendered at {c}: its code cannot be compared with {head}"
+            continue
+        paths = [d.format(name=name) for d in DEPENDS]
+        changed = _git("diff", "--name-only", c, head_c, "--", *paths, cwd=cwd or _CHECKOUT)
+        if changed is None:
+            out[rep] = f"rendered at {c}, a commit not in this checkout"
+        elif changed:
+            files = changed.splitlines()
+            out[rep] = f"rendered at {c}; since then {len(files)} file(s) it depends on changed ({files[0]}, ...)"
+        elif head.endswith("+dirty"):
+            out[rep] = f"rendered at {c}; this checkout has uncommitted changes"
+    return out
 
 
 def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title: str = "Claims table",
-                 notes: list[str] | None = None, digest: dict | None = None) -> None:
+                 notes: list[str] | None = None, digest: dict | None = None, stale: dict | None = None) -> None:
     """Write the claims table as one HTML page (atomically); ``digest`` (from :func:`results_digest`)
-    is printed with its per-file list."""
+    is printed with its per-file list; ``stale`` (from :func:`stale_reports`) marks rows whose
+    report is older than what it depends on."""
     have = {r["id"] for r in rows}
     rows = list(rows) + [dict(r, reproduced="", status="not yet", note="analysis not run yet")
                          for r in PENDING if r["id"] not in have]
+    rows = [_with_spec(r) for r in rows]
+    stale = stale or {}
     counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
+    by_class = {c: sum(r.get("class") == c for r in rows) for c in CLASSES}
     e = html.escape
     body = [f"<h1>{e(title)}</h1>",
             "<p>Optimizing Sensor Network Design for Multiple Coverage (Taus &amp; Tsai), reproduced.</p>",
-            f"<p class=stamp>profile <b>{e(stamp_['profile'])}</b> &middot; commit <code>{e(stamp_['commit'])}</code>"
-            f" &middot; {e(stamp_['date'])}</p>",
-            "<p>" + " &middot; ".join(f"{n} {e(s)}" for s, n in counts.items() if n) + "</p>"]
+            f"<p class=stamp>this page: profile <b>{e(stamp_['profile'])}</b> &middot; commit "
+            f"<code>{e(stamp_['commit'])}</code> &middot; {e(stamp_['date'])}; each row carries its own report's "
+            "stamp</p>",
+            "<p>By status: " + " &middot; ".join(f"{n} {e(s)}" for s, n in counts.items() if n) + "</p>",
+            "<p>By class: " + " &middot; ".join(f"{n} {e(c)}" for c, n in by_class.items() if n) + "</p>"]
+    if stale:
+        body.append(f"<p class=stale>{len(stale)} report(s) older than the code they depend on: "
+                    + "; ".join(f"{e(k)}: {e(v)}" for k, v in stale.items()) + "</p>")
     for n in notes or []:
         body.append(f"<p>{e(n)}</p>")
     body.append("<p>Reports: " + ", ".join(f'<a href="{e(r)}">{e(r.removesuffix(".html"))}</a>' for r in reports)
                 + "</p>")
-    body.append("<table><tr><th>claim (the paper's words)</th><th>paper</th><th>reproduced</th><th>status</th>"
-                "<th>report</th></tr>")
+    body.append("<table><tr><th>claim (the paper's words)</th><th>in the paper</th><th>class</th><th>paper</th>"
+                "<th>reproduced</th><th>status</th><th>criterion</th><th>maps</th><th>report</th></tr>")
     for r in rows:
         cls = r["status"].replace(" ", "-")
         note = f"<br><small>{e(r['note'])}</small>" if r.get("note") else ""
         link = f'<a href="{e(r["report"])}">{e(r["report"].removesuffix(".html"))}</a>' if r.get("report") else ""
+        st = r.get("stamp") or {}
+        if st:
+            link += f"<br><small class=stamp>{e(str(st.get('commit', '')))} &middot; {e(str(st.get('date', '')))}</small>"
+        if st and r.get("report") in stale:
+            link += "<br><small class=stale>stale</small>"
         rid = f" id={e(r['id'])}" if r.get("id") else ""
-        body.append(f"<tr class={cls}{rid}><td class=claim>{e(r['claim'])}</td><td>{e(r['paper'])}</td>"
-                    f"<td>{e(r['reproduced'])}{note}</td><td>{e(r['status'])}</td><td>{link}</td></tr>")
+        body.append(f"<tr class={cls}{rid}><td class=claim>{e(r['claim'])}</td><td>{e(r.get('where', ''))}</td>"
+                    f"<td>{e(r.get('class', ''))}</td><td>{e(r['paper'])}</td>"
+                    f"<td>{e(r['reproduced'])}{note}</td><td>{e(r['status'])}</td>"
+                    f"<td class=crit>{e(r.get('criterion', ''))}</td><td>{e(r.get('maps', ''))}</td><td>{link}</td></tr>")
     body.append("</table>")
+    body.append("<h2>Legend</h2><dl class=legend>"
+                + "".join(f"<dt>{e(s)}</dt><dd>{e(m)}</dd>" for s, m in STATUS_MEANING.items())
+                + "".join(f"<dt>class: {e(c)}</dt><dd>{e(m)}</dd>" for c, m in CLASSES.items()) + "</dl>")
     if digest is not None:
         body.append(f"<p class=digest>results digest (SHA-256 of {digest['n_files']} results files, "
-                    f"timings, logs and rendered pages excluded): <code>{e(digest['digest'])}</code></p>")
+                    f"timings, logs, stamps and rendered pages excluded): <code>{e(digest['digest'])}</code></p>")
         body.append("<details><summary>per file</summary><pre>" + "\n".join(
             f"{e(d)}  {e(rel)}" for rel, d in digest["files"].items()) + "</pre></details>")
     page = (f"<!doctype html><html><head><meta charset=utf-8><title>{e(title)}</title><style>{_CSS}</style></head>"
             f"<body>{''.join(body)}</body></html>\n")
     with atomic_path(out) as tmp:
         Path(tmp).write_text(page)
+
+
+def _with_spec(r: dict) -> dict:
+    """A row with its registered class, place in the paper and criterion (rows written before the
+    registry, e.g. a committed claims file, get them here; an unregistered id keeps what it has)."""
+    try:
+        spec, an = claim_spec(r["id"]), analysis_of(r["id"])
+    except KeyError:
+        return r
+    return {"class": spec.cls, "where": spec.where, "criterion": spec.criterion, "maps": an.maps, **r}
 
 
 def _checked_claims(paths) -> list[dict]:
@@ -229,23 +338,28 @@ def _checked_claims(paths) -> list[dict]:
     from repro.io import load_json
 
     rows = []
-    for p in [q for p0 in paths for q in (Path(p0), varying_path(p0)) if q == Path(p0) or q.exists()]:
-        data = load_json(p, "claims file")
-        if not isinstance(data, list):
-            raise ReproError(f"claims file {str(p)!r} must hold a JSON list of claim rows, got {type(data).__name__}")
-        for i, r in enumerate(data):
-            if not isinstance(r, dict):
-                raise ReproError(f"claims file {str(p)!r}: row {i} is not a JSON object")
-            for key in ("id", "claim", "paper", "reproduced", "status"):
-                if not isinstance(r.get(key), str):
-                    raise ReproError(f"claims file {str(p)!r}: row {i} needs a string {key!r}")
-            for key in ("report", "note"):
-                if r.get(key) is not None and not isinstance(r[key], str):
-                    raise ReproError(f"claims file {str(p)!r}: row {i}: {key!r} must be a string")
-            if r["status"] not in STATUSES:
-                raise ReproError(f"claims file {str(p)!r}: row {i} has status {r['status']!r}; "
-                                 f"use one of {', '.join(STATUSES)}"[:300])
-            rows.append(r)
+    for p0 in paths:
+        sp = stamp_path(p0)
+        st = load_json(sp, "claims stamp file") if sp.exists() else None
+        if st is not None and not (isinstance(st, dict) and all(isinstance(v, str) for v in st.values())):
+            raise ReproError(f"claims stamp file {str(sp)!r} must hold a JSON object of strings")
+        for p in [q for q in (Path(p0), varying_path(p0)) if q == Path(p0) or q.exists()]:
+            data = load_json(p, "claims file")
+            if not isinstance(data, list):
+                raise ReproError(f"claims file {str(p)!r} must hold a JSON list of claim rows, got {type(data).__name__}")
+            for i, r in enumerate(data):
+                if not isinstance(r, dict):
+                    raise ReproError(f"claims file {str(p)!r}: row {i} is not a JSON object")
+                for key in ("id", "claim", "paper", "reproduced", "status"):
+                    if not isinstance(r.get(key), str):
+                        raise ReproError(f"claims file {str(p)!r}: row {i} needs a string {key!r}")
+                for key in ("report", "note", "class", "where", "criterion", "maps"):
+                    if r.get(key) is not None and not isinstance(r[key], str):
+                        raise ReproError(f"claims file {str(p)!r}: row {i}: {key!r} must be a string")
+                if r["status"] not in STATUSES:
+                    raise ReproError(f"claims file {str(p)!r}: row {i} has status {r['status']!r}; "
+                                     f"use one of {', '.join(STATUSES)}"[:300])
+                rows.append(dict(r, stamp=st) if st else r)
     return rows
 
 
@@ -289,8 +403,9 @@ def main(argv=None) -> int:
         if args.results_dir is not None and not Path(args.results_dir).is_dir():
             raise ReproError(f"--results-dir {args.results_dir!r} does not exist")
         digest = results_digest(args.results_dir) if args.results_dir else None
-        render_index(rows, args.out, stamp(args.profile, args.commit), [Path(r).name for r in args.reports],
-                     notes=args.note, digest=digest)
+        page_stamp = stamp(args.profile, args.commit)
+        render_index(rows, args.out, page_stamp, [Path(r).name for r in args.reports],
+                     notes=args.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]))
     except (ReproError, OSError, MemoryError) as err:
         print(error_line("python -m repro.report", err), file=sys.stderr)
         return 2

@@ -212,6 +212,25 @@ def paired_tests(summary: pd.DataFrame, column: str, methods, censor: int, seed:
     return pd.DataFrame(out)
 
 
+def non_inferiority(summary: pd.DataFrame, column: str, ref: str, other: str, censor: int, margin: float,
+                    seed: int = 0) -> dict:
+    """Is ``other`` no worse than ``ref`` by ``margin`` sensors or more? A one-sided Wilcoxon
+    signed-rank test of H0: the median of (other - ref) >= margin against H1: < margin, on the
+    per-map counts (censored as in :func:`paired_tests`; ties with the margin dropped). A small p
+    says ``other`` is as competitive as ``ref`` within the margin; a large one that this many maps
+    cannot tell. Returns {"p", "margin", "maps", "median other - ref"}."""
+    from scipy.stats import wilcoxon
+
+    counts = per_map_counts(summary, column, seed)
+    if ref not in counts or other not in counts:
+        raise ValueError(f"the summary needs runs of {ref!r} and {other!r}")
+    x = counts[ref].astype("Float64").fillna(censor).to_numpy(dtype=float)
+    y = counts[other].astype("Float64").fillna(censor).to_numpy(dtype=float)
+    d = y - x - float(margin)
+    p = 1.0 if np.all(d == 0) else float(wilcoxon(d, zero_method="wilcox", alternative="less").pvalue)
+    return {"p": p, "margin": float(margin), "maps": int(len(d)), "median other - ref": float(np.median(y - x))}
+
+
 def _main(argv=None) -> int:
     """``python -m repro.study batch ...``: one batch of the study into two parquet files.
 

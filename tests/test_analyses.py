@@ -1,0 +1,116 @@
+"""The analyses registry and the claims table built on it: every claim a notebook writes is
+registered with its class, place in the paper and criterion; rows carry their report's stamp;
+the index counts classes, explains statuses and marks reports older than their code."""
+
+import html
+import json
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from repro import report
+from repro.analyses import ANALYSES, CLASSES, REGISTRY, ClaimSpec, analysis_of, claim_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _notebook_claim_ids(name):
+    nb = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
+    src = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+    return set(re.findall(r'report\.claim\(\s*"([a-z0-9-]+)"', src))
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_every_claim_a_notebook_writes_is_registered_with_its_analysis(name):
+    ids = _notebook_claim_ids(name)
+    assert ids, name
+    assert ids == {c.id for c in REGISTRY[name].claims}
+    for cid in ids:
+        assert analysis_of(cid).name == name
+        assert claim_spec(cid).cls in CLASSES and claim_spec(cid).criterion and claim_spec(cid).where
+
+
+def test_registry_lists_each_notebook_once_and_the_workflow_reads_it():
+    names = [a.name for a in ANALYSES]
+    assert len(names) == len(set(names))
+    for a in ANALYSES:
+        assert (ROOT / "notebooks" / f"{a.name}.ipynb").exists()
+        assert a.threads in ("all", 1)
+    assert "REGISTRY" in (ROOT / "rules" / "common.smk").read_text()
+    ids = [c.id for a in ANALYSES for c in a.claims]
+    assert len(ids) == len(set(ids))
+    with pytest.raises(ValueError, match="class must be one of"):
+        ClaimSpec("x", "Figure 1", "anecdote", "none")
+
+
+def test_claim_rows_join_the_registry_and_refuse_unregistered_ids():
+    row = report.claim("study-70", "words", "no gap", "p = 0.3", "reproduced", "study.html", "note")
+    spec = claim_spec("study-70")
+    assert (row["class"], row["where"], row["criterion"]) == (spec.cls, spec.where, spec.criterion)
+    assert row["maps"] == "synthetic" and row["class"] == "statistics over maps"
+    assert report.claim("rooftop", "w", "p", "r", "reproduced", "examples.html", maps="real: Kotka")["maps"] == \
+        "real: Kotka"
+    with pytest.raises(ValueError, match="not registered"):
+        report.claim("no-such-claim", "w", "p", "r", "reproduced", "x.html")
+    with pytest.raises(ValueError, match="status must be one of"):
+        report.claim("study-70", "w", "p", "r", "refuted", "study.html")
+
+
+def test_stamps_live_apart_from_the_rows_and_come_back_with_them(tmp_path):
+    rows = [report.claim("study-70", "w", "p", "r", "reproduced", "study.html"),
+            report.claim("timing", "w", "p", "0.1 s", "reproduced", "surrogate.html", varies=True)]
+    st = {"profile": "ci", "commit": "abc123", "date": "2026-12-15 00:00 UTC"}
+    path = tmp_path / "claims" / "x.json"
+    path.parent.mkdir()
+    report.write_claims(path, rows, st)
+    fixed = json.loads(path.read_text())
+    assert "stamp" not in fixed[0] and "2026" not in path.read_text()  # the rows repeat bit for bit
+    back = report.read_claims([path])
+    assert [r["id"] for r in back] == ["study-70", "timing"] and all(r["stamp"] == st for r in back)
+    assert report.stamp_path(path).name == "x.stamp.json"
+    assert any(__import__("fnmatch").fnmatch("claims/x.stamp.json", p) for p in report.VARYING)
+
+
+def test_index_counts_classes_explains_statuses_and_marks_stale_reports(tmp_path):
+    st = {"profile": "ci", "commit": "abc123", "date": "2026-12-15 00:00 UTC"}
+    rows = [dict(report.claim("study-70", "w", "p", "r", "reproduced", "study.html"), stamp=st),
+            dict(report.claim("geometry", "w", "p", "r", "inconclusive", "geometry.html", "at 0.09 of the data"),
+                 stamp=st),
+            {"id": "map-scale", "claim": "w", "paper": "p", "reproduced": "r", "status": "assumption",
+             "report": "calibration.html", "note": ""}]  # an older file without the registry's fields
+    out = tmp_path / "index.html"
+    report.render_index(rows, out, dict(st, commit="def456"), ["study.html"],
+                        stale={"study.html": "rendered at abc123; since then 3 file(s) it depends on changed"})
+    page = out.read_text()
+    assert re.search(r"<tr class=inconclusive id=geometry>", page)
+    assert "class: statistics over maps" in page and "By class:" in page and "assumption" in page
+    assert html.escape(claim_spec("map-scale").criterion) in page  # filled from the registry
+    for meaning in report.STATUS_MEANING.values():
+        assert html.escape(meaning) in page
+    assert page.count("<small class=stale>stale</small>") == 1 and "older than the code" in page
+
+
+def _git(*args):
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_stale_reports_compares_the_code_a_report_depends_on():
+    head = _git("rev-parse", "--short=12", "HEAD")
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    head = head.stdout.strip()
+    # the commit before the last change to the package: a report rendered there is stale
+    log = _git("log", "--format=%h", "-n", "2", "--", "src/repro").stdout.split()
+    rows = [{"report": "fresh.html", "stamp": {"commit": head}},
+            {"report": "dirty.html", "stamp": {"commit": head + "+dirty"}},
+            {"report": "gone.html", "stamp": {"commit": "0000000deadbeef"}}]
+    if len(log) == 2:
+        rows.append({"report": "old.html", "stamp": {"commit": log[1]}})
+    stale = report.stale_reports(rows, head)
+    assert "fresh.html" not in stale
+    assert "cannot be compared" in stale["dirty.html"] and "not in this checkout" in stale["gone.html"]
+    if len(log) == 2:
+        assert "changed" in stale["old.html"]
+    assert report.stale_reports(rows, None) == {}
