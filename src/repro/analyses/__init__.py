@@ -108,7 +108,9 @@ ANALYSES = (
                   "within 10 percentage points of 57% at 20 sensors, and within 25% of 47 sensors for 90% (the "
                   "examples' one rule)"),
         ClaimSpec("timing", "Section 4", "timing",
-                  "the network's forward pass is faster than the brute-force G_k on the same machine"),
+                  "the network's forward pass (its best form on this machine) is faster than the best exact path "
+                  "to G_k on the same machine (streamed sweeps, or a stored table); differs when it beats only "
+                  "the streamed brute force"),
     )),
     AnalysisSpec("geometry", "Geometry of the training data (Figure 7)", "synthetic", "all", (
         ClaimSpec("geometry", "Figure 7; Section 4.3", "statistics over maps",
