@@ -29,3 +29,4 @@ rule all:
         f"{REPORTS}/index.html",
         expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),
         f"{REPORTS}/figures/city_example.png",
+        f"{REPORTS}/{PLOTLY_JS}",

@@ -4,9 +4,10 @@ profile: default
 reports_dir: reports          # rendered reports (committed for this profile)
 timeout: 3000                 # papermill --execution-timeout per cell, seconds
 threads: 2                    # for heavy rules; -j2 then runs one of them at a time
-map:                          # the example map (DESIGN.md: a crop of crop_px pixels, 1 m each)
+map_scale_m: 2                # metres per cell of every sampled map (DESIGN.md: a crop of map_size * map_scale_m
+                              # source pixels of 1 m): the one place the scale is set; the calibration sweeps it
+map:                          # the example map
   size: 128                   # M: cells per side (the paper's 128 x 128 grid)
-  crop_px: 256                # 2 m per cell until the calibration sweep decides
   seed: 7
   source: synthetic           # or masks:DIR (Massachusetts-style PNG/TIFF masks)
 city:                         # the README's worked example on a real neighbourhood (rules/city.smk)
@@ -19,7 +20,6 @@ city:                         # the README's worked example on a real neighbourh
 study:                        # every method on the same sampled maps (its own maps: seeds from map_seed)
   n_maps: 50
   map_size: 128
-  crop_px: 256
   map_seed: 1000
   source: synthetic
   methods: [lazy, parallel, random]
@@ -46,7 +46,6 @@ calibration:                  # `snakemake -j2 calibration`: the map scale again
   sensitivity_maps: 6
 surrogate:                    # the learned gain (issue [5]); the paper's sizes are in params/paper.yaml
   map_size: 128
-  crop_px: 256
   source: synthetic
   target: 0.99                # Algorithm 1 to 99% order 3 (or saturation, or max_sensors)
   max_sensors: 200
@@ -76,12 +75,10 @@ notebooks:
     size_2d: 96
     seed: 7
     map_size: 128
-    crop_px: 256
     n_maps: 8
     sensors_per_map: 6
   bounds:
     map_size: 32
-    crop_px: 64
     seed: 3
     k: 3
     trials: 2000

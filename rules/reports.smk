@@ -13,49 +13,66 @@ rule example_map:
         "--source {params.m[source]} --out {output} > {log} 2>&1"
 
 
+# The files of each input group of the registry (repro.analyses.INPUT_GROUPS) and the notebook
+# parameters they set: an analysis's rule takes its inputs and parameters from its registry entry.
+def group_files(group):
+    if group == "example_map":
+        return {"example": rules.example_map.output[0]}
+    if group == "study_tables":  # the study's tables joined by greedy with each network
+        return {kind: study_tables(kind) + surrogate_tables(kind) for kind in ("summary", "traces", "timings")}
+    if group == "surrogate_tables":
+        return {"summary": surrogate_tables("summary")}
+    if group == "surrogate_data":
+        return {"data": expand(f"{RES}/surrogate/data/{{ds}}.done", ds=NETS)}
+    if group == "surrogate_models":
+        return {"models": surrogate_models()}
+    if group == "calibration_tables":
+        return {kind: calib_tables(kind) for kind in ("summary", "traces", "timings")}
+    raise ValueError(f"unknown input group {group!r}")
+
+
+def group_params(group, input):
+    if group == "example_map":
+        return {"map_path": str(input.example)}
+    if group in ("study_tables", "calibration_tables"):
+        return {"summary_paths": list(input.summary), "traces_paths": list(input.traces)}
+    if group == "surrogate_tables":
+        return {"summary_paths": list(input.summary)}
+    if group == "surrogate_data":
+        return {"data_dirs": {ds: f"{RES}/surrogate/data/{ds}" for ds in NETS}}
+    if group == "surrogate_models":
+        return {"model_paths": dict(zip(NETS, map(str, input.models)))}
+    raise ValueError(f"unknown input group {group!r}")
+
+
+DERIVED_VALUES = {
+    "maps_needed": lambda: S["n_maps"] + sum(d["n_maps"] for d in N["datasets"].values()),
+}
+
+
+def config_value(key):
+    """A registry config reference: ``section.key``, ``section``, or ``=derived``."""
+    if key.startswith("="):
+        return DERIVED_VALUES[key[1:]]()
+    value = config
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
 def analysis_inputs(wildcards):
-    extra = {}
-    if wildcards.name == "examples":
-        extra["examples"] = rules.example_map.output
-    if wildcards.name in ("study", "surrogate"):  # the study's tables joined by greedy with each network
-        extra["summary"] = study_tables("summary") + surrogate_tables("summary")
-        extra["traces"] = study_tables("traces") + surrogate_tables("traces")
-        extra["timings"] = study_tables("timings") + surrogate_tables("timings")  # joined by study.load_summary
-    if wildcards.name in ("surrogate", "geometry"):
-        extra["data"] = expand(f"{RES}/surrogate/data/{{ds}}.done", ds=NETS)
-        extra["models"] = surrogate_models()
-    if wildcards.name == "surrogate":
-        extra["examples"] = rules.example_map.output
-    if wildcards.name == "geometry":
-        extra["summary"] = surrogate_tables("summary")
-    if wildcards.name == "calibration":
-        extra["summary"] = calib_tables("summary")
-        extra["traces"] = calib_tables("traces")
-        extra["timings"] = calib_tables("timings")
-    return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **extra}
+    files = {}
+    for group in REGISTRY[wildcards.name].inputs:
+        files.update(group_files(group))
+    return {"nb": os.path.join(NOTEBOOKS, f"{wildcards.name}.ipynb"), **files}
 
 
 def analysis_params(wildcards, input, output):
+    spec = REGISTRY[wildcards.name]
     extra = {"claims_out": str(output.claims)}
-    if wildcards.name == "examples":
-        extra["map_path"] = str(input.examples)
-    if wildcards.name == "study":
-        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
-                     **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors")})
-    if wildcards.name == "surrogate":
-        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces), map_path=str(input.examples),
-                     data_dirs={ds: f"{RES}/surrogate/data/{ds}" for ds in NETS},
-                     model_paths=dict(zip(NETS, map(str, input.models))), example_eps=N["example_eps"],
-                     timing_size=N["map_size"], surrogate=N,
-                     **{key: S[key] for key in ("n_maps", "map_size", "crop_px", "map_seed", "max_sensors", "eps")})
-    if wildcards.name == "geometry":
-        extra.update(summary_paths=list(input.summary), data_dirs={ds: f"{RES}/surrogate/data/{ds}" for ds in NETS},
-                     model_paths=dict(zip(NETS, map(str, input.models))), max_sensors=S["max_sensors"])
-    if wildcards.name == "calibration":
-        extra.update(summary_paths=list(input.summary), traces_paths=list(input.traces),
-                     maps_needed=S["n_maps"] + sum(d["n_maps"] for d in N["datasets"].values()),
-                     **{key: C[key] for key in ("crops", "n_maps", "map_size", "map_seed", "max_sensors",
-                                                 "sensitivity_maps")})
+    for group in spec.inputs:
+        extra.update(group_params(group, input))
+    extra.update({param: config_value(key) for param, key in spec.config.items()})
     return nb_params(wildcards.name, **extra)
 
 
@@ -66,7 +83,7 @@ rule analysis:
         nb=f"{RES}/notebooks/{{name}}.ipynb",
         claims=f"{RES}/claims/{{name}}.json",
     wildcard_constraints:
-        name="|".join(ANALYSES + ["calibration"]),
+        name="|".join(REGISTRY),
     params:
         p=analysis_params,
         timeout=config["timeout"],
@@ -86,28 +103,51 @@ rule render:
     output:
         f"{REPORTS}/{{name}}.html",
     wildcard_constraints:
-        name="|".join(ANALYSES + ["calibration"]),
+        name="|".join(REGISTRY),
+    params:
+        templates=os.path.join(workflow.basedir, "templates"),  # templates/offline: nothing from a CDN
     log:
         f"{RES}/logs/render_{{name}}.log",
     shell:
-        "jupyter nbconvert --to html --no-input --output-dir {REPORTS} --output {wildcards.name} {input} > {log} 2>&1"
+        "jupyter nbconvert --to html --no-input --TemplateExporter.extra_template_basedirs={params.templates} "
+        "--template offline --output-dir {REPORTS} --output {wildcards.name} {input} > {log} 2>&1"
 
 
-# the calibration's claims (committed with its report) join the table when they exist
-CALIB_DONE = [f"{REPORTS}/calibration.json"] if os.path.exists(f"{REPORTS}/calibration.json") else []
+rule plotly_js:
+    output:
+        f"{REPORTS}/{PLOTLY_JS}",
+    log:
+        f"{RES}/logs/plotly_js.log",
+    shell:
+        "python -m repro.report plotly-js --out {output} > {log} 2>&1"
+
+
+def optional_state(path):
+    import hashlib
+
+    try:
+        return hashlib.sha256(open(path, "rb").read()).hexdigest()[:16]
+    except OSError:
+        return "absent"
 
 
 rule index:
     input:
-        claims=expand(f"{RES}/claims/{{name}}.json", name=ANALYSES) + CALIB_DONE,
-        reports=expand(f"{REPORTS}/{{name}}.html", name=ANALYSES)
-        + ([f"{REPORTS}/calibration.html"] if CALIB_DONE else []),
+        claims=expand(f"{RES}/claims/{{name}}.json", name=ANALYSES),
+        reports=expand(f"{REPORTS}/{{name}}.html", name=ANALYSES),
     output:
         f"{REPORTS}/index.html",
     params:
         note=f"Profile {PROFILE}: the scale of every number is in its report and in params/{PROFILE}.yaml.",
+        # the calibration has a target of its own (snakemake calibration): its committed claims file joins
+        # the table when it is there, read when the index runs, with its own stamp (no parse-time input)
+        optional=f"{REPORTS}/calibration.json",
+        # what the optional file holds, read when the DAG is built (not when the Snakefile is parsed): a
+        # change of it (the calibration run, or removed) is a change of params, and the index reruns
+        optional_state=lambda wildcards: optional_state(f"{REPORTS}/calibration.json"),
     log:
         f"{RES}/logs/index.log",
     shell:
         "python -m repro.report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
-        "--commit {COMMIT} --note {params.note:q} --results-dir {RES} --out {output} > {log} 2>&1"
+        "--optional-claims {params.optional} --commit {COMMIT} --note {params.note:q} --results-dir {RES} "
+        "--out {output} > {log} 2>&1"

@@ -20,19 +20,20 @@ definitions:
       eps: {type: number, minimum: 0, exclusiveMaximum: 1}
       n_maps: {type: integer, minimum: 2}
       map_seed: {$ref: "#/definitions/seed"}
-required: [profile, reports_dir, timeout, threads, map, city, study, calibration, surrogate, notebooks]
+required: [profile, reports_dir, timeout, threads, map_scale_m, map, city, study, calibration, surrogate, notebooks]
 properties:
   profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
   reports_dir: {type: string, description: "where rendered reports go"}
   timeout: {type: integer, minimum: 1, description: "papermill --execution-timeout per cell, seconds"}
   threads: {$ref: "#/definitions/count", description: "threads of the heavy rules"}
+  map_scale_m: {type: number, exclusiveMinimum: 0, description: "metres per cell of every sampled map (the crop is
+    map_size * map_scale_m source pixels of 1 m, a whole number): set here only, the workflow derives each section's crop_px"}
   map:
     type: object
     additionalProperties: false
-    required: [size, crop_px, seed, source]
+    required: [size, seed, source]
     properties:
       size: {$ref: "#/definitions/count"}
-      crop_px: {$ref: "#/definitions/count"}
       seed: {$ref: "#/definitions/seed"}
       source: {$ref: "#/definitions/source"}
   city:
@@ -49,12 +50,11 @@ properties:
   study:
     type: object
     additionalProperties: false
-    required: [n_maps, map_size, crop_px, map_seed, source, methods, spread_methods, spread_seeds, where, n_batches,
+    required: [n_maps, map_size, map_seed, source, methods, spread_methods, spread_seeds, where, n_batches,
                k, eps, max_sensors]
     properties:
       n_maps: {$ref: "#/definitions/count"}
       map_size: {$ref: "#/definitions/count"}
-      crop_px: {$ref: "#/definitions/count"}
       map_seed: {$ref: "#/definitions/seed"}
       source: {$ref: "#/definitions/source"}
       methods: {type: array, minItems: 1, items: {$ref: "#/definitions/method"}}
@@ -86,11 +86,10 @@ properties:
   surrogate:
     type: object
     additionalProperties: false
-    required: [map_size, crop_px, source, target, max_sensors, val_fraction, split_seed, datasets, plus_seed, train,
+    required: [map_size, source, target, max_sensors, val_fraction, split_seed, datasets, plus_seed, train,
                study_batches, example_eps, torch_threads]
     properties:
       map_size: {$ref: "#/definitions/count"}
-      crop_px: {$ref: "#/definitions/count"}
       source: {$ref: "#/definitions/source"}
       target: {$ref: "#/definitions/fraction"}
       max_sensors: {$ref: "#/definitions/count"}
@@ -146,7 +145,6 @@ properties:
           size_2d: {$ref: "#/definitions/count"}
           seed: {$ref: "#/definitions/seed"}
           map_size: {$ref: "#/definitions/count"}
-          crop_px: {$ref: "#/definitions/count"}
           n_maps: {$ref: "#/definitions/count"}
           sensors_per_map: {$ref: "#/definitions/count"}
       bounds:
@@ -154,7 +152,6 @@ properties:
         additionalProperties: false
         properties:
           map_size: {$ref: "#/definitions/count"}
-          crop_px: {$ref: "#/definitions/count"}
           seed: {$ref: "#/definitions/seed"}
           k: {$ref: "#/definitions/count"}
           trials: {$ref: "#/definitions/count"}

@@ -11,15 +11,21 @@ from pathlib import Path
 import pytest
 
 from repro import report
-from repro.analyses import ANALYSES, CLASSES, REGISTRY, ClaimSpec, analysis_of, claim_spec
+from repro.analyses import (ANALYSES, CLASSES, DERIVED, INPUT_GROUPS, METHOD_LABELS, REGISTRY, ClaimSpec, analysis_of,
+                            claim_spec, method_label)
+from repro.analyses.claims import example_status, fmt
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _notebook_claim_ids(name):
+    """The claim ids written by an analysis: in its module (repro.analyses.<name>) and its notebook."""
     nb = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
     src = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
-    return set(re.findall(r'report\.claim\(\s*"([a-z0-9-]+)"', src))
+    module = ROOT / "src" / "repro" / "analyses" / f"{name}.py"
+    if module.exists():
+        src += "\n" + module.read_text()
+    return set(re.findall(r'(?<![A-Za-z_])claim\(\s*"([a-z0-9-]+)"', src))
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
@@ -39,6 +45,11 @@ def test_registry_lists_each_notebook_once_and_the_workflow_reads_it():
         assert (ROOT / "notebooks" / f"{a.name}.ipynb").exists()
         assert a.threads in ("all", 1)
     assert "REGISTRY" in (ROOT / "rules" / "common.smk").read_text()
+    smk = (ROOT / "rules" / "reports.smk").read_text()
+    for group in INPUT_GROUPS:  # each input group has its files and its parameters in the workflow
+        assert smk.count(f'"{group}"') >= 2, group  # in group_files and in group_params
+    for name in DERIVED:
+        assert f'"{name}":' in smk, name
     ids = [c.id for a in ANALYSES for c in a.claims]
     assert len(ids) == len(set(ids))
     with pytest.raises(ValueError, match="class must be one of"):
@@ -114,3 +125,81 @@ def test_stale_reports_compares_the_code_a_report_depends_on():
     if len(log) == 2:
         assert "changed" in stale["old.html"]
     assert report.stale_reports(rows, None) == {}
+
+
+def test_registry_config_keys_exist_in_every_profile():
+    import yaml
+    from snakemake.utils import update_config
+
+    for profile in ("default", "ci", "paper"):
+        config = yaml.safe_load((ROOT / "params" / "default.yaml").read_text())
+        if profile != "default":
+            update_config(config, yaml.safe_load((ROOT / "params" / f"{profile}.yaml").read_text()))
+        for a in ANALYSES:
+            for param, key in a.config.items():
+                if key.startswith("="):
+                    continue
+                value = config
+                for part in key.split("."):
+                    if part == "crop_px":  # derived from map_scale_m by the workflow
+                        value = None
+                        break
+                    assert part in value, (profile, a.name, param, key)
+                    value = value[part]
+
+
+def test_profiles_hold_only_what_they_change():
+    """params/ci.yaml and params/paper.yaml repeat no value of the default profile, and the map
+    scale is set once (map_scale_m), never as a section's crop_px."""
+    import yaml
+
+    default = yaml.safe_load((ROOT / "params" / "default.yaml").read_text())
+
+    def repeats(base, over, path=""):
+        out = []
+        for k, v in over.items():
+            if isinstance(v, dict) and isinstance(base.get(k), dict):
+                out += repeats(base[k], v, f"{path}{k}.")
+            elif k in base and base[k] == v and k != "profile":
+                out.append(path + k)
+        return out
+
+    for profile in ("ci", "paper"):
+        over = yaml.safe_load((ROOT / "params" / f"{profile}.yaml").read_text())
+        assert repeats(default, over) == [], profile
+        assert "crop_px:" not in (ROOT / "params" / f"{profile}.yaml").read_text()
+    assert "crop_px:" not in (ROOT / "params" / "default.yaml").read_text()
+    assert default["map_scale_m"] == 2
+
+
+def test_the_workflow_derives_every_crop_from_the_one_scale():
+    src = (ROOT / "rules" / "common.smk").read_text()
+    start, end = src.index("def _derive_crops"), src.index("_derive_crops(config)")
+    ns = {}
+    exec(src[start:end], ns)
+    cfg = {"map_scale_m": 2, "map": {"size": 48, "seed": 7}, "study": {"n_maps": 3, "map_size": 32, "map_seed": 1},
+           "surrogate": {"map_size": 32}, "notebooks": {"bounds": {"map_size": 24, "k": 3}}}
+    ns["_derive_crops"](cfg)
+    assert cfg["map"]["crop_px"] == 96 and cfg["study"]["crop_px"] == 64 and cfg["notebooks"]["bounds"]["crop_px"] == 48
+    assert list(cfg["study"]) == ["n_maps", "map_size", "crop_px", "map_seed"]  # the order params print in
+    cfg = {"map_scale_m": 1.5, "map": {"size": 33}, "study": {"map_size": 32}, "surrogate": {"map_size": 32},
+           "notebooks": {}}
+    with pytest.raises(ValueError, match="not a whole number"):
+        ns["_derive_crops"](cfg)
+
+
+def test_one_table_of_method_labels_and_one_rule_for_examples():
+    assert method_label("lazy") == METHOD_LABELS["lazy"] and method_label("lazy@anywhere").endswith(", anywhere")
+    assert method_label("surrogate:dplus") == METHOD_LABELS["surrogate:dplus"] and "D_+" in method_label("surrogate:dplus")
+    assert method_label("nope") == "nope"
+    assert example_status(40.0, 45.0, "coverage") == "reproduced"
+    assert example_status(34.0, 45.0, "coverage") == "differs"
+    assert example_status(30, 24, "count") == "reproduced" and example_status(31, 24, "count") == "differs"
+    assert example_status(None, 24, "count") == "not reproduced"
+    with pytest.raises(ValueError):
+        example_status(1, 2, "ratio")
+
+
+def test_fmt_rounds_half_away_from_zero():
+    assert (fmt(12.5), fmt(13.5), fmt(-2.5), fmt(0.125, 2), fmt(7)) == ("13", "14", "-3", "0.13", "7")
+    assert format(12.5, ".0f") == "12"  # what it replaces

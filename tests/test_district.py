@@ -337,8 +337,12 @@ def test_budget_spent_on_fixed_keeps_the_parameters(h):
     assert r.sensors == [] and r.parameters["eps"] == 0.02 and r.parameters["seed"] == 7
     with pytest.raises(ReproError, match="unknown method"):
         place(p, "nope", budget=2)
+    with pytest.raises(ReproError, match="pass repro.surrogate.greedy.surrogate_greedy"):
+        place(p, "surrogate", budget=2)  # placement knows no network: the network greedy is passed as the method
+    from repro.surrogate.greedy import surrogate_greedy
+
     with pytest.raises(ReproError, match="needs a trained network"):
-        place(p, "surrogate", budget=2)
+        place(p, surrogate_greedy, budget=2)
 
 
 def test_cli_bad_constraint_files_are_one_line_errors(tmp_path, capsys):

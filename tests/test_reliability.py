@@ -67,7 +67,8 @@ def test_network_greedy_uses_the_same_rule_as_placement():
     """A tie at the ulp where the two formulas differ: both candidates are in the choice set of
     Algorithm 1, so the network greedy must pick either, depending on the seed (before the fix it
     used ``best - eps * |best|`` and only ever picked the first)."""
-    from repro.surrogate.train import Surrogate
+    from repro.surrogate.greedy import surrogate_greedy
+    from repro.surrogate.infer import Surrogate
 
     h = blocky_map(24, seed=3)
     pr = Problem.build(h, 3, table=True)
@@ -84,7 +85,7 @@ def test_network_greedy_uses_the_same_rule_as_placement():
             out[0][tuple(b_cell)] = (1 - 0.01) * b
             return out
 
-    firsts = {tuple(place(pr, "surrogate", model=Fixed(), eps=0.01, seed=s, max_sensors=1).sensors[0])
+    firsts = {tuple(place(pr, surrogate_greedy, model=Fixed(), eps=0.01, seed=s, max_sensors=1).sensors[0])
               for s in range(12)}
     assert firsts == {tuple(a_cell), tuple(b_cell)}
     # and Algorithm 1's own chooser draws from the same set

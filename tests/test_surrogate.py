@@ -11,6 +11,7 @@ from repro import coverage as cv
 from repro.cli import main as cli
 from repro.errors import ReproError
 from repro.placement import Problem, place
+from repro.surrogate.greedy import surrogate_greedy
 from repro.surrogate.data import (PLUS_FRACTION, MemmapCache, build_dataset, compose_plus, greedy_samples,
                                   load_manifest, sample_refs, split_maps)
 from repro.surrogate.model import TiramisuConfig
@@ -168,7 +169,7 @@ class Oracle(Surrogate):
 def test_greedy_with_an_exact_oracle_is_algorithm_1(weights):
     h = blocky_map(32, seed=8)
     pr = Problem.build(h, 3, weights=weights, table=True)
-    a = place(pr, "surrogate", model=Oracle(pr), eps=0.01, seed=4, target=0.95, max_sensors=40)
+    a = place(pr, surrogate_greedy, model=Oracle(pr), eps=0.01, seed=4, target=0.95, max_sensors=40)
     b = place(pr, "greedy", eps=0.01, seed=4, target=0.95, max_sensors=40)
     assert a.parameters["gain"] == ("G" if weights is None else "V")
     assert a.sensors == b.sensors
@@ -181,7 +182,7 @@ def test_surrogate_coverage_is_exact_and_cli(datasets, tmp_path):
     net = load_model(net_dir / "model.pt")
     h = blocky_map(24, seed=9)
     pr = Problem.build(h, 3, table=True)
-    r = place(pr, "surrogate", model=net, eps=0.01, target=0.9, max_sensors=15)
+    r = place(pr, surrogate_greedy, model=net, eps=0.01, target=0.9, max_sensors=15)
     index = {tuple(c): i for i, c in enumerate(pr.candidates)}
     psi = cv.psi_of([pr.table[index[tuple(s)]] for s in r.sensors], 3, shape=h.shape)
     np.testing.assert_allclose(r.coverage[-1], cv.coverage_fractions(psi, h), rtol=0, atol=1e-9)
@@ -199,7 +200,7 @@ def test_surrogate_coverage_is_exact_and_cli(datasets, tmp_path):
                 str(net_dir / "model.pt"), "--out", str(tmp_path / "x.json")]) == 2
     assert not (tmp_path / "x.json").exists()
     with pytest.raises(ReproError, match="G channel"):
-        place(Problem.build(h, 3, weights=(1, 1, 1)), "surrogate", model=net, gain="G")
+        place(Problem.build(h, 3, weights=(1, 1, 1)), surrogate_greedy, model=net, gain="G")
 
 
 def test_choice_metrics_and_sample_scale():

@@ -2,6 +2,7 @@
 the same results bytes from a second checkout whose run is killed three times and resumed; and the
 config schema."""
 
+import html
 import json
 import os
 import re
@@ -13,10 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from repro.report import results_digest
+from repro.analyses import REGISTRY, method_label
+from repro.report import PLOTLY_JS, results_digest
 
 ROOT = Path(__file__).resolve().parents[1]
-ANALYSES = ["visibility", "bounds", "examples", "study", "surrogate", "geometry"]
+ANALYSES = [a.name for a in REGISTRY.values() if a.in_all]  # the reports of the default target
 
 needs_snakemake = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake not installed")
 
@@ -56,7 +58,14 @@ def test_dag_renders_every_report_on_the_ci_profile(ci_run):
     for cid in ("surrogate-dplus", "surrogate-example", "timing", "geometry"):
         row = re.search(rf"<tr class=([\w-]+) id={cid}>", index)
         assert row and row.group(1) != "not-yet", cid
-    assert "G^theta[D_+]" in (reports / "study.html").read_text()
+    assert html.escape(method_label("surrogate:dplus")) in (reports / "study.html").read_text()
+    # every report rendered at one commit, offline (nothing from a CDN), with the shared plotly.js
+    stamps = {json.loads((tmp_path / "results" / "ci" / "claims" / f"{name}.stamp.json").read_text())["commit"]
+              for name in ANALYSES}
+    assert len(stamps) == 1, stamps
+    for name in ANALYSES + ["index"]:
+        assert not re.search(r"<script[^>]+src=\"https?:", (reports / f"{name}.html").read_text()), name
+    assert (reports / PLOTLY_JS).stat().st_size > 1_000_000
     # the index prints the digest of the results files it was made from
     assert digest["digest"] in index and digest["n_files"] > 30
     # the committed default reports are not touched by a CI-profile run
@@ -146,8 +155,9 @@ def _kill_tree(proc: subprocess.Popen) -> None:
 
 
 def _run_until(cmd, env, job: str, ready, min_age: float = 0.0, timeout: float = 600) -> str:
-    """Start ``cmd``; once a job whose command line contains ``job`` has run ``min_age`` seconds
-    and ``ready()`` holds, kill the whole tree. Returns what was running then."""
+    """Start ``cmd``; kill the whole tree once a job whose command line contains ``job`` has run
+    ``min_age`` seconds and ``ready()`` holds (``min_age`` 0: as soon as ``ready()`` holds, which
+    then tells from the job's files that it is midway). Returns what was running then."""
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
     seen = {}
@@ -155,8 +165,11 @@ def _run_until(cmd, env, job: str, ready, min_age: float = 0.0, timeout: float =
         while time.monotonic() - t0 < timeout:
             if proc.poll() is not None:
                 raise AssertionError(f"the DAG finished before a {job!r} job could be interrupted")
-            if not min_age and not ready():  # the files on disk first: a scan of /proc is slower than a
-                time.sleep(0.01)             # dataset chunk on the ci profile
+            if not min_age:  # the files on disk tell: a scan of /proc is slower than a dataset chunk or
+                if ready():  # an epoch on the ci profile, and the window between two would close
+                    _kill_tree(proc)
+                    return f"a {job!r} job (killed as soon as its files showed it midway)"
+                time.sleep(0.005)
                 continue
             procs = _processes()
             now = time.monotonic()

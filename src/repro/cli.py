@@ -196,7 +196,7 @@ def check_device(device: str):
     """The torch device for ``device`` (``device_arg``'s values): a GPU asked for must exist."""
     import torch
 
-    from repro.surrogate.train import pick_device
+    from repro.surrogate.infer import pick_device
 
     dev = pick_device(device)
     if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
@@ -758,7 +758,7 @@ def _cmd_place(args) -> int:
     net = None
     if args.model is not None:
         from repro.io import input_file
-        from repro.surrogate.train import load_model
+        from repro.surrogate.infer import load_model
 
         input_file(args.model, "model file")
         check_device(args.device)
@@ -796,7 +796,12 @@ def _cmd_place(args) -> int:
     total = args.max_sensors if args.budget is None else args.budget - len(problem.fixed)
     with tqdm(total=total, desc=f"{args.method} placement", unit="sensor", disable=args.quiet or None,
               file=sys.stderr, leave=False) as bar:
-        result = place(problem, args.method, progress=bar, **kwargs)
+        if net is not None:  # the network greedy is called directly (repro.placement knows no network)
+            from repro.surrogate.greedy import surrogate_greedy
+
+            result = place(problem, surrogate_greedy, progress=bar, **kwargs)
+        else:
+            result = place(problem, args.method, progress=bar, **kwargs)
     out = result.to_dict()
     if args.target_of == "ceiling":
         out["parameters"]["target_of_ceiling"] = args.target if args.target is not None else (
@@ -897,7 +902,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", required=True, help="output .npy")
     v.set_defaults(func=_cmd_viewshed)
 
-    from repro.placement import METHODS
+    from repro.placement import CLI_METHODS
 
     pl = sub.add_parser("place", help="place sensors for order-k coverage; writes a result JSON")
     pl.add_argument("--heights", required=True, help="2D .npy height map")
@@ -907,7 +912,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--target-of", choices=["free", "ceiling"], default="free",
                     help="--target as a fraction of the free volume (default), or of the ceiling: what the "
                          "candidates can see at best (0.9 of the ceiling)")
-    pl.add_argument("--method", choices=METHODS, default="lazy",
+    pl.add_argument("--method", choices=CLI_METHODS, default="lazy",
                     help="greedy (Algorithm 1, brute force), lazy (the same sensors, faster; default), "
                          "stochastic, parallel (Algorithm 2), random, surrogate (Algorithm 1 choosing by a "
                          "trained network, --model)")

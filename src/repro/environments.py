@@ -37,6 +37,9 @@ from scipy import ndimage
 from repro.errors import ReproError, is_whole
 
 __all__ = [
+    "map_seeds",
+    "study_map",
+    "first_map_above",
     "Environment",
     "MASK_SUFFIXES",
     "list_masks",
@@ -454,3 +457,27 @@ def random_obstacles_2d(size: int = 64, seed: int = 0, n_obstacles: int = 8, max
             rad = min(h, w) / 2.0
             obst |= (rr - (r0 + rad)) ** 2 + (cc - (c0 + rad)) ** 2 <= rad**2
     return obst
+
+
+# The sampled maps of the study, the datasets and the calibration: map i of a set is seed + i
+
+def map_seeds(n_maps: int, seed: int) -> list[int]:
+    """The seeds of the study's maps: ``n_maps`` consecutive seeds from ``seed`` (map i: seed + i)."""
+    return [int(seed) + i for i in range(int(n_maps))]
+
+
+def study_map(map_seed: int, size: int, crop_px: int, source: str = "synthetic"):
+    """The study's map for one seed (same sampling as ``repro map``)."""
+    return sample_environment(size, map_seed, source=source, crop_px=crop_px)
+
+
+def first_map_above(size: int, seed: int, crop_px: int, min_fraction: float, tries: int = 500) -> Environment:
+    """The synthetic map of the first seed in ``seed, seed + 1, ...`` whose building fraction
+    exceeds ``min_fraction`` (an example map with something on it); a ReproError after ``tries``
+    seeds."""
+    for s in range(int(seed), int(seed) + int(tries)):
+        env = sample_environment(size, s, crop_px=crop_px)
+        if env.building_fraction > min_fraction:
+            return env
+    raise ReproError(f"no synthetic {size} x {size} map with building fraction > {min_fraction:g} in seeds "
+                     f"{seed}..{int(seed) + int(tries) - 1}")

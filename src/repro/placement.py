@@ -40,9 +40,11 @@ from repro.errors import ReproError
 from repro.visibility import (_as_candidates, _as_heights, candidate_cells, kind_mounts, range_cells, sensor_heights,
                               table_nbytes, total_viewshed)
 
-__all__ = ["Problem", "Placement", "METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
+__all__ = ["Problem", "Placement", "METHODS", "CLI_METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
-METHODS = ("greedy", "lazy", "stochastic", "parallel", "random", "surrogate")
+METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
+#: the placement methods the CLI offers: METHODS and the network greedy (repro.surrogate.greedy)
+CLI_METHODS = METHODS + ("surrogate",)
 
 
 def bound_slack(n_cols: int) -> float:
@@ -750,15 +752,23 @@ def _threads() -> int:
 
 
 def place(problem: Problem, method: str, budget: int | None = None, **kwargs) -> Placement:
-    """Run a placement method by name (see METHODS).
+    """Run a placement method: a name of METHODS, or a method function with their signature
+    (``fn(problem, **kwargs) -> Placement``; the network greedy,
+    :func:`repro.surrogate.greedy.surrogate_greedy`, is passed so: this module knows no network).
 
     ``budget``: the sensors in all, the fixed ones included: the method places ``budget - fixed``
     new sensors (fewer only if coverage saturates, or reaches a ``target`` given with it; the target
     defaults to 1 then), the paper's f_k maximized at a fixed count. Without it a method places
     the fewest sensors it finds for ``target`` (at most ``max_sensors``).
     """
-    if method not in METHODS:
-        raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if callable(method):
+        run, name = method, getattr(method, "method_name", getattr(method, "__name__", "method"))
+    elif method in METHODS:
+        run, name = None, method
+    else:
+        hint = " (the network greedy: pass repro.surrogate.greedy.surrogate_greedy as the method)" \
+            if method == "surrogate" else ""
+        raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}{hint}")
     if budget is not None:
         if isinstance(budget, bool) or int(budget) != budget or budget < 0:
             raise ReproError(f"the budget must be a whole number of sensors >= 0, got {budget!r}")
@@ -769,12 +779,12 @@ def place(problem: Problem, method: str, budget: int | None = None, **kwargs) ->
         kwargs["max_sensors"] = int(budget) - n_fixed
         kwargs.setdefault("target", 1.0)
         if kwargs["max_sensors"] == 0:  # the budget is spent on the fixed sensors: nothing to place
-            if method == "surrogate" and "model" not in kwargs:
+            if name == "surrogate" and "model" not in kwargs:
                 raise ReproError("method 'surrogate' needs a trained network: model=PATH (repro place --model PATH)")
             _check_run(kwargs["target"], 1, kwargs.get("eps", 0.0))
-            params = {"method": method, **{key: kwargs[key] for key in ("eps", "target", "seed", "sample_eps")
+            params = {"method": name, **{key: kwargs[key] for key in ("eps", "target", "seed", "sample_eps")
                                            if key in kwargs}, "max_sensors": 0}
-            trace = _Trace(problem, method, params)
+            trace = _Trace(problem, name, params)
             trace.start(problem.state().fractions())
             result = trace.done("budget", 0)
         else:
@@ -790,12 +800,4 @@ def place(problem: Problem, method: str, budget: int | None = None, **kwargs) ->
         "parallel": parallel_greedy,
         "random": random_placement,
     }
-    if method == "surrogate":  # Algorithm 1 with a trained network (needs torch; kwargs: model=PATH or Surrogate)
-        from repro.surrogate.greedy import surrogate_greedy
-
-        if "model" not in kwargs:
-            raise ReproError("method 'surrogate' needs a trained network: model=PATH (repro place --model PATH)")
-        return surrogate_greedy(problem, **kwargs)
-    if method not in funcs:
-        raise ReproError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    return funcs[method](problem, **kwargs)
+    return (run or funcs[method])(problem, **kwargs)

@@ -7,6 +7,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 __all__ = [
+    "new_figure",
     "order_2d",
     "order_at_height",
     "order_vertical_slice",
@@ -22,6 +23,18 @@ __all__ = [
 ]
 
 OBSTACLE = "#4a9c4a"  # the paper's figures: obstacles green
+
+
+def new_figure(figsize=None, **kw):
+    """A Figure (constrained layout, an Agg canvas) that pyplot does not keep: whoever makes it
+    owns it, and a notebook shows it once, as the value of a cell or by ``display``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    kw.setdefault("layout", "constrained")
+    fig = Figure(figsize=figsize, **kw)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def order_2d(obstacles, sensors) -> np.ndarray:

@@ -20,24 +20,12 @@ import subprocess
 from pathlib import Path
 
 from repro.analyses import CLASSES, analysis_of, claim_spec
+from repro.analyses.claims import STATUS_MEANING, STATUSES, claim, status_within
 from repro.io import atomic_path
 
 __all__ = ["STATUSES", "STATUS_MEANING", "stamp", "claim", "write_claims", "read_claims", "varying_path", "stamp_path",
            "VARYING", "results_files", "file_digests", "results_digest", "render_index", "stale_reports",
            "status_within", "PENDING", "DEPENDS"]
-
-STATUSES = ("reproduced", "differs", "not reproduced", "inconclusive", "not yet", "assumption")
-
-#: What each status means (the index's legend).
-STATUS_MEANING = {
-    "reproduced": "measured, and within the claim's criterion",
-    "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
-    "not reproduced": "measured at a scale that can decide, and contrary to the claim",
-    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs: the note gives "
-                    "the ratio; not a refutation",
-    "not yet": "the analysis has not run in this profile",
-    "assumption": "a convention the paper leaves open: measured, not judged",
-}
 
 # Claims of analyses still to come; an analysis's own claims file replaces its rows.
 PENDING = [
@@ -81,37 +69,6 @@ def stamp(profile: str, commit: str | None = None, cwd=None) -> dict:
         commit = "unknown" if head is None else head + ("+dirty" if dirty else "")
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     return {"profile": profile, "commit": commit, "date": now}
-
-
-def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report: str, note: str = "",
-          varies: bool = False, maps: str | None = None) -> dict:
-    """One row of the claims table, joined with the claim's registered class, place in the paper
-    and criterion (:mod:`repro.analyses`; an unregistered id is a ValueError). ``maps``: where
-    the row's maps came from (default: its analysis's). ``varies``: the row's values are
-    measurements that change from run to run (timings); :func:`write_claims` keeps such rows in
-    a file of their own."""
-    if status not in STATUSES:
-        raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
-    try:
-        spec, an = claim_spec(id), analysis_of(id)
-    except KeyError as err:
-        raise ValueError(str(err).strip('"')) from None
-    row = {"id": id, "claim": claim, "paper": paper, "reproduced": reproduced, "status": status,
-           "report": report, "note": note, "class": spec.cls, "where": spec.where, "criterion": spec.criterion,
-           "maps": maps or an.maps}
-    if varies:
-        row["varies"] = True
-    return row
-
-
-def status_within(reproduced: float, paper: float, rel: float | None = None, abs_: float | None = None) -> str:
-    """'reproduced' when ``reproduced`` is within ``rel`` (relative) or ``abs_`` of ``paper``, else 'differs'."""
-    ok = False
-    if rel is not None:
-        ok |= abs(reproduced - paper) <= rel * abs(paper)
-    if abs_ is not None:
-        ok |= abs(reproduced - paper) <= abs_
-    return "reproduced" if ok else "differs"
 
 
 def varying_path(path) -> Path:
@@ -385,7 +342,12 @@ def main(argv=None) -> int:
     ix.add_argument("--note", action="append", default=[])
     ix.add_argument("--results-dir", default=None,
                     help="print the digest of the results files under this folder (results/<profile>)")
+    ix.add_argument("--optional-claims", nargs="*", default=[],
+                    help="claims files of reports with targets of their own (the calibration): read, with their "
+                         "report, when they exist; their stamps tell how old they are")
     ix.add_argument("--out", required=True)
+    pj = sub.add_parser("plotly-js", help="write the plotly.js bundle the interactive figures load")
+    pj.add_argument("--out", required=True)
     dg = sub.add_parser("digest", help="print the results digest of a folder, and each file's")
     dg.add_argument("root")
     args = parse_args(ap, argv)
@@ -399,17 +361,82 @@ def main(argv=None) -> int:
             print(f"{d['digest']}  ({d['n_files']} files)")
             return 0
         check_output(args.out)
-        rows = _checked_claims(args.claims)
+        if args.cmd == "plotly-js":
+            write_plotly_js(args.out)
+            return 0
+        present = [p for p in args.optional_claims if Path(p).is_file()]
+        rows = _checked_claims(list(args.claims) + present)
+        reports = list(args.reports) + [str(Path(p).with_suffix(".html")) for p in present
+                                        if Path(p).with_suffix(".html").is_file()]
         if args.results_dir is not None and not Path(args.results_dir).is_dir():
             raise ReproError(f"--results-dir {args.results_dir!r} does not exist")
         digest = results_digest(args.results_dir) if args.results_dir else None
         page_stamp = stamp(args.profile, args.commit)
-        render_index(rows, args.out, page_stamp, [Path(r).name for r in args.reports],
+        render_index(rows, args.out, page_stamp, [Path(r).name for r in reports],
                      notes=args.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]))
     except (ReproError, OSError, MemoryError) as err:
         print(error_line("python -m repro.report", err), file=sys.stderr)
         return 2
     return 0
+
+
+
+# ---------------------------------------------------------------------------------------------
+# What every notebook does first and last (they stay thin: parameters, calls, display)
+# ---------------------------------------------------------------------------------------------
+
+#: The file every report with an interactive figure loads, once, from its own folder (written by
+#: the workflow into the reports folder; :func:`write_plotly_js`), so no report inlines 4.8 MB.
+PLOTLY_JS = "plotly.min.js"
+
+
+def header(profile: str, commit: str | None = None, maps: str | None = None) -> dict:
+    """Start a report: the house figure style, the stamp line (and, when given, a line saying which
+    maps it ran on: source and seeds) displayed; returns the :func:`stamp`."""
+    import matplotlib.pyplot as plt
+    from IPython.display import Markdown, display
+
+    plt.rcParams.update({"figure.dpi": 110, "figure.figsize": (10, 4.5), "font.size": 9})
+    plt.switch_backend(plt.get_backend())  # activates the kernel's inline backend: a returned Figure displays
+    st = stamp(profile, commit)
+    display(Markdown(f"*profile **{st['profile']}** · commit `{st['commit']}` · {st['date']}*"))
+    if maps:
+        display(Markdown(f"*maps: {maps}*"))
+    return st
+
+
+def finish(rows: list[dict], claims_out, stamp_: dict):
+    """End a report: write its claim rows (when ``claims_out`` is set) and return them as the
+    table the report shows."""
+    import pandas as pd
+    from IPython.display import Markdown, display
+
+    if claims_out:
+        write_claims(claims_out, rows, stamp_)
+    display(Markdown("### Claims checked here"))
+    if not rows:
+        return pd.DataFrame()
+    cols = ["claim", "where", "class", "paper", "reproduced", "status", "criterion", "note"]
+    return pd.DataFrame(rows).reindex(columns=cols).fillna("").style.hide(axis="index").set_uuid("claims")
+
+
+def plotly_html(fig, js: str = PLOTLY_JS):
+    """A plotly figure as HTML for a report: the figure's div and a script that loads ``js`` (a
+    path relative to the rendered report) instead of inlining plotly.js."""
+    from IPython.display import HTML
+
+    import hashlib
+
+    div = "plot-" + hashlib.sha256(fig.to_json().encode()).hexdigest()[:12]  # the same bytes on every run
+    return HTML(fig.to_html(full_html=False, include_plotlyjs=js, div_id=div, config={"displaylogo": False}))
+
+
+def write_plotly_js(out) -> None:
+    """Write the plotly.js bundle of the installed plotly to ``out`` (atomically)."""
+    from plotly.offline import get_plotlyjs
+
+    with atomic_path(out) as tmp:
+        Path(tmp).write_text(get_plotlyjs())
 
 
 if __name__ == "__main__":

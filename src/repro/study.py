@@ -18,29 +18,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from repro.environments import sample_environment
+from repro.environments import map_seeds, study_map  # noqa: F401 - re-exported: the study's maps
 from repro.errors import ReproError
 from repro.io import atomic_path
 from repro.placement import Problem, place
+from repro.surrogate.greedy import surrogate_greedy
 
 __all__ = ["map_seeds", "study_map", "run_batch", "write_tables", "load_tables", "needed", "per_map_counts", "paired_tests",
            "load_summary", "with_timings", "timings_path", "TIMING_KEYS",
            "batches"]
 
 
-def map_seeds(n_maps: int, seed: int) -> list[int]:
-    """The seeds of the study's maps: ``n_maps`` consecutive seeds from ``seed`` (map i: seed + i)."""
-    return [int(seed) + i for i in range(int(n_maps))]
-
-
 def batches(n_maps: int, n_batches: int) -> list[list[int]]:
     """Split map indices 0..n_maps-1 into ``n_batches`` interleaved batches (balanced cost)."""
     return [list(range(b, n_maps, n_batches)) for b in range(n_batches)]
-
-
-def study_map(map_seed: int, size: int, crop_px: int, source: str = "synthetic"):
-    """The study's map for one seed (same sampling as ``repro map``)."""
-    return sample_environment(size, map_seed, source=source, crop_px=crop_px)
 
 
 def needed(coverage: np.ndarray, threshold: float) -> int | None:
@@ -65,7 +56,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             name = m.split(":", 1)[1]
             if not models or name not in models:
                 raise ReproError(f"method {m!r} needs a model: models={{{name!r}: PATH}} (--models {name}=PATH)")
-            from repro.surrogate.train import load_model
+            from repro.surrogate.infer import load_model
 
             nets[m] = load_model(models[name])
     rows, trace_rows, time_rows = [], [], []
@@ -90,7 +81,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
             if method in nets:
                 kw["model"] = nets[method]
             t = time.perf_counter()
-            r = place(pr, "surrogate" if method in nets else method, **kw)
+            r = place(pr, surrogate_greedy if method in nets else method, **kw)
             run_s = time.perf_counter() - t
             cov = np.asarray(r.coverage) if r.coverage else np.zeros((0, k))
             row = {"map": i, "map_seed": seeds_all[i], "method": method, "seed": s, "where": where,
@@ -307,7 +298,7 @@ def _batch(a) -> int:
     methods, spread = items(a.methods, "--methods"), items(a.spread_methods, "--spread-methods")
     if not methods:
         raise ReproError("--methods needs at least one method")
-    plain = [m for m in METHODS if m != "surrogate"]
+    plain = list(METHODS)
     for m in methods + spread:
         if m.startswith("surrogate:"):
             if m.split(":", 1)[1] not in models:

@@ -4,7 +4,7 @@
   checksums, resumable) and D_+ (a view on both);
 - :mod:`repro.surrogate.model`: FC-DenseNet with the paper's hyperparameters, and reduced ones;
 - :mod:`repro.surrogate.train`: masked, normalized regression with Adam, checkpoints, validation;
-  :class:`~repro.surrogate.train.Surrogate` loads a trained network as a gain function;
+  :class:`~repro.surrogate.infer.Surrogate` loads a trained network as a gain function;
 - :mod:`repro.surrogate.greedy`: Algorithm 1 choosing by the network, coverage exact.
 
 ``python -m repro.surrogate data|plus|train ...`` runs each step (the workflow's rules call it).

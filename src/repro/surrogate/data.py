@@ -202,7 +202,7 @@ def build_dataset(out_dir, *, name: str, eps: float, n_maps: int, map_seed: int,
     Map i's greedy draws take seed ``map_seed + i`` too, so a chunk is a pure function of the
     parameters. Returns the manifest. A folder built with other parameters is an error.
     """
-    from repro.study import map_seeds, study_map
+    from repro.environments import map_seeds, study_map
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

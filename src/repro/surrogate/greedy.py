@@ -22,11 +22,13 @@ from repro.placement import Problem, Placement, _check_run, _start_fixed, _Trace
 __all__ = ["surrogate_greedy"]
 
 
-def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
+def surrogate_greedy(problem: Problem, model=None, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
                      seed: int = 0, gain: str = "auto", progress=None) -> Placement:
-    """Algorithm 1 choosing by ``model`` (a :class:`repro.surrogate.train.Surrogate` or a model path)."""
-    from repro.surrogate.train import Surrogate, load_model
+    """Algorithm 1 choosing by ``model`` (a :class:`repro.surrogate.infer.Surrogate` or a model path)."""
+    from repro.surrogate.infer import Surrogate, load_model
 
+    if model is None:
+        raise ReproError("method 'surrogate' needs a trained network: model=PATH (repro place --model PATH)")
     _check_run(target, max_sensors, eps)
     if getattr(problem, "max_range", None) is not None:
         raise ReproError("the networks were trained on sensors without a range; use an exact method (lazy) with a range")
@@ -85,3 +87,6 @@ def surrogate_greedy(problem: Problem, model, eps: float = 0.01, target: float =
     out = trace.done(reason, 0, extra={"predicted_gains": predicted, "forward_s": forward_s})
     out.timings["forward_s"] = forward_s
     return out
+
+
+surrogate_greedy.method_name = "surrogate"  # its name in results and in repro.placement.place

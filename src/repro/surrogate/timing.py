@@ -60,7 +60,7 @@ def forward_times(config: TiramisuConfig, size: int = 128, device: str = "cpu", 
     """Seconds per sample of a forward pass (eval mode) on a ``size``^2 map (padded to a multiple of
     64 as in use), per layout: 'fp32', 'cl' (channels_last) and 'cl+bf16' (channels_last and
     bfloat16 autocast); keys ``fp32_s``, ``cl_s``, ``cl_bf16_s``."""
-    from repro.surrogate.train import pad_to
+    from repro.surrogate.infer import pad_to
 
     dev = torch.device(device)
     torch.manual_seed(0)

@@ -1,4 +1,5 @@
-"""Training the FC-DenseNet on a gain dataset, and loading the trained network.
+"""Training the FC-DenseNet on a gain dataset (loading and running a trained network is
+:mod:`repro.surrogate.infer`, re-exported here).
 
 Targets are normalized in two steps. With ``norm="sample"`` (the default) each sample's four
 channels are first divided by one number, the RMS of its G_3 over its candidate cells: gains
@@ -34,7 +35,6 @@ the V channels recombined with the label weights.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -46,64 +46,12 @@ from repro.errors import ReproError
 from repro.io import atomic_path, save_json
 from repro.placement import choice_threshold
 from repro.surrogate.data import LABEL_WEIGHTS, MemmapCache, SampleRef, load_manifest, sample_refs
+from repro.surrogate.infer import (TORCH_THREADS_ENV, Surrogate, _forward, _pad, _read_timings, environment, load_model, pad_to,
+                                   pick_device, set_torch_threads)
 from repro.surrogate.model import FCDenseNet, TiramisuConfig, n_parameters
 
-__all__ = ["set_torch_threads", "environment", "pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
+__all__ = ["TORCH_THREADS_ENV", "set_torch_threads", "environment", "pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
            "pick_device"]
-
-
-TORCH_THREADS_ENV = "REPRO_TORCH_THREADS"
-
-
-def set_torch_threads(threads: int | None = None) -> int:
-    """Set torch's intra-op threads: ``threads``, else ``$REPRO_TORCH_THREADS``, else leave torch's
-    default. Returns the count in force. Results on the CPU depend on it (see the module docstring)."""
-    if threads is None:
-        env = os.environ.get(TORCH_THREADS_ENV, "").strip()
-        if env:
-            try:
-                threads = int(env)
-            except ValueError:
-                raise ReproError(f"{TORCH_THREADS_ENV} must be a whole number >= 1, got {env!r}") from None
-    if threads is not None:
-        if int(threads) != threads or threads < 1:
-            raise ReproError(f"torch threads must be a whole number >= 1, got {threads!r}")
-        if torch.get_num_threads() != int(threads):
-            torch.set_num_threads(int(threads))
-    return torch.get_num_threads()
-
-
-def environment(device) -> dict:
-    """What a network's bits depend on besides its setup: torch, the CPU's vector capability, the
-    device and the thread count."""
-    return {"torch": str(torch.__version__), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "device": str(device), "torch_threads": torch.get_num_threads()}
-
-
-def pick_device(device: str | None = None) -> torch.device:
-    """``None``/'auto': the GPU when there is one, else the CPU."""
-    if device in (None, "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(device)
-    except RuntimeError:
-        raise ReproError(f"unknown torch device {device!r}; use auto, cpu, cuda or cuda:N") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ReproError(f"device {device!r} asked for but torch sees no GPU; use --device cpu or auto")
-    return dev
-
-
-def pad_to(shape: tuple[int, int], levels: int) -> tuple[int, int]:
-    """The padded (rows, cols): each side rounded up to a multiple of ``levels``."""
-    return tuple(-(-int(s) // levels) * levels for s in shape)
-
-
-def _pad(a: np.ndarray, shape, value) -> np.ndarray:
-    M, N = a.shape[-2:]
-    if (M, N) == tuple(shape):
-        return a
-    pad = [(0, 0)] * (a.ndim - 2) + [(0, shape[0] - M), (0, shape[1] - N)]
-    return np.pad(a, pad, constant_values=value)
 
 
 class GainSamples:
@@ -198,16 +146,6 @@ def _save_atomic(obj, path: Path) -> None:
     (:func:`_canonical`), whether the run was interrupted and resumed or not."""
     with atomic_path(path) as tmp:
         torch.save(_canonical(obj), tmp)
-
-
-def _forward(model, x, device, channels_last, bf16):
-    x = x.to(device)
-    if channels_last:
-        x = x.contiguous(memory_format=torch.channels_last)
-    if bf16:
-        with torch.autocast(device_type=device.type, dtype=torch.bfloat16):
-            return model(x).float()
-    return model(x)
 
 
 def choice_metrics(g_hat: np.ndarray, g_true: np.ndarray, mask: np.ndarray, eps: float):
@@ -386,75 +324,3 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     _save_atomic(result, out / "model.pt")
     save_json(out / "history.json", {"setup": setup, "environment": env, "history": history})
     return result
-
-
-def _read_timings(path: Path) -> list:
-    """The per-epoch timings of an earlier (interrupted) run, [] when absent or unreadable."""
-    try:
-        return list(json.loads(Path(path).read_text())["epochs"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return []
-
-
-class Surrogate:
-    """A trained network as a gain function: :meth:`predict` gives G_k and V_1..V_k on a map."""
-
-    def __init__(self, model: FCDenseNet, scales, k: int, label_weights, meta: dict, device: torch.device,
-                 channels_last: bool = False, bf16: bool = False):
-        self.model = model.eval()
-        self.scales = np.asarray(scales, dtype=np.float64)
-        self.k = int(k)
-        self.label_weights = np.asarray(label_weights, dtype=np.float64)
-        self.meta = meta
-        self.device = device
-        self.levels = 2 ** len(model.config.down_blocks)
-        self.channels_last = channels_last
-        self.bf16 = bf16
-
-    @classmethod
-    def load(cls, path, device: str | None = None, channels_last: bool | None = None, bf16: bool = False) -> "Surrogate":
-        return load_model(path, device, channels_last, bf16)
-
-    @torch.no_grad()
-    def predict(self, heights: np.ndarray, psi: np.ndarray, top: float = 1.0) -> np.ndarray:
-        """Predicted [G_k, V_1..V_k] on every cell: (1 + k, M, N) float64.
-
-        Domain volume units for a network trained with ``norm="global"``; with ``norm="sample"``
-        relative units (the volumes over one unknown factor per call, common to all channels,
-        which is all a ranking needs). heights (M, N); psi (k, M, N) float32 (the current
-        Psi_1..k); ``top`` scales the inputs to the training maps' [0, 1] and the outputs back."""
-        M, N = heights.shape
-        if psi.shape != (self.k, M, N):
-            raise ReproError(f"the network predicts order {self.k}; Psi must be ({self.k}, {M}, {N}), got {psi.shape}")
-        x = np.empty((1, 1 + self.k, M, N), dtype=np.float32)
-        x[0, 0] = heights / top
-        x[0, 1:] = psi / top
-        shape = pad_to((M, N), self.levels)
-        xt = torch.from_numpy(_pad(x, shape, 1.0))
-        pred = _forward(self.model, xt, self.device, self.channels_last, self.bf16).float().cpu().numpy()[0]
-        return pred[:, :M, :N].astype(np.float64) * self.scales[:, None, None] * top
-
-
-def load_model(path, device: str | None = None, channels_last: bool | None = None, bf16: bool = False) -> Surrogate:
-    """Load ``model.pt`` written by :func:`train` as a :class:`Surrogate` (``channels_last``: by
-    default the layout it was trained in)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ReproError(f"no model file at {str(p)!r}; train one first (python -m repro.surrogate train)")
-    dev = pick_device(device)
-    set_torch_threads()  # $REPRO_TORCH_THREADS, when set: predictions depend on the thread count too
-    try:
-        d = torch.load(p, map_location=dev, weights_only=True)  # tensors and plain data only: a file cannot run code
-        config = TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["config"].items()})
-        model = FCDenseNet(config)
-        model.load_state_dict(d["state"])
-    except Exception as err:  # noqa: BLE001 - a wrong or damaged file, whatever torch raises
-        raise ReproError(f"{str(p)!r} is not a model written by repro's training ({type(err).__name__}: {err})"[:300]) from None
-    model = model.to(dev)
-    if channels_last is None:
-        channels_last = bool(d.get("setup", {}).get("channels_last", False))
-    if channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    meta = {k: v for k, v in d.items() if k != "state"}
-    meta["timings"] = _read_timings(p.with_name("timings.json"))
-    return Surrogate(model, d["scales"], d["k"], d["label_weights"], meta, dev, channels_last, bf16)

@@ -1,0 +1,92 @@
+"""Claim rows: the statuses a claim can have, one row of the claims table joined with its
+registered spec (:mod:`repro.analyses`), and the one rule for numbers read off a figure.
+
+The analyses (``repro.analyses.<name>``) decide their claims' statuses here; :mod:`repro.report`
+(the interface that writes and renders them) re-exports these names.
+"""
+
+from __future__ import annotations
+
+from repro.analyses import analysis_of, claim_spec
+
+__all__ = ["STATUSES", "STATUS_MEANING", "claim", "status_within", "EXAMPLE_RULE", "example_status", "fmt", "seed_ranges"]
+
+STATUSES = ("reproduced", "differs", "not reproduced", "inconclusive", "not yet", "assumption")
+
+#: What each status means (the index's legend).
+STATUS_MEANING = {
+    "reproduced": "measured, and within the claim's criterion",
+    "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
+    "not reproduced": "measured at a scale that can decide, and contrary to the claim",
+    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs: the note gives "
+                    "the ratio; not a refutation",
+    "not yet": "the analysis has not run in this profile",
+    "assumption": "a convention the paper leaves open: measured, not judged",
+}
+
+def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report: str, note: str = "",
+          varies: bool = False, maps: str | None = None) -> dict:
+    """One row of the claims table, joined with the claim's registered class, place in the paper
+    and criterion (:mod:`repro.analyses`; an unregistered id is a ValueError). ``maps``: where
+    the row's maps came from (default: its analysis's). ``varies``: the row's values are
+    measurements that change from run to run (timings); :func:`write_claims` keeps such rows in
+    a file of their own."""
+    if status not in STATUSES:
+        raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+    try:
+        spec, an = claim_spec(id), analysis_of(id)
+    except KeyError as err:
+        raise ValueError(str(err).strip('"')) from None
+    row = {"id": id, "claim": claim, "paper": paper, "reproduced": reproduced, "status": status,
+           "report": report, "note": note, "class": spec.cls, "where": spec.where, "criterion": spec.criterion,
+           "maps": maps or an.maps}
+    if varies:
+        row["varies"] = True
+    return row
+
+
+def status_within(reproduced: float, paper: float, rel: float | None = None, abs_: float | None = None) -> str:
+    """'reproduced' when ``reproduced`` is within ``rel`` (relative) or ``abs_`` of ``paper``, else 'differs'."""
+    ok = False
+    if rel is not None:
+        ok |= abs(reproduced - paper) <= rel * abs(paper)
+    if abs_ is not None:
+        ok |= abs(reproduced - paper) <= abs_
+    return "reproduced" if ok else "differs"
+
+
+#: The one rule for numbers read off one example map (a figure's caption).
+EXAMPLE_RULE = "within 10 percentage points for a coverage, within 25% for a count of sensors"
+
+
+def example_status(reproduced: float | None, paper: float, kind: str) -> str:
+    """:data:`EXAMPLE_RULE`: ``kind`` 'coverage' (both in %, 10 points) or 'count' (sensors, 25%);
+    ``reproduced`` None (never reached) is 'not reproduced'."""
+    if kind not in ("coverage", "count"):
+        raise ValueError(f"kind must be 'coverage' or 'count', got {kind!r}")
+    if reproduced is None:
+        return "not reproduced"
+    return status_within(reproduced, paper, abs_=10.0) if kind == "coverage" else status_within(reproduced, paper, rel=0.25)
+
+
+def fmt(x: float, digits: int = 0) -> str:
+    """``x`` rounded half away from zero to ``digits`` decimals, for claim rows (Python's format
+    rounds a median of 12.5 to "12", half to even; a reader expects "13")."""
+    from decimal import ROUND_HALF_UP, Decimal
+
+    q = Decimal(1).scaleb(-digits)
+    return str(Decimal(repr(float(x))).quantize(q, rounding=ROUND_HALF_UP))
+
+
+def seed_ranges(seeds) -> str:
+    """Seeds as runs of consecutive values, for the maps line of a report or a claim row:
+    [1000, 1001, 1002, 1005] -> '1000-1002, 1005'; none -> 'none'."""
+    s = sorted({int(v) for v in seeds})
+    out, i = [], 0
+    while i < len(s):
+        j = i
+        while j + 1 < len(s) and s[j + 1] == s[j] + 1:
+            j += 1
+        out.append(f"{s[i]}" if i == j else f"{s[i]}-{s[j]}")
+        i = j + 1
+    return ", ".join(out) or "none"
