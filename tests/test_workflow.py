@@ -190,8 +190,8 @@ def _run_until(cmd, env, job: str, ready, min_age: float = 0.0, timeout: float =
 @needs_snakemake
 def test_killed_three_times_and_resumed_gives_the_same_results_as_one_run(ci_run, tmp_path):
     """A second checkout runs the ci profile; SIGKILL hits the whole process tree during dataset
-    generation (a chunk written, more to come), during the study batches and during training (a
-    checkpoint written, epochs to go); each time ``snakemake --unlock`` and ``-j2
+    generation (a chunk written, more to come), during training (a checkpoint written, epochs to
+    go) and during the study batches; each time ``snakemake --unlock`` and ``-j2
     --rerun-incomplete`` resume. The results files are byte-identical to the uninterrupted run's
     (a separate folder and checkout: nothing depends on the path either)."""
     _, digest_a = ci_run
@@ -218,9 +218,13 @@ def test_killed_three_times_and_resumed_gives_the_same_results_as_one_run(ci_run
     # the datasets come first: their jobs have no inputs and take about a second on the ci profile,
     # so a run killed elsewhere first would often find them done already
     killed = [_run_until(cmd, env, "repro.surrogate data", chunks_written)]
-    for job, ready, age in (("repro.study batch", lambda: True, 2.0), ("repro.surrogate train", checkpoint_written, 0.0)):
+    # training second and on its own (--until: the data and the nets, nothing beside them): run
+    # beside the study batches, the ci profile's short training could finish while a batch ages
+    # and leave the third run no training to interrupt
+    for extra, job, ready, age in ((["--until", "surrogate_train"], "repro.surrogate train", checkpoint_written, 0.0),
+                                   ([], "repro.study batch", lambda: True, 2.0)):
         subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)
-        killed.append(_run_until(cmd + ["--rerun-incomplete"], env, job, ready, min_age=age))
+        killed.append(_run_until(cmd + ["--rerun-incomplete"] + extra, env, job, ready, min_age=age))
     subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)
     r = subprocess.run(cmd + ["--rerun-incomplete"], env=env, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
