@@ -10,6 +10,27 @@ from snakemake.utils import validate
 configfile: os.path.join(workflow.basedir, "params", "default.yaml")
 
 
+def _typed(value, depth=0):
+    """--config reads a nested value (city_tiles='{tile_m: 500}') as text: each text inside a
+    section becomes the number, boolean or null it spells, as in a YAML profile."""
+    import yaml
+
+    if isinstance(value, dict):
+        return {k: _typed(v, depth + 1) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_typed(v, depth + 1) for v in value]
+    if isinstance(value, str) and depth > 1:
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            return value
+        return parsed if parsed is None or isinstance(parsed, (bool, int, float)) else value
+    return value
+
+
+config.update(_typed(dict(config)))
+
+
 # the merged profile (default.yaml plus any --configfile / --config) against its schema: a misspelt
 # or mistyped key fails here, naming the key, before any rule runs
 validate(config, os.path.join(workflow.basedir, "schemas", "config.schema.yaml"))
@@ -21,6 +42,10 @@ include: "rules/calibration.smk"
 include: "rules/surrogate.smk"
 include: "rules/reports.smk"
 include: "rules/city.smk"
+include: "rules/tiles.smk"
+
+# tiny steps run where snakemake runs, not as cluster jobs
+localrules: calibration, plotly_js, city
 
 
 rule all:

@@ -17,6 +17,23 @@ city:                         # the README's worked example on a real neighbourh
   k: 3
   target: 0.9
   mount_m: 4                  # street poles
+city_tiles:                   # `snakemake -j2 city`: a whole city in tiles (rules/tiles.smk, repro.tiles)
+  heights: null               # a map bundle (repro import's .npy, its sidecar beside it); null: import `source`
+  source: bundled:kotka       # imported at cell_m when heights is null: pyrosm's Kotka, about 2.2 km x 2.2 km
+  cell_m: 2
+  name: null                  # results/<profile>/city_tiles/<name>/ (default: the bundle's or the source's stem)
+  tile_m: 1000                # a tile's core side at most, metres; the halo is the range
+  max_range_m: 100            # the sensors' range (cameras, small cells)
+  mount_m: 4                  # street poles
+  k: 3
+  target: 0.9
+  target_of: ceiling          # 90% of what street sensors can see at best, or of the free volume
+  tile_target: null           # the tiles' own target (null: the target); higher gives round 2 more to choose from
+  eps: 0.01
+  seed: 0
+  max_memory_gib: 3           # per job, for viewsheds (the tiles: two side by side at -j2 on 24 GiB)
+  merge_memory_gib: 4         # round 2 on the whole map (streamed, a table of windows)
+  coverage_raster: true       # repro coverage --raster of the merged sensors (a ceiling pass over the whole map)
 study:                        # every method on the same sampled maps (its own maps: seeds from map_seed)
   n_maps: 50
   map_size: 128
@@ -104,3 +121,18 @@ notebooks:
     n_boot: 200                 # bootstrap resamples for the intervals
     seed: 0
     labels_view: true
+resources:                    # what each rule's job asks a cluster for (profiles/slurm; a local run uses only the
+                              # rules' threads): memory in MB, runtime in minutes, GPUs. Sized from the default
+                              # profile's measured jobs (benchmarks/cluster_hours.py) with room to spare;
+                              # params/paper.yaml scales them.
+  default: {mem_mb: 2000, runtime: 20, gpu: 0}    # every rule not named below (reports, index, small steps)
+  study_batch: {mem_mb: 3000, runtime: 30}
+  calib_batch: {mem_mb: 3000, runtime: 30}
+  surrogate_data: {mem_mb: 3000, runtime: 30}
+  surrogate_train: {mem_mb: 6000, runtime: 90}
+  surrogate_study: {mem_mb: 4000, runtime: 30}
+  analysis: {mem_mb: 8000, runtime: 30}
+  city_example: {mem_mb: 3000, runtime: 10}
+  city_tile: {mem_mb: 5000, runtime: 30}
+  city_merge: {mem_mb: 4000, runtime: 30}
+  city_coverage: {mem_mb: 9000, runtime: 30}

@@ -41,6 +41,8 @@ rule calib_batch:
     threads: 1
     log:
         f"{RES}/logs/calib_{{src}}_{{crop}}_{{batch}}.log",
+    resources:
+        **rule_resources("calib_batch"),
     shell:
         "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.c[n_batches]} "
         "--n-maps {params.n_maps} --map-seed {params.c[map_seed]} --size {params.c[map_size]} "
@@ -60,5 +62,7 @@ rule calibration:
         claims=f"{RES}/claims/calibration.json",
     output:
         f"{REPORTS}/calibration.json",
+    resources:
+        **rule_resources("calibration"),
     shell:
         "cp {input.claims} {output}"

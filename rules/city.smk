@@ -19,6 +19,8 @@ rule city_example:
     threads: 1
     log:
         f"{RES}/logs/city_example.log",
+    resources:
+        **rule_resources("city_example"),
     shell:
         "mkdir -p $(dirname {output.figure}) && ( {params.env} repro import {params.c[source]} --bbox {params.bbox} "
         "--cell-m {params.c[cell_m]} --out {output.heights} && "

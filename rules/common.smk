@@ -46,3 +46,12 @@ def threads_env(threads):
     whatever -j gives the rule), since a network's bits depend on them."""
     return (f"NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
             f"REPRO_TORCH_THREADS={config['surrogate']['torch_threads']}")
+
+
+def rule_resources(name):
+    """What rule ``name``'s job asks a cluster for (profiles/slurm): ``resources.default`` of the
+    profile with ``resources.<name>`` over it: mem_mb (MB), runtime (minutes), gpu (count). A local
+    run schedules only by threads."""
+    res = dict(config["resources"]["default"])
+    res.update(config["resources"].get(name, {}))
+    return res

@@ -8,6 +8,8 @@ rule example_map:
         m=config["map"],
     log:
         f"{RES}/logs/example_map.log",
+    resources:
+        **rule_resources("example_map"),
     shell:
         "repro map --size {params.m[size]} --seed {params.m[seed]} --crop-px {params.m[crop_px]} "
         "--source {params.m[source]} --out {output} > {log} 2>&1"
@@ -92,6 +94,8 @@ rule analysis:
     threads: lambda wildcards: config["threads"] if REGISTRY[wildcards.name].threads == "all" else 1
     log:
         f"{RES}/logs/{{name}}.log",
+    resources:
+        **rule_resources("analysis"),
     shell:
         "{params.env} papermill {input.nb} {output.nb} -k python3 --execution-timeout {params.timeout} "
         "{params.p} > {log} 2>&1"
@@ -108,6 +112,8 @@ rule render:
         templates=os.path.join(workflow.basedir, "templates"),  # templates/offline: nothing from a CDN
     log:
         f"{RES}/logs/render_{{name}}.log",
+    resources:
+        **rule_resources("render"),
     shell:
         "jupyter nbconvert --to html --no-input --TemplateExporter.extra_template_basedirs={params.templates} "
         "--template offline --output-dir {REPORTS} --output {wildcards.name} {input} > {log} 2>&1"
@@ -118,6 +124,8 @@ rule plotly_js:
         f"{REPORTS}/{PLOTLY_JS}",
     log:
         f"{RES}/logs/plotly_js.log",
+    resources:
+        **rule_resources("plotly_js"),
     shell:
         "python -m repro.report plotly-js --out {output} > {log} 2>&1"
 
@@ -147,6 +155,8 @@ rule index:
         optional_state=lambda wildcards: optional_state(f"{REPORTS}/calibration.json"),
     log:
         f"{RES}/logs/index.log",
+    resources:
+        **rule_resources("index"),
     shell:
         "python -m repro.report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
         "--optional-claims {params.optional} --commit {COMMIT} --note {params.note:q} --results-dir {RES} "

@@ -21,6 +21,8 @@ rule study_batch:
     threads: 1
     log:
         f"{RES}/logs/study_{{where}}_{{batch}}.log",
+    resources:
+        **rule_resources("study_batch"),
     shell:
         "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.s[n_batches]} "
         "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "

@@ -21,6 +21,8 @@ rule surrogate_data:
     threads: 1
     log:
         f"{RES}/logs/surrogate_data_{{ds}}.log",
+    resources:
+        **rule_resources("surrogate_data"),
     shell:
         "{params.env} python -m repro.surrogate data --out {params.folder} --name {wildcards.ds} "
         "--eps {params.d[eps]} --n-maps {params.d[n_maps]} --map-seed {params.d[map_seed]} "
@@ -40,6 +42,8 @@ rule surrogate_plus:
         folder=f"{RES}/surrogate/data",
     log:
         f"{RES}/logs/surrogate_plus.log",
+    resources:
+        **rule_resources("surrogate_plus"),
     shell:
         "python -m repro.surrogate plus --out {params.folder}/dplus --d0 {params.folder}/d0 --deps {params.folder}/deps "
         "--seed {params.seed} > {log} 2>&1 && cp {params.folder}/dplus/manifest.json {output}"
@@ -64,6 +68,8 @@ rule surrogate_train:
     threads: config["threads"]
     log:
         f"{RES}/logs/surrogate_train_{{ds}}.log",
+    resources:
+        **rule_resources("surrogate_train"),
     shell:
         "{params.env} python -m repro.surrogate train --data {params.data} --out {params.folder} "
         "--config {params.config} --epochs {params.t[epochs]} --batch-size {params.t[batch_size]} --lr {params.t[lr]} "
@@ -93,6 +99,8 @@ rule surrogate_study:
     threads: 1
     log:
         f"{RES}/logs/surrogate_study_{{batch}}.log",
+    resources:
+        **rule_resources("surrogate_study"),
     shell:
         "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {N[study_batches]} "
         "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "

@@ -12,6 +12,13 @@ definitions:
   eps: {type: number, minimum: 0, exclusiveMaximum: 1}
   source: {type: string, pattern: "^(synthetic|masks:.+|osm:.+)$", description: "synthetic, masks:DIR or osm:SPEC (real footprints, e.g. osm:helsinki,kotka)"}
   method: {type: string, enum: [greedy, lazy, stochastic, parallel, random]}
+  job:
+    type: object
+    additionalProperties: false
+    properties:
+      mem_mb: {type: integer, minimum: 1, description: "memory, MB"}
+      runtime: {type: integer, minimum: 1, description: "wall time, minutes"}
+      gpu: {type: integer, minimum: 0, description: "GPUs"}
   dataset:
     type: object
     additionalProperties: false
@@ -20,7 +27,8 @@ definitions:
       eps: {type: number, minimum: 0, exclusiveMaximum: 1}
       n_maps: {type: integer, minimum: 2}
       map_seed: {$ref: "#/definitions/seed"}
-required: [profile, reports_dir, timeout, threads, map_scale_m, map, city, study, calibration, surrogate, notebooks]
+required: [profile, reports_dir, timeout, threads, map_scale_m, map, city, city_tiles, study, calibration, surrogate, notebooks,
+           resources]
 properties:
   profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
   reports_dir: {type: string, description: "where rendered reports go"}
@@ -47,6 +55,38 @@ properties:
       k: {$ref: "#/definitions/count"}
       target: {type: number, exclusiveMinimum: 0, maximum: 1}
       mount_m: {type: number, minimum: 0}
+  city_tiles:
+    type: object
+    additionalProperties: false
+    required: [heights, source, cell_m, name, tile_m, max_range_m, mount_m, k, target, target_of, tile_target, eps, seed,
+               max_memory_gib, merge_memory_gib, coverage_raster]
+    properties:
+      heights: {type: ["string", "null"], description: "a map bundle's heights .npy (repro import); null: import source"}
+      source: {type: string, description: "what repro import reads when heights is null"}
+      cell_m: {type: number, exclusiveMinimum: 0}
+      name: {type: ["string", "null"], pattern: "^[A-Za-z0-9_.-]+$"}
+      tile_m: {type: number, exclusiveMinimum: 0}
+      max_range_m: {type: number, exclusiveMinimum: 0}
+      mount_m: {type: number, minimum: 0}
+      k: {$ref: "#/definitions/count"}
+      target: {$ref: "#/definitions/fraction"}
+      target_of: {type: string, enum: [ceiling, free]}
+      tile_target: {oneOf: [{type: "null"}, {$ref: "#/definitions/fraction"}]}
+      eps: {$ref: "#/definitions/eps"}
+      seed: {$ref: "#/definitions/seed"}
+      max_memory_gib: {type: number, minimum: 0}
+      merge_memory_gib: {type: number, minimum: 0}
+      coverage_raster: {type: boolean}
+  resources:
+    type: object
+    additionalProperties: false
+    required: [default]
+    description: "per rule: what its job asks a cluster for"
+    properties:
+      default: {$ref: "#/definitions/job", required: [mem_mb, runtime, gpu]}
+    patternProperties:
+      "^(calibration|study_batch|calib_batch|surrogate_data|surrogate_train|surrogate_study|analysis|city_example|city_tile|city_merge|city_coverage|city_import|city_plan|surrogate_plus|example_map|render|plotly_js|index)$":
+        {$ref: "#/definitions/job"}
   study:
     type: object
     additionalProperties: false

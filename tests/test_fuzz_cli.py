@@ -37,6 +37,7 @@ from hypothesis import strategies as st
 
 from conftest import read_only_folder
 from repro import cli, report, study
+from repro import tiles as tiles_cli
 from repro.surrogate import __main__ as surrogate_cli
 
 ENTRY = {
@@ -44,9 +45,11 @@ ENTRY = {
     "python -m repro.study": study._main,
     "python -m repro.surrogate": surrogate_cli.main,
     "python -m repro.report": report.main,
+    "python -m repro.tiles": tiles_cli.main,
 }
 MODULE = {"repro": "repro.cli", "python -m repro.study": "repro.study",
-          "python -m repro.surrogate": "repro.surrogate", "python -m repro.report": "repro.report"}
+          "python -m repro.surrogate": "repro.surrogate", "python -m repro.report": "repro.report",
+          "python -m repro.tiles": "repro.tiles"}
 PLAIN_METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
 
 TRIED: Counter = Counter()  # bad inputs tried, per entry point and command
@@ -1367,13 +1370,76 @@ def test_in_process_matches_real_processes(base):
         TRIED[f"{case.prog} {case.argv[0]}"] += 1
 
 
+# --------------------------------------------------------------------------------------------
+# python -m repro.tiles plan | place | merge (the city in tiles)
+# --------------------------------------------------------------------------------------------
+
+
+def _tile_bundle():
+    from pyproj import CRS
+
+    h = base_map(12) * np.float32(0.01)
+    side = {"format": "repro-map/1", "shape": [12, 12], "cell_m": 2.0, "top_m": 10.0, "crs": "EPSG:32635",
+            "crs_wkt": CRS.from_epsg(32635).to_wkt(), "transform": [2.0, 0.0, 385412.0, 0.0, -2.0, 6673150.0]}
+    plan = {"format": tiles_cli.PLAN_FORMAT, "map": {"path": "city.npy", "shape": [12, 12], "cell_m": 2.0},
+            "tile_m": 12.0, "tile_cells": 6, "max_range_m": 6.0, "halo_cells": 4,
+            "tiles": tiles_cli.plan_tiles((12, 12), 6, 4), "digest": "abc"}
+    return {"city.npy": npy(h.astype(np.float32)), "city.json": json.dumps(side).encode(),
+            "plain.npy": npy(base_map(12)), "plan.json": json.dumps(plan).encode(), "afile": b"x", "sub": DIR}
+
+
+@st.composite
+def tiles_case(draw):
+    files = _tile_bundle()
+    cmd = draw(st.sampled_from(["plan", "place", "merge"]))
+    args = {"--heights": "{d}/city.npy", "--max-range-m": "6"}
+    if cmd == "place":
+        args.update({"--plan": "{d}/plan.json", "--tile": "0"})
+    elif cmd == "merge":
+        args.update({"--plan": "{d}/plan.json", "--tiles": "{d}/afile"})
+    which = draw(st.sampled_from(["range", "heights", "out", "plan", "tile", "target", "tile-target", "tiles",
+                                  "both", "plan-range"]))
+    if which == "range":
+        args["--max-range-m"] = draw(bad_float(lambda v: v > 0, float32=False))
+    elif which == "heights":
+        args["--heights"] = draw(st.sampled_from(["{d}/plain.npy", "{d}/afile", "{d}/nothing.npy", "{d}/sub"]))
+    elif which == "out":
+        out = draw(st.sampled_from(["{d}/sub", "{d}/missing/r.json", ""]))
+        return Case("python -m repro.tiles", [cmd, *opts(args), f"--out={out}"], files, None, f"{cmd} out {out}")
+    elif which == "plan" and cmd != "plan":
+        args["--plan"] = draw(st.sampled_from(["{d}/afile", "{d}/city.json", "{d}/nothing.json", "{d}/sub"]))
+    elif which == "tile" and cmd == "place":
+        args["--tile"] = draw(st.one_of(bad_int(lambda v: v >= 0), st.sampled_from(["4", "99"])))
+    elif which == "target" and cmd != "plan":
+        args["--target"] = draw(bad_float(lambda v: 0 < v <= 1))
+    elif which == "tile-target" and cmd != "plan":
+        args["--target"], args["--tile-target"] = "0.9", draw(st.sampled_from(["0.5", "0.89"]))
+    elif which == "both" and cmd != "plan":
+        args["--anywhere"], args["--candidates"] = None, "{d}/plain.npy"
+    elif which == "plan-range" and cmd != "plan":
+        args["--max-range-m"] = "9"  # the plan's halo is for 6 m
+    elif cmd == "plan":
+        args["--tile-m"] = draw(bad_float(lambda v: v > 0, float32=False))
+    else:  # merge: tile results that are not, or not all
+        args["--tiles"] = draw(st.sampled_from(["{d}/afile", "{d}/plan.json", "{d}/nothing.json"]))
+    argv = [cmd] + [k if v is None else f"{k}={v}" for k, v in args.items()]
+    return Case("python -m repro.tiles", argv + ["--out", "{d}/r.json"], files, None, f"{cmd} {which}")
+
+
+@fuzz(50)
+@given(case=tiles_case())
+def test_fuzz_tiles(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("tiles")
+
+
 def test_zz_count(capsys):
     """How many bad inputs were tried (all of them ended with exit 2 and one line)."""
     total = sum(TRIED.values())
     with capsys.disabled():
         print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
     if FUZZ_TESTS >= {"map", "import", "metric", "constraints", "viewshed", "place", "coverage", "study", "data", "plus", "train",
-                      "report"}:
+                      "report", "tiles"}:
         assert total >= MIN_CASES, TRIED
     else:
         pytest.skip("not every fuzz test ran")
