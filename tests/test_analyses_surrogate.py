@@ -341,6 +341,27 @@ def test_timing_verdict_and_row():
     assert all(r["varies"] for r in rows) and "18x" in rows[0]["paper"]
     assert A.timing_status(2, 1.5) == "reproduced" and A.timing_status(0.5, 0.2) == "not reproduced"
     assert t(0.5).table.loc["exact G_3, streamed (viewsheds swept)", "seconds"] == 2.0
+    # rounds of measurements: the verdict needs them all to agree, else the load decided it
+    tm = t(0.5)
+    tm.rounds = [(4.0, 0.8), (3.0, 1.2), (4.1, 0.9)]
+    row = A.timing_claim(tm)
+    assert row["status"] == "inconclusive" and "rounds disagree" in row["note"] and "1.2x" in row["note"]
+    tm.rounds = [(4.0, 0.8), (3.0, 0.7)]
+    assert A.timing_claim(tm)["status"] == "differs" and "disagree" not in A.timing_claim(tm)["note"]
+    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2)]) == "reproduced"
+
+
+def test_measure_timing_runs_rounds_and_keeps_the_median_one():
+    from repro.surrogate.model import TiramisuConfig
+
+    tiny = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
+                          out_chans_first_conv=8)
+    from repro.environments import sample_environment
+
+    tm = A.measure_timing(sample_environment(32, 1, crop_px=64).heights, tiny, repeats=1, rounds=3)
+    assert len(tm.rounds) == 3 and tm.ratios[1] == sorted(r[1] for r in tm.rounds)[1]
+    assert ("cpu", "trained here") in tm.forward and A.timing_claim(tm)["status"] in (
+        "reproduced", "differs", "not reproduced", "inconclusive")
 
 
 def test_the_module_writes_exactly_the_registered_claims(dataset):

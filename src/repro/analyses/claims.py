@@ -18,8 +18,8 @@ STATUS_MEANING = {
     "reproduced": "measured, and within the claim's criterion",
     "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
     "not reproduced": "measured at a scale that can decide, and contrary to the claim",
-    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs: the note gives "
-                    "the ratio; not a refutation",
+    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs, or with repeated "
+                    "measurements that disagree: the note says which; not a refutation",
     "not yet": "the analysis has not run in this profile",
     "assumption": "a convention the paper leaves open: measured, not judged",
 }

@@ -863,7 +863,10 @@ class Timing:
     :func:`repro.surrogate.timing.exact_gain_times` (seconds); ``forward``: (device, network) ->
     :func:`repro.surrogate.timing.forward_times` (seconds per sample, fp32 and channels_last +
     bf16); ``size``: map cells a side; ``machine``: CPU, cores, threads, GPU in words; ``gpu``:
-    the GPU's name or None."""
+    the GPU's name or None; ``rounds``: the two speed-ups of each round of measurements (the
+    exact paths and the paper's network timed one after the other, round after round, so that a
+    change of the machine's load shows as rounds that disagree); ``exact`` and ``forward`` are
+    the median round's."""
 
     exact: dict
     forward: dict
@@ -871,6 +874,7 @@ class Timing:
     machine: str
     gpu: str | None
     maps: str = ""
+    rounds: list = field(default_factory=list)  # (streamed / network, best exact / network) per round
 
     @property
     def table(self) -> pd.DataFrame:
@@ -898,10 +902,11 @@ class Timing:
         return self.exact["exact_streamed_s"] / self.network_s, best / self.network_s
 
 
-def measure_timing(heights, config, repeats: int = 3, maps: str = "") -> Timing:
+def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: int = 3) -> Timing:
     """:class:`Timing` on ``heights`` (its side is the size): the exact G_3 of every street
     candidate (streamed and from the table), and forward passes of the paper's network and of
-    ``config`` (the network trained here) on the CPU and, when torch sees one, the GPU."""
+    ``config`` (the network trained here) on the CPU and, when torch sees one, the GPU; the exact
+    paths and the paper's network ``rounds`` times, in turn (the median of ``repeats`` runs each)."""
     import platform
 
     import numba
@@ -911,22 +916,32 @@ def measure_timing(heights, config, repeats: int = 3, maps: str = "") -> Timing:
     from repro.surrogate.model import PAPER
 
     size = int(np.shape(heights)[0])
-    ex = timing.exact_gain_times(heights, repeats=repeats)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    fw = {(d, name): timing.forward_times(c, size, d, repeats=repeats)
-          for d in devices for name, c in (("paper network", PAPER), ("trained here", config))}
+    measured = []
+    for _ in range(max(1, int(rounds))):
+        ex = timing.exact_gain_times(heights, repeats=repeats)
+        fw = {(d, "paper network"): timing.forward_times(PAPER, size, d, repeats=repeats) for d in devices}
+        measured.append(Timing(ex, fw, size, "", None, maps))
+    ratios = [m.ratios for m in measured]
+    mid = measured[int(np.argsort([r[1] for r in ratios])[len(ratios) // 2])]  # the median round (by r_best)
+    fw = dict(mid.forward)
+    fw.update({(d, "trained here"): timing.forward_times(config, size, d, repeats=repeats) for d in devices})
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     cpu = platform.processor() or platform.machine()
-    machine = (f"{size}^2 map, {ex['candidates']} street candidates; CPU: {cpu}, "
+    machine = (f"{size}^2 map, {mid.exact['candidates']} street candidates; CPU: {cpu}, "
                f"{os.cpu_count()} cores, torch {torch.__version__} with {torch.get_num_threads()} threads, numba "
                f"threads {numba.get_num_threads()}; GPU: {gpu or 'none'}")
-    return Timing(ex, fw, size, machine, gpu, maps)
+    return Timing(mid.exact, fw, size, machine, gpu, maps, [tuple(map(float, r)) for r in ratios])
 
 
-def timing_status(r_stream: float, r_best: float) -> str:
+def timing_status(r_stream: float, r_best: float, rounds=None) -> str:
     """The verdict of ``timing``: 'reproduced' when the network beats the best exact path here
     (``r_best`` = best exact / network > 1), 'differs' when it beats only the streamed brute force,
-    'not reproduced' when it beats neither."""
+    'not reproduced' when it beats neither. With ``rounds`` (each round's (r_stream, r_best)), the
+    verdict of every round must agree, else 'inconclusive': the machine's load changed the answer."""
+    if rounds:
+        verdicts = {timing_status(a, b) for a, b in rounds}
+        return verdicts.pop() if len(verdicts) == 1 else "inconclusive"
     return "reproduced" if r_best > 1 else "differs" if r_stream > 1 else "not reproduced"
 
 
@@ -941,10 +956,16 @@ def timing_claim(t: Timing) -> dict:
                   + (f", {min(gpu.values()):.4f} s on {t.gpu}" if gpu else " (no GPU here)")
                   + f"; speed-up {r_stream:.2g}x over the streamed G_k, {r_best:.2g}x over the best exact path "
                   f"(paper: {paper_ratio:.0f}x)")
+    note = f"{t.size}^2, {os.cpu_count()} CPU cores"
+    if t.rounds:
+        note += (f"; {len(t.rounds)} rounds, speed-up over the best exact path "
+                 + ", ".join(f"{b:.2g}x" for _, b in t.rounds)
+                 + ("" if len({timing_status(a, b) for a, b in t.rounds}) == 1 else
+                    ": the rounds disagree (the machine's load varied), so the verdict is inconclusive"))
     return claim("timing", "a brute force computation of G_k by optimized C++ code took (representatively) 1.44 s "
                  "... the feedforward evaluation of the network took 0.08 s on a Nvidia V100 GPU.",
-                 f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, timing_status(r_stream, r_best), REPORT,
-                 f"{t.size}^2, {os.cpu_count()} CPU cores", varies=True, maps=t.maps or None)
+                 f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, timing_status(r_stream, r_best, t.rounds), REPORT,
+                 note, varies=True, maps=t.maps or None)
 
 
 def claims(comp: Comparison, val: Validation, ex: Example, sc: Scale, wc: WeightsCheck, t: Timing,
