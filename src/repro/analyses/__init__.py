@@ -161,7 +161,7 @@ ANALYSES = (
         ClaimSpec("timing", "Section 4", "timing",
                   "the network's forward pass (its best form on this machine) is faster than the best exact path "
                   "to G_k on the same machine (streamed sweeps, or a stored table); differs when it beats only "
-                  "the streamed brute force"),
+                  "the streamed brute force; in each of three rounds of measurement, else inconclusive"),
     )),
     AnalysisSpec("geometry", "Geometry of the training data (Figure 7)", "synthetic", "all",
                  inputs=("surrogate_tables", "surrogate_data", "surrogate_models"),
