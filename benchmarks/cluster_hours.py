@@ -114,13 +114,12 @@ def main() -> None:
     cpu_p = steps * step * 2 / 3600  # 2 threads
     gpu = f"{steps * a.step_gpu_s / 3600:.1f}" if a.step_gpu_s else \
         f"not measured: {steps / 3600:.0f} x the GPU's seconds per step"
-    tot_d += train_d
     print(f"| surrogate_train | {len(jobs.get('surrogate_train', []))} | {train_d:.2f} | | on CPU instead: {cpu_p:.0f} "
           f"({cpu_p / 2:.0f} h on 2 threads) | {gpu} | {steps:,.0f} steps of {tr['batch_size']} (the paper's "
           f"{sum(PAPER_SAMPLES.values()):,} samples less validation, {tr['epochs']} epochs, 3 networks) x "
           f"{step:.2f} s per step on 2 CPU threads (the default run's {measured:.2f} s, the reduced network's "
           f"{a.step_reduced_s:g} s swapped for the paper network's {a.step_paper_s:g} s){'' if not a.step_gpu_s else f'; {a.step_gpu_s:g} s on the GPU'} |")
-    print(f"| total, training aside | | {tot_d - train_d:.1f} | | {tot_p:.0f} | | |")
+    print(f"| total, training aside | | {tot_d:.1f} | | {tot_p:.0f} | | |")
 
 
 if __name__ == "__main__":

@@ -8,10 +8,11 @@ T = config["city_tiles"]
 
 
 def _tiles_name():
+    """city_tiles.name, else the heights' or the source's file name without its extension."""
     if T.get("name"):
         return T["name"]
-    stem = os.path.splitext(os.path.basename(T["heights"]))[0] if T.get("heights") else T["source"].split(":")[-1]
-    return "".join(ch if ch.isalnum() or ch in "_.-" else "_" for ch in os.path.splitext(os.path.basename(stem))[0])
+    stem = os.path.splitext(os.path.basename(T["heights"] or T["source"].split(":")[-1]))[0]
+    return "".join(ch if ch.isalnum() or ch in "_.-" else "_" for ch in stem)
 
 
 TILED = f"{RES}/city_tiles/{_tiles_name()}"

@@ -1407,7 +1407,15 @@ def tiles_case(draw):
         out = draw(st.sampled_from(["{d}/sub", "{d}/missing/r.json", ""]))
         return Case("python -m repro.tiles", [cmd, *opts(args), f"--out={out}"], files, None, f"{cmd} out {out}")
     elif which == "plan" and cmd != "plan":
-        args["--plan"] = draw(st.sampled_from(["{d}/afile", "{d}/city.json", "{d}/nothing.json", "{d}/sub"]))
+        args["--plan"] = draw(st.sampled_from(["{d}/afile", "{d}/city.json", "{d}/nothing.json", "{d}/sub",
+                                               "{d}/damaged.json"]))
+        plan = json.loads(files["plan.json"])
+        key = draw(st.sampled_from(["tiles", "crop", "map", "digest", "max_range_m"]))
+        if key == "crop":
+            plan["tiles"][0]["crop"] = draw(st.sampled_from([None, [0, 1], ["a", 1, 2, 3], [True, 1, 2, 3]]))
+        else:
+            plan[key] = draw(st.sampled_from([None, [], "x", {}]))
+        files["damaged.json"] = json.dumps(plan).encode()
     elif which == "tile" and cmd == "place":
         args["--tile"] = draw(st.one_of(bad_int(lambda v: v >= 0), st.sampled_from(["4", "99"])))
     elif which == "target" and cmd != "plan":

@@ -104,7 +104,26 @@ def load_plan(path) -> dict:
     plan = load_json(path, "tile plan")
     if not isinstance(plan, dict) or plan.get("format") != PLAN_FORMAT or not isinstance(plan.get("tiles"), list):
         raise ReproError(f"{str(path)!r} is not a tile plan ({PLAN_FORMAT}); write one with python -m repro.tiles plan")
+
+    def ints(v, n):
+        return isinstance(v, list) and len(v) == n and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+
+    m = plan.get("map")
+    ok = (isinstance(m, dict) and ints(m.get("shape"), 2) and isinstance(plan.get("digest"), str)
+          and all(isinstance(plan.get(key), (int, float)) for key in ("max_range_m", "tile_m", "tile_cells", "halo_cells"))
+          and plan["tiles"] and all(isinstance(t, dict) and ints(t.get("core"), 4) and ints(t.get("crop"), 4)
+                                    for t in plan["tiles"]))
+    if not ok:
+        raise ReproError(f"the tile plan {str(path)!r} is damaged (its map, sizes, digest or tiles' boxes); write it again "
+                         "with python -m repro.tiles plan")
     return plan
+
+
+def _tile_result_ok(t) -> bool:
+    """A tile result's own fields, as run_tile writes them."""
+    return (isinstance(t, dict) and t.get("format") == TILE_FORMAT and isinstance(t.get("tile"), int)
+            and isinstance(t.get("sensors"), list) and isinstance(t.get("ceiling_units3"), list)
+            and isinstance(t.get("n_candidates"), int) and isinstance(t.get("timings"), dict))
 
 
 # --------------------------------------------------------------------------------------------
@@ -399,15 +418,16 @@ def _cmd_merge(a) -> int:
     s = _load(a)
     mp = s["mp"]
     _check_plan(plan, mp, a)
+    shared = json.loads(json.dumps(s["shared"]))  # as a tile's JSON holds it
     tiles = {}
     for path in a.tiles:
         t = load_json(path, "tile result")
-        if not isinstance(t, dict) or t.get("format") != TILE_FORMAT:
+        if not _tile_result_ok(t):
             raise ReproError(f"{str(path)!r} is not a tile result ({TILE_FORMAT}); place it with python -m repro.tiles place")
         if t.get("plan") != plan["digest"]:
             raise ReproError(f"{str(path)!r} was placed on another plan than {str(a.plan)!r}; place it again")
-        if t.get("parameters") != json.loads(json.dumps(s["shared"])):
-            diff = sorted(key for key in SHARED if (t.get("parameters") or {}).get(key) != json.loads(json.dumps(s["shared"]))[key])
+        if t.get("parameters") != shared:
+            diff = sorted(key for key in SHARED if (t.get("parameters") or {}).get(key) != shared[key])
             raise ReproError(f"{str(path)!r} was placed with other options ({', '.join(diff)}) than this merge; place "
                              "it again with the same options")
         tiles[t["tile"]] = t
