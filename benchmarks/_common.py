@@ -34,7 +34,7 @@ def machine() -> str:
 
 def dense_map(size: int, seed: int = 0, crop_px: int | None = None, min_fraction: float = 0.15):
     """The first synthetic map from ``seed`` on with at least ``min_fraction`` building cells."""
-    from repro.environments import sample_environment
+    from repro.maps.environments import sample_environment
 
     for s in range(seed, seed + 1000):
         env = sample_environment(size, s, crop_px=crop_px)

@@ -26,8 +26,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import dense_map, machine, np, rss_gib, timeit  # noqa: E402
 
-from repro import coverage as cv  # noqa: E402
-from repro.visibility import candidate_cells, total_viewshed  # noqa: E402
+from repro.engine import objective as cv  # noqa: E402
+from repro.engine.viewsheds import candidate_cells, total_viewshed  # noqa: E402
 
 GDAL_SCRIPT = r"""
 import json, sys, time

@@ -25,7 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import dense_map, machine, np, rss_gib  # noqa: E402
 
-from repro.placement import Problem, place  # noqa: E402
+from repro.placement.problem import Problem, place  # noqa: E402
 
 RUN = dict(eps=0.01, target=0.9, max_sensors=200, seed=0)
 

@@ -8,7 +8,7 @@ placement seconds, sensors, gain evaluations, peak RSS, and the slope of log tim
 1024 cells (the generator's crops stop at 2048 px) a mosaic of 1024^2 maps, seeds 0, 1, ... row by
 row (N a multiple of 1024).
 ``--source bundled:kotka`` or ``bundled:helsinki``: real OSM footprints imported at 2 m per cell
-(repro.cities.import_map), the N x N crop at the extract's centre (sizes larger than
+(repro.geodata.cities.import_map), the N x N crop at the extract's centre (sizes larger than
 the extract are skipped; N = 0: the whole extract), street sensors on ``--mount-m`` poles (4 m)
 under a top at the tallest building.
 
@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 CASE = r"""
 import json, resource, sys, time
 import numpy as np
-from repro.environments import sample_environment
-from repro.placement import Problem, place
+from repro.maps.environments import sample_environment
+from repro.placement.problem import Problem, place
 n, rc, source, gib, mount_m = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
 top, sh = 1.0, 0.0
 if source == "synthetic" and n <= 1024:
@@ -42,8 +42,8 @@ elif source == "synthetic":  # the generator's crops stop at 2048 px: a mosaic o
     t = n // 1024
     h = np.block([[sample_environment(1024, i * t + j, crop_px=2048).heights for j in range(t)] for i in range(t)])
 else:
-    from repro.cities import import_map
-    from repro.metric import default_top_m
+    from repro.geodata.cities import import_map
+    from repro.geodata.metric import default_top_m
     hm, _ = import_map(source, cell_m=2.0)
     if n:
         if min(hm.shape) < n:

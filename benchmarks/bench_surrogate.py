@@ -23,9 +23,9 @@ from _common import dense_map, machine, timeit  # noqa: E402
 
 import torch  # noqa: E402
 
-from repro.surrogate.model import PAPER, REDUCED, FCDenseNet  # noqa: E402
-from repro.surrogate.timing import exact_gain_times, forward_times  # noqa: E402
-from repro.surrogate.train import masked_mse  # noqa: E402
+from repro.learned.model import PAPER, REDUCED, FCDenseNet  # noqa: E402
+from repro.learned.timing import exact_gain_times, forward_times  # noqa: E402
+from repro.learned.train import masked_mse  # noqa: E402
 
 
 def train_step(config, size, device, batch, channels_last, repeats):

@@ -1,4 +1,4 @@
-"""A city in tiles (repro.tiles, GreeDi's two rounds) against single-machine lazy greedy on the same
+"""A city in tiles (repro.city.tiles, GreeDi's two rounds) against single-machine lazy greedy on the same
 map, in the same run: exact lazy greedy (eps 0.01, k = 3, seed 0) to 90% of the street ceiling,
 street sensors on 4 m poles with a range of ``--range-m`` (100 m), on the N x N centre crop of a
 real extract at 2 m per cell (Kotka by default: 1024^2 is 2 km x 2 km, nearly the whole extract).
@@ -28,10 +28,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 CASE = r"""
 import json, resource, sys, time
 import numpy as np
-from repro.cities import import_map
-from repro.metric import default_top_m
-from repro.placement import Problem, place
-from repro.tiles import halo_cells, merge_tiles, plan_tiles, run_tile
+from repro.geodata.cities import import_map
+from repro.geodata.metric import default_top_m
+from repro.placement.problem import Problem, place
+from repro.city.tiles import halo_cells, merge_tiles, plan_tiles, run_tile
 source, n, range_m, gib, mode, tile_m, tile_target = (sys.argv[1], int(sys.argv[2]), float(sys.argv[3]),
                                                       float(sys.argv[4]), sys.argv[5], float(sys.argv[6]), float(sys.argv[7]))
 cell = 2.0
@@ -53,7 +53,7 @@ if mode == "single":
     out.update(build_s=t1 - t0, place_s=time.perf_counter() - t1, sensors=r.n_sensors, stop=r.stop_reason,
                coverage=float(r.final()[-1]), ceiling=float(p.ceiling[-1]))
 else:
-    tiles = plan_tiles(h.shape, int(round(tile_m / cell)), halo_cells(range_m, cell))
+    tiles = plan_tiles(h.shape, int(round(tile_m / cell)), halo_cells(range_m / cell))
     results = []
     for t in tiles:
         results.append(run_tile(h, top, mount, rng, t, k=3, target=tile_target, target_of="ceiling", eps=0.01, seed=0,

@@ -17,7 +17,7 @@ city:                         # the README's worked example on a real neighbourh
   k: 3
   target: 0.9
   mount_m: 4                  # street poles
-city_tiles:                   # `snakemake -j2 city`: a whole city in tiles (rules/tiles.smk, repro.tiles)
+city_tiles:                   # `snakemake -j2 city`: a whole city in tiles (rules/tiles.smk, repro.city.tiles)
   heights: null               # a map bundle (repro import's .npy, its sidecar beside it); null: import `source`
   source: bundled:kotka       # imported at cell_m when heights is null: pyrosm's Kotka, about 2.2 km x 2.2 km
   cell_m: 2
@@ -84,7 +84,7 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     channels_last: true
     bf16: false
   torch_threads: 2  # torch threads of training and inference, fixed whatever -j gives a rule: the
-                              # networks' bits depend on it (see repro.surrogate.train)
+                              # networks' bits depend on it (see repro.learned.train)
   study_batches: 2            # greedy with each network on the study's maps
   example_eps: 0.01
 notebooks:

@@ -17,7 +17,7 @@ def calib_crops(src):
     if src != "real":
         return list(C["crops"])
     if src not in _CALIB_CROPS:
-        from repro.environments import source_masks_fit
+        from repro.maps.environments import source_masks_fit
 
         _CALIB_CROPS[src] = [c for c in C["crops"] if source_masks_fit(CALIB_SOURCES[src], c)[0]]
     return _CALIB_CROPS[src]
@@ -44,7 +44,7 @@ rule calib_batch:
     resources:
         **rule_resources("calib_batch"),
     shell:
-        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.c[n_batches]} "
+        "{params.env} repro study batch --batch {wildcards.batch} --n-batches {params.c[n_batches]} "
         "--n-maps {params.n_maps} --map-seed {params.c[map_seed]} --size {params.c[map_size]} "
         "--crop-px {wildcards.crop} --source {params.source:q} --methods {params.methods} --where street "
         "--k {params.c[k]} --eps {params.c[eps]} --max-sensors {params.c[max_sensors]} "

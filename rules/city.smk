@@ -27,5 +27,5 @@ rule city_example:
         "{params.env} repro place --heights {output.heights} --k {params.c[k]} --target {params.c[target]} "
         "--mount-m {params.c[mount_m]} --quiet --geojson {output.geojson} --out {output.result} && "
         "{params.env} repro coverage --heights {output.heights} --sensors {output.result} --raster {output.raster} && "
-        "{params.env} python -m repro.plots city {output.heights} {output.result} {output.raster} {output.figure} "
-        "{params.c[k]} ) > {log} 2>&1"
+        "{params.env} repro report city-figure --heights {output.heights} --sensors {output.result} "
+        "--raster {output.raster} --k {params.c[k]} --out {output.figure} ) > {log} 2>&1"

@@ -4,25 +4,27 @@ import json
 import shlex
 
 from repro.analyses import REGISTRY
-from repro.report import PLOTLY_JS, stamp
+from repro.analyses.reporting import PLOTLY_JS, stamp
+from repro.base.errors import ReproError
+from repro.maps.environments import crop_for_scale
 
 def _derive_crops(cfg):
     """Every sampled map's crop (source pixels of 1 m per side) from the one scale,
-    ``map_scale_m`` (metres per cell): crop_px = map_size * map_scale_m, a whole number."""
+    ``map_scale_m`` (metres per cell): repro.maps.environments.crop_for_scale, the one conversion."""
     scale = cfg["map_scale_m"]
     sections = {"map": ("size", cfg["map"]), "study": ("map_size", cfg["study"]),
                 "surrogate": ("map_size", cfg["surrogate"])}
     sections.update({f"notebooks.{n}": ("map_size", cfg["notebooks"][n]) for n in ("visibility", "bounds")
                      if "map_size" in cfg["notebooks"].get(n, {})})
     for name, (key, sec) in sections.items():
-        crop = sec[key] * scale
-        if abs(crop - round(crop)) > 1e-9:
-            raise ValueError(f"{name}.{key} = {sec[key]} times map_scale_m = {scale} is {crop:g} source pixels, not a "
-                             f"whole number: choose a map_scale_m that makes it one")
+        try:
+            crop = crop_for_scale(sec[key], scale, f"{name}.{key}")
+        except ReproError as err:
+            raise ValueError(str(err)) from None
         items = list(sec.items())  # crop_px right after the size (the order a rule's params print in)
         at = [k for k, _ in items].index(key) + 1
         sec.clear()
-        sec.update(items[:at] + [("crop_px", int(round(crop)))] + items[at:])
+        sec.update(items[:at] + [("crop_px", crop)] + items[at:])
 
 
 _derive_crops(config)

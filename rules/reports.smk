@@ -127,7 +127,7 @@ rule plotly_js:
     resources:
         **rule_resources("plotly_js"),
     shell:
-        "python -m repro.report plotly-js --out {output} > {log} 2>&1"
+        "repro report plotly-js --out {output} > {log} 2>&1"
 
 
 def optional_state(path):
@@ -158,6 +158,6 @@ rule index:
     resources:
         **rule_resources("index"),
     shell:
-        "python -m repro.report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
+        "repro report index --claims {input.claims} --reports {input.reports} --profile {PROFILE} "
         "--optional-claims {params.optional} --commit {COMMIT} --note {params.note:q} --results-dir {RES} "
         "--out {output} > {log} 2>&1"

@@ -24,7 +24,7 @@ rule study_batch:
     resources:
         **rule_resources("study_batch"),
     shell:
-        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {params.s[n_batches]} "
+        "{params.env} repro study batch --batch {wildcards.batch} --n-batches {params.s[n_batches]} "
         "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "
         "--crop-px {params.s[crop_px]} --source {params.s[source]} --methods {params.methods} "
         "--spread-methods {params.spread} --spread-seeds {params.spread_seeds} --where {wildcards.where} "

@@ -24,7 +24,7 @@ rule surrogate_data:
     resources:
         **rule_resources("surrogate_data"),
     shell:
-        "{params.env} python -m repro.surrogate data --out {params.folder} --name {wildcards.ds} "
+        "{params.env} repro surrogate data --out {params.folder} --name {wildcards.ds} "
         "--eps {params.d[eps]} --n-maps {params.d[n_maps]} --map-seed {params.d[map_seed]} "
         "--size {params.n[map_size]} --crop-px {params.n[crop_px]} --source {params.n[source]} "
         "--val-fraction {params.n[val_fraction]} --split-seed {params.n[split_seed]} --target {params.n[target]} "
@@ -45,7 +45,7 @@ rule surrogate_plus:
     resources:
         **rule_resources("surrogate_plus"),
     shell:
-        "python -m repro.surrogate plus --out {params.folder}/dplus --d0 {params.folder}/d0 --deps {params.folder}/deps "
+        "repro surrogate plus --out {params.folder}/dplus --d0 {params.folder}/d0 --deps {params.folder}/deps "
         "--seed {params.seed} > {log} 2>&1 && cp {params.folder}/dplus/manifest.json {output}"
 
 
@@ -71,7 +71,7 @@ rule surrogate_train:
     resources:
         **rule_resources("surrogate_train"),
     shell:
-        "{params.env} python -m repro.surrogate train --data {params.data} --out {params.folder} "
+        "{params.env} repro surrogate train --data {params.data} --out {params.folder} "
         "--config {params.config} --epochs {params.t[epochs]} --batch-size {params.t[batch_size]} --lr {params.t[lr]} "
         "--seed {params.t[seed]} --val-eps {params.t[val_eps]} --norm {params.t[norm]} --restart-if-changed "
         "{params.max_train}{params.flags} "
@@ -102,7 +102,7 @@ rule surrogate_study:
     resources:
         **rule_resources("surrogate_study"),
     shell:
-        "{params.env} python -m repro.study batch --batch {wildcards.batch} --n-batches {N[study_batches]} "
+        "{params.env} repro study batch --batch {wildcards.batch} --n-batches {N[study_batches]} "
         "--n-maps {params.s[n_maps]} --map-seed {params.s[map_seed]} --size {params.s[map_size]} "
         "--crop-px {params.s[crop_px]} --source {params.s[source]} --methods {params.methods} "
         "--models {params.models} --table no --where street "

@@ -1,4 +1,4 @@
-# `snakemake -j2 city`: a whole city in tiles (repro.tiles). A map bundle (city_tiles.heights, or
+# `snakemake -j2 city`: a whole city in tiles (repro.city.tiles). A map bundle (city_tiles.heights, or
 # city_tiles.source imported at cell_m) is cut into tiles with a halo of the sensors' range; each
 # tile is placed as its own job (round 1), then lazy greedy over the union of the tiles' sensors on
 # the whole map (round 2, GreeDi) gives the sensors, exported for GIS, and their coverage raster.
@@ -17,7 +17,7 @@ def _tiles_name():
 
 TILED = f"{RES}/city_tiles/{_tiles_name()}"
 TILES_MAP = T["heights"] or f"{TILED}/map.npy"
-# the placement options every tile and the merge share (python -m repro.tiles place | merge)
+# the placement options every tile and the merge share (repro tiles place | merge)
 TILE_FLAGS = (f"--k {T['k']} --target {T['target']} --target-of {T['target_of']} --eps {T['eps']} --seed {T['seed']} "
               f"--mount-m {T['mount_m']} --max-range-m {T['max_range_m']}"
               + (f" --tile-target {T['tile_target']}" if T.get("tile_target") else ""))
@@ -49,7 +49,7 @@ checkpoint city_plan:
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_plan.log",
     shell:
-        "python -m repro.tiles plan --heights {input} --tile-m {params.t[tile_m]} "
+        "repro tiles plan --heights {input} --tile-m {params.t[tile_m]} "
         "--max-range-m {params.t[max_range_m]} --out {output} > {log} 2>&1"
 
 
@@ -71,7 +71,7 @@ rule city_tile:
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_tile_{{tile}}.log",
     shell:
-        "{params.env} python -m repro.tiles place --plan {input.plan} --tile {wildcards.tile} --heights {input.heights} "
+        "{params.env} repro tiles place --plan {input.plan} --tile {wildcards.tile} --heights {input.heights} "
         "{params.flags} --max-memory-gib {params.gib} --quiet --out {output} > {log} 2>&1"
 
 
@@ -102,7 +102,7 @@ rule city_merge:
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_merge.log",
     shell:
-        "{params.env} python -m repro.tiles merge --plan {input.plan} --tiles {input.tiles} --heights {input.heights} "
+        "{params.env} repro tiles merge --plan {input.plan} --tiles {input.tiles} --heights {input.heights} "
         "{params.flags} --max-memory-gib {params.gib} --quiet --geojson {output.geojson} --gpkg {output.gpkg} "
         "--out {output.result} > {log} 2>&1"
 

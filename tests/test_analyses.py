@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from repro import report
+from repro.analyses import reporting as report
 from repro.analyses import (ANALYSES, CLASSES, DERIVED, INPUT_GROUPS, METHOD_LABELS, REGISTRY, ClaimSpec, analysis_of,
                             claim_spec, method_label)
 from repro.analyses.claims import example_status, fmt
@@ -175,7 +175,10 @@ def test_profiles_hold_only_what_they_change():
 def test_the_workflow_derives_every_crop_from_the_one_scale():
     src = (ROOT / "rules" / "common.smk").read_text()
     start, end = src.index("def _derive_crops"), src.index("_derive_crops(config)")
-    ns = {}
+    from repro.base.errors import ReproError
+    from repro.maps.environments import crop_for_scale
+
+    ns = {"ReproError": ReproError, "crop_for_scale": crop_for_scale}
     exec(src[start:end], ns)
     cfg = {"map_scale_m": 2, "map": {"size": 48, "seed": 7}, "study": {"n_maps": 3, "map_size": 32, "map_seed": 1},
            "surrogate": {"map_size": 32}, "notebooks": {"bounds": {"map_size": 24, "k": 3}}}

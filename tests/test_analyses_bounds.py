@@ -8,8 +8,8 @@ import pytest
 
 from repro.analyses import REGISTRY
 from repro.analyses import bounds as A
-from repro.coverage import objective, order_volumes, psi_of
-from repro.errors import ReproError
+from repro.engine.objective import objective, order_volumes, psi_of
+from repro.base.errors import ReproError
 
 
 def _viol(dec=0, const=0, inc=5, mono=0, agree=True):
@@ -145,7 +145,7 @@ def test_theorem_optima_equal_brute_force_and_greedy_starts_optimal(tiny):
 def test_theorem_without_a_proven_optimum_is_not_yet(tiny):
     t = A.theorem(tiny, 1, 2, [0.0], 30, seeds=(0,))
     t.optima = {1: {"optimal": False, "f": 0.1, "message": "not proven optimal within the time limit"}}
-    from repro import bounds as bd
+    from repro.placement import theory as bd
 
     t.checks = {(0.0, 0): bd.check_bound(np.array([0.1, 0.2]), t.optima, 0.0)}
     t.proven_l, t.excluded = [], {1: "not proven optimal within the time limit"}

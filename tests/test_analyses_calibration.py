@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from repro import calibration as cal
+from repro.analyses import scales as cal
 from repro.analyses import calibration as A
 from repro.analyses import method_label
 
@@ -177,7 +177,7 @@ def test_a_tiny_sweep_end_to_end(tiny):
     assert runs.sources == ["synthetic", "real"] and runs.crops == {"synthetic": [32, 64], "real": [32, 64]}
     assert set(runs.summary["method"]) == set(A.METHODS) and runs.map_size == 16
     assert sc.best in (32, 64) and cmp.common == [32, 64] and cmp.crop == sc.best
-    # the verdict at the chosen crop is repro.calibration's rule on its table, with the capacity check
+    # the verdict at the chosen crop is repro.analyses.scales's rule on its table, with the capacity check
     v = cal.verdict(cmp.tables[cmp.crop], cal.REL_TOL, cal.KS_TOL, cmp.capacity, 10)
     assert v == cmp.verdict and cmp.capacity == cal.independent_crops(REAL, cmp.crop)
     ev = A.every_scale_table(cmp)

@@ -13,10 +13,10 @@ from matplotlib.figure import Figure
 from conftest import blocky_map
 from repro.analyses import REGISTRY, method_label
 from repro.analyses import examples as A
-from repro.environments import sample_environment
-from repro.placement import Problem, place
-from repro.plots import order_at_height
-from repro.visibility import viewshed
+from repro.maps.environments import sample_environment
+from repro.placement.problem import Problem, place
+from repro.analyses.plots import order_at_height
+from repro.engine.viewsheds import viewshed
 
 matplotlib.use("Agg")
 
@@ -105,7 +105,7 @@ def test_order_of_points_counts_the_sensors_that_see_each_free_point_brute_force
     assert all(Z > h[R, C])
     for (r, c, z, o) in zip(R, C, Z, order):
         assert o == sum(z > g[r, c] for g in gs)
-    # the same count as the horizontal slice of repro.plots at one of the heights
+    # the same count as the horizontal slice of repro.analyses.plots at one of the heights
     z0 = zs[2]
     sl = order_at_height(gs, h, z0)
     at = Z == z0

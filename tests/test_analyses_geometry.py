@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from repro.analyses import geometry as A
-from repro.surrogate.data import PAPER_SIZES, Manifest, SampleRef
+from repro.learned.data import PAPER_SIZES, Manifest, SampleRef
 
 SHAPE = (4, 4, 4)  # channels, rows, cols
 F = int(np.prod(SHAPE))

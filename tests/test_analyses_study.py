@@ -12,13 +12,13 @@ import pandas as pd
 import pytest
 from scipy.stats import wilcoxon
 
-from repro import study as runner
+from repro.analyses import batches as runner
 from repro.analyses import REGISTRY, method_label
 from repro.analyses import study as A
 
 
 # ---------------------------------------------------------------------------------------------
-# Synthetic study tables, in the schema of repro.study.run_batch
+# Synthetic study tables, in the schema of repro.analyses.batches.run_batch
 # ---------------------------------------------------------------------------------------------
 
 

@@ -10,14 +10,14 @@ import pytest
 import torch
 
 from conftest import blocky_map
-from repro import coverage as cv
+from repro.engine import objective as cv
 from repro.analyses import METHOD_LABELS, REGISTRY, method_label
 from repro.analyses import surrogate as A
-from repro.environments import sample_environment
-from repro.surrogate.data import LABEL_WEIGHTS, PAPER_SIZES, build_dataset, load_manifest
-from repro.surrogate.infer import Surrogate
-from repro.surrogate.model import FCDenseNet, TiramisuConfig
-from repro.visibility import viewshed
+from repro.maps.environments import sample_environment
+from repro.learned.data import LABEL_WEIGHTS, PAPER_SIZES, build_dataset, load_manifest
+from repro.learned.infer import Surrogate
+from repro.learned.model import FCDenseNet, TiramisuConfig
+from repro.engine.viewsheds import viewshed
 
 TINY = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
                       out_chans_first_conv=8)
@@ -250,8 +250,8 @@ def test_example_verdict_is_the_one_rule():
 
 
 def _sample(man, i):
-    from repro.environments import study_map
-    from repro.surrogate.data import sample_refs
+    from repro.maps.environments import study_map
+    from repro.learned.data import sample_refs
 
     ref = sample_refs(man)[i]
     x, y, m = (np.load(getattr(ref, k), mmap_mode="r")[ref.row] for k in ("x", "y", "mask"))
@@ -305,7 +305,7 @@ def test_weights_verdict_flips_when_the_labels_are_wrong(dataset):
 
 
 def test_paper_parameter_count():
-    from repro.surrogate.model import PAPER, n_parameters
+    from repro.learned.model import PAPER, n_parameters
 
     assert n_parameters(FCDenseNet(PAPER)) == A.PAPER_PARAMETERS
 
@@ -352,11 +352,11 @@ def test_timing_verdict_and_row():
 
 
 def test_measure_timing_runs_rounds_and_keeps_the_median_one():
-    from repro.surrogate.model import TiramisuConfig
+    from repro.learned.model import TiramisuConfig
 
     tiny = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
                           out_chans_first_conv=8)
-    from repro.environments import sample_environment
+    from repro.maps.environments import sample_environment
 
     tm = A.measure_timing(sample_environment(32, 1, crop_px=64).heights, tiny, repeats=1, rounds=3)
     assert len(tm.rounds) == 3 and tm.ratios[1] == sorted(r[1] for r in tm.rounds)[1]

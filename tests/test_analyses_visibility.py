@@ -7,10 +7,10 @@ import pytest
 
 from repro.analyses import REGISTRY
 from repro.analyses import visibility as A
-from repro.coverage import free_volume
-from repro.environments import Environment, sample_environment
-from repro.errors import ReproError
-from repro.visibility import candidate_cells, viewshed, viewshed_r3, visibility_2d
+from repro.engine.objective import free_volume
+from repro.maps.environments import Environment, sample_environment
+from repro.base.errors import ReproError
+from repro.engine.viewsheds import candidate_cells, viewshed, viewshed_r3, visibility_2d
 
 
 def _env(heights, seed=0):

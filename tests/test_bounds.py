@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import blocky_map
-from repro import bounds as bd
-from repro import coverage as cv
-from repro.errors import ReproError
-from repro.placement import Problem, place
-from repro.visibility import candidate_cells, total_viewshed
+from repro.placement import theory as bd
+from repro.engine import objective as cv
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
+from repro.engine.viewsheds import candidate_cells, total_viewshed
 
 K = 3
 W = cv.default_weights(K)
@@ -180,7 +180,7 @@ def test_violation_counts(table20, one_thread):
 
 
 def test_violation_counts_see_a_broken_kernel(table20, monkeypatch, one_thread):
-    """The counts come from repro.coverage: break its gain kernel and they show it."""
+    """The counts come from repro.engine.objective: break its gain kernel and they show it."""
     real_gains, real_objective = cv.gains_from_table, cv.objective
 
     def shifted(table, psi, top=1.0, idx=None):  # a kernel reading Psi one row off

@@ -4,12 +4,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from repro import calibration as cal
-from repro import study
-from repro.environments import STOREY_M, sample_environment
-from repro.errors import ReproError
-from repro.placement import Problem, place
-from repro.visibility import candidate_cells, total_viewshed, viewshed_r3
+from repro.analyses import scales as cal
+from repro.analyses import batches as study
+from repro.maps.environments import STOREY_M, sample_environment
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
+from repro.engine.viewsheds import candidate_cells, total_viewshed, viewshed_r3
 
 
 def test_distance_is_zero_at_the_paper():

@@ -8,8 +8,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from repro import cities, metric
-from repro.cli import main
+from repro.geodata import cities
+from repro.geodata import metric
+from repro.interfaces.cli import main
 
 gpd = pytest.importorskip("geopandas")
 rasterio = pytest.importorskip("rasterio")

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from conftest import read_only_folder
-from repro.cli import main
-from repro.coverage import coverage_fractions, psi_of
-from repro.visibility import viewshed
+from repro.interfaces.cli import main
+from repro.engine.objective import coverage_fractions, psi_of
+from repro.engine.viewsheds import viewshed
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "repro.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "repro", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_round_trip(tmp_path):
@@ -102,7 +102,7 @@ def test_argparse_errors_exit_2(tmp_path):
 
 
 def test_failed_write_leaves_old_file(tmp_path, monkeypatch):
-    from repro import io
+    from repro.base import files as io
 
     dest = tmp_path / "out.npy"
     np.save(dest, np.arange(3))
@@ -447,8 +447,8 @@ def test_outputs_that_cannot_be_written(tmp_path, capsys, cmd):
 
 
 def test_atomic_path_read_only_folder_is_a_repro_error(tmp_path):
-    from repro import io
-    from repro.errors import ReproError
+    from repro.base import files as io
+    from repro.base.errors import ReproError
 
     with read_only_folder(tmp_path):
         with pytest.raises(ReproError, match="cannot write"):
@@ -489,7 +489,8 @@ def test_sensors_file_not_utf8_or_a_folder(tmp_path, capsys):
 
 
 def _study(tmp_path, *extra):
-    from repro.study import _main
+    def _main(argv):
+        return main(["study", *argv])
 
     base = {"--batch": "0", "--n-batches": "1", "--n-maps": "2", "--size": "16", "--crop-px": "32",
             "--methods": "lazy", "--summary": str(tmp_path / "out" / "s.parquet"),
@@ -515,7 +516,7 @@ def _study(tmp_path, *extra):
 )
 def test_study_batch_bad_input(tmp_path, capsys, extra, match):
     rc = _study(tmp_path, *extra)
-    _one_error(capsys, rc, match, prefix="python -m repro.study: error:")
+    _one_error(capsys, rc, match, prefix="repro study: error:")
     assert _files(tmp_path) == []
 
 
@@ -529,14 +530,12 @@ def test_study_batch_outputs_that_cannot_be_written(tmp_path, capsys):
                          ([f"--summary={tmp_path / 'ro' / 's.parquet'}"], "cannot write")]:
         with read_only_folder(tmp_path / "ro"):
             rc = _study(tmp_path, *extra)
-        _one_error(capsys, rc, match, prefix="python -m repro.study: error:")
+        _one_error(capsys, rc, match, prefix="repro study: error:")
         assert _files(tmp_path) == ["afile", "ro"]
 
 
 def _surrogate(*argv):
-    from repro.surrogate.__main__ import main as smain
-
-    return _main_rc(list(argv), smain)
+    return _main_rc(list(argv), lambda a: main(["surrogate", *a]))
 
 
 def _manifest(folder, name, seeds, complete=True, eps=0.0, files=False):
@@ -569,14 +568,14 @@ def test_surrogate_data_bad_input(tmp_path, capsys):
                          (["--n-maps", "3", "--crop-px", "4096"], "--crop-px"),
                          (["--n-maps", "3", "--eps", "nan"], "eps"),
                          (["--n-maps", "3", "--source", "masks:/no/such"], "does not exist")]:
-        _one_error(capsys, _surrogate(*base, *extra), match, prefix="python -m repro.surrogate: error:")
+        _one_error(capsys, _surrogate(*base, *extra), match, prefix="repro surrogate: error:")
         assert _files(tmp_path) == []
     (tmp_path / "ds").mkdir()
     (tmp_path / "ds" / "manifest.json").write_text("{corrupt")
-    _one_error(capsys, _surrogate(*base, "--n-maps", "3"), "valid JSON", prefix="python -m repro.surrogate: error:")
+    _one_error(capsys, _surrogate(*base, "--n-maps", "3"), "valid JSON", prefix="repro surrogate: error:")
     _manifest(tmp_path / "ds", "d0", [0, 1])  # another setup: built with other parameters
     _one_error(capsys, _surrogate(*base, "--n-maps", "3"), "other parameters",
-               prefix="python -m repro.surrogate: error:")
+               prefix="repro surrogate: error:")
     assert _files(tmp_path) == ["ds", "ds/manifest.json"]
 
 
@@ -601,7 +600,7 @@ def test_surrogate_plus_bad_manifests(tmp_path, capsys, corrupt, match):
         (d0 / "manifest.json").write_text(corrupt)
     before = _files(tmp_path)
     rc = _surrogate("plus", "--out", str(tmp_path / "dplus"), "--d0", str(d0), "--deps", str(tmp_path / "deps"))
-    _one_error(capsys, rc, match, prefix="python -m repro.surrogate: error:")
+    _one_error(capsys, rc, match, prefix="repro surrogate: error:")
     assert _files(tmp_path) == before
 
 
@@ -614,12 +613,12 @@ def test_surrogate_train_bad_input(tmp_path, capsys):
                          (["--config", '{"down_blocks": [2, 2], "up_blocks": [2]}'], "same length"),
                          (["--epochs", "0"], "--epochs"), (["--lr", "nan"], "learning rate"),
                          (["--max-train", "0"], "--max-train"), (["--device", "tpu9"], "device")]:
-        _one_error(capsys, _surrogate(*base, *extra), match, prefix="python -m repro.surrogate: error:")
+        _one_error(capsys, _surrogate(*base, *extra), match, prefix="repro surrogate: error:")
         assert _files(tmp_path) == before
     (tmp_path / "ds" / "map00001.x.npy").write_bytes(b"garbage")
-    _one_error(capsys, _surrogate(*base), "map00001.x.npy", prefix="python -m repro.surrogate: error:")
+    _one_error(capsys, _surrogate(*base), "map00001.x.npy", prefix="repro surrogate: error:")
     rc = _surrogate("train", "--data", str(tmp_path / "nothere"), "--out", str(tmp_path / "net"), "--epochs", "1")
-    _one_error(capsys, rc, "does not exist", prefix="python -m repro.surrogate: error:")
+    _one_error(capsys, rc, "does not exist", prefix="repro surrogate: error:")
     assert not (tmp_path / "net").exists()
 
 
@@ -633,14 +632,15 @@ def test_surrogate_train_bad_input(tmp_path, capsys):
     ],
 )
 def test_report_index_bad_claims(tmp_path, capsys, text, match):
-    from repro.report import main as rmain
+    def rmain(argv):
+        return main(["report", *argv])
 
     c = tmp_path / "c.json"
     if text is not None:
         c.write_text(text)
     rc = _main_rc(["index", "--claims", str(c), "--profile", "ci", "--commit", "abc", "--out",
                    str(tmp_path / "index.html")], rmain)
-    _one_error(capsys, rc, match, prefix="python -m repro.report: error:")
+    _one_error(capsys, rc, match, prefix="repro report: error:")
     assert not (tmp_path / "index.html").exists()
     rc = _main_rc(["index", "--profile", "ci", "--commit", "abc", "--out", str(tmp_path / "no" / "i.html")], rmain)
-    _one_error(capsys, rc, "does not exist", prefix="python -m repro.report: error:")
+    _one_error(capsys, rc, "does not exist", prefix="repro report: error:")

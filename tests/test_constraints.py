@@ -1,4 +1,4 @@
-"""Placement constraints from files (repro.constraints): candidate masks (.npy, GeoTIFF, vector)
+"""Placement constraints from files (repro.geodata.constraints): candidate masks (.npy, GeoTIFF, vector)
 and fixed sensors (.json, .npy, .csv, vector), each format and each error."""
 
 import json
@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from repro.constraints import FIXED_FORMATS, MASK_FORMATS, read_fixed, read_mask
-from repro.errors import ReproError
-from repro.metric import MapMeta, cell_centres
+from repro.geodata.constraints import FIXED_FORMATS, MASK_FORMATS, read_fixed, read_mask
+from repro.base.errors import ReproError
+from repro.geodata.metric import MapMeta, cell_centres
 
 gpd = pytest.importorskip("geopandas")
 rasterio = pytest.importorskip("rasterio")
@@ -478,8 +478,8 @@ def test_fixed_gpkg_shp_utm(tmp_path, meta):
 
 
 def test_fixed_roundtrip_repro_sensor_files(tmp_path, meta):
-    """The sensor files repro.georef writes read back to the same cells."""
-    from repro import georef
+    """The sensor files repro.geodata.georef writes read back to the same cells."""
+    from repro.geodata import georef
 
     sensors = np.array([[0, 0], [7, 11], [19, 29]])
     table = georef.sensor_table(meta, sensors, 0.0, [0.1, 0.1, 0.1], [[0.1], [0.2], [0.3]],

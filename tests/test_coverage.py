@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import blocky_map
-from repro import coverage as cv
-from repro.errors import ReproError
-from repro.visibility import candidate_cells, total_viewshed
+from repro.engine import objective as cv
+from repro.base.errors import ReproError
+from repro.engine.viewsheds import candidate_cells, total_viewshed
 
 
 def _table(h, sensor_height=0.0):

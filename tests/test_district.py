@@ -4,11 +4,11 @@ budget, a mount per kind of place; each against brute force on small maps."""
 import numpy as np
 import pytest
 
-from repro import coverage as cv
-from repro.environments import sample_environment
-from repro.errors import ReproError
-from repro.placement import Problem, place
-from repro.visibility import candidate_cells, total_viewshed, viewshed
+from repro.engine import objective as cv
+from repro.maps.environments import sample_environment
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
+from repro.engine.viewsheds import candidate_cells, total_viewshed, viewshed
 
 W = cv.default_weights(3)
 
@@ -204,7 +204,7 @@ def test_region_without_free_volume():
 
 
 def _run(argv, capsys):
-    from repro.cli import main
+    from repro.interfaces.cli import main
 
     rc = main([str(a) for a in argv])
     out = capsys.readouterr()
@@ -278,8 +278,8 @@ def test_cli_metric_constraints_and_exports(tmp_path, capsys):
         r["metric"]["free_volume_m3"] / (r["metric"]["m_per_unit"] ** 3) * (W @ np.asarray(r["coverage"][-1])),
         rel=1e-9)
     # the region as a polygon: the cells whose centres are inside, counted alone
-    from repro.constraints import read_mask
-    from repro.metric import load_meta
+    from repro.geodata.constraints import read_mask
+    from repro.geodata.metric import load_meta
 
     reg = read_mask(tmp_path / "sq.geojson", np.load(npy).shape, load_meta(npy, np.load(npy).shape), "--region")
     assert r["parameters"]["region_cells"] == int(reg.sum()) > 0
@@ -337,9 +337,9 @@ def test_budget_spent_on_fixed_keeps_the_parameters(h):
     assert r.sensors == [] and r.parameters["eps"] == 0.02 and r.parameters["seed"] == 7
     with pytest.raises(ReproError, match="unknown method"):
         place(p, "nope", budget=2)
-    with pytest.raises(ReproError, match="pass repro.surrogate.greedy.surrogate_greedy"):
+    with pytest.raises(ReproError, match="pass repro.learned.net_greedy.surrogate_greedy"):
         place(p, "surrogate", budget=2)  # placement knows no network: the network greedy is passed as the method
-    from repro.surrogate.greedy import surrogate_greedy
+    from repro.learned.net_greedy import surrogate_greedy
 
     with pytest.raises(ReproError, match="needs a trained network"):
         place(p, surrogate_greedy, budget=2)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from repro.environments import (
+from repro.maps.environments import (
     crop_mask,
     heights_from_mask,
     label_buildings,
@@ -15,7 +15,7 @@ from repro.environments import (
     sample_environment,
     validate_heights,
 )
-from repro.errors import ReproError
+from repro.base.errors import ReproError
 
 
 def _tile(seed=0, size=300):
@@ -97,7 +97,7 @@ def test_mask_errors(tmp_path):
 
 
 def test_sources_checked_and_osm_scale():
-    from repro.environments import DEFAULT_REAL, check_map_scale, check_source
+    from repro.maps.environments import DEFAULT_REAL, check_map_scale, check_source
 
     for ok in ("synthetic", "masks:somewhere", DEFAULT_REAL, "osm:bubenec"):
         assert check_source(ok) == ok
@@ -146,3 +146,13 @@ def test_obstacles_2d():
     assert 0.02 < a.mean() < 0.5
     assert np.array_equal(a, random_obstacles_2d(48, seed=1))
     assert not a[0].any() and not a[-1].any()
+
+
+def test_a_map_scale_becomes_pixels_in_one_place():
+    from repro.base.errors import ReproError
+    from repro.maps.environments import crop_for_scale, sample_environment
+
+    assert crop_for_scale(128, 2) == 256 and crop_for_scale(64, 1.5) == 96
+    assert sample_environment(32, 0, crop_px=crop_for_scale(32, 2)).meta["metres_per_cell"] == 2
+    with pytest.raises(ReproError, match="not a whole number"):
+        crop_for_scale(128, 0.3)

@@ -2,8 +2,8 @@
 
 Every ``repro`` command (map, import, viewshed, place, coverage, and the metric flags of a map
 bundle) and every ``python -m`` entry point the
-workflow's rules call (``repro.study batch``, ``repro.surrogate data | plus | train``,
-``repro.report index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
+workflow's rules call (``repro.analyses.batches batch``, ``repro.learned data | plus | train``,
+``repro.analyses.reporting index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
 inf, negative and huge values, empty, truncated and non-array files, malformed JSON and
 manifests, missing or unreadable paths, outputs into missing or read-only folders. Each case
 must end with exit code 2 and one line on stderr (argparse's usage block aside), no traceback,
@@ -36,20 +36,21 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import read_only_folder
-from repro import cli, report, study
-from repro import tiles as tiles_cli
-from repro.surrogate import __main__ as surrogate_cli
+from repro.analyses import reporting as report
+from repro.city import tiles as tiles_cli
+from repro.interfaces import cli
 
-ENTRY = {
-    "repro": cli.main,
-    "python -m repro.study": study._main,
-    "python -m repro.surrogate": surrogate_cli.main,
-    "python -m repro.report": report.main,
-    "python -m repro.tiles": tiles_cli.main,
-}
-MODULE = {"repro": "repro.cli", "python -m repro.study": "repro.study",
-          "python -m repro.surrogate": "repro.surrogate", "python -m repro.report": "repro.report",
-          "python -m repro.tiles": "repro.tiles"}
+
+def _entry(prog: str):
+    """The command tree in-process, for the commands under ``prog`` (``repro study``: study ...)."""
+    words = prog.split()[1:]
+    return lambda argv: cli.main([*words, *argv])
+
+
+PROGS = ("repro", "repro study", "repro surrogate", "repro report", "repro tiles")
+ENTRY = {prog: _entry(prog) for prog in PROGS}
+#: the same as real processes: python -m repro WORDS ...
+MODULE = {prog: ["repro", *prog.split()[1:]] for prog in PROGS}
 PLAIN_METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
 
 TRIED: Counter = Counter()  # bad inputs tried, per entry point and command
@@ -186,7 +187,9 @@ def kernel_signatures() -> int:
     """How many compiled signatures the numba kernels of the package have (in this process)."""
     import numba
 
-    from repro import coverage, placement, visibility
+    from repro.engine import objective as coverage
+    from repro.placement import problem as placement
+    from repro.engine import viewsheds as visibility
 
     return sum(len(f.signatures) for m in (visibility, coverage, placement) for f in vars(m).values()
                if isinstance(f, numba.core.registry.CPUDispatcher))
@@ -861,7 +864,7 @@ def test_fuzz_metric_flags(base, case):
 
 
 # --------------------------------------------------------------------------------------------
-# python -m repro.study batch
+# repro study batch
 # --------------------------------------------------------------------------------------------
 
 
@@ -953,7 +956,7 @@ def study_case(draw):
             key = draw(st.sampled_from(["--summary", "--traces"]))
             args[key], ro = bad_out(kind, "x.parquet")
         which = f"outputs {kind}"
-    return Case("python -m repro.study", ["batch", *opts(args)], files, ro, which)
+    return Case("repro study", ["batch", *opts(args)], files, ro, which)
 
 
 @fuzz(60)
@@ -964,7 +967,7 @@ def test_fuzz_study_batch(base, case):
 
 
 # --------------------------------------------------------------------------------------------
-# python -m repro.surrogate data | plus | train
+# repro surrogate data | plus | train
 # --------------------------------------------------------------------------------------------
 
 
@@ -1106,7 +1109,7 @@ def data_case(draw):
             data["params"]["eps"] = draw(st.sampled_from([0.5, 0.1]))
             files["out/ds/manifest.json"] = json.dumps(data).encode()
             which = "existing other-params"
-    return Case("python -m repro.surrogate", ["data", *opts(args)], files, ro, which, unread)
+    return Case("repro surrogate", ["data", *opts(args)], files, ro, which, unread)
 
 
 @st.composite
@@ -1148,7 +1151,7 @@ def plus_case(draw):
                                  "read-only-sub": ("{d}/ro/dplus", "ro"), "is-d0": ("{d}/d0", None),
                                  "is-deps": ("{d}/deps/", None), "empty": ("", None)}[kind]
             which = f"out {kind}"
-    return Case("python -m repro.surrogate", ["plus", *opts(args)], files, ro, which, unread)
+    return Case("repro surrogate", ["plus", *opts(args)], files, ro, which, unread)
 
 
 BAD_CONFIG = st.one_of(
@@ -1230,7 +1233,7 @@ def train_case(draw):
         else:
             files["out/net/checkpoint.pt"] = draw(st.one_of(st.just(DIR), st.binary(max_size=100)))
             which = "damaged checkpoint"
-    return Case("python -m repro.surrogate", ["train", *opts(args)], files, ro, which, unread)
+    return Case("repro surrogate", ["train", *opts(args)], files, ro, which, unread)
 
 
 @fuzz(45)
@@ -1255,7 +1258,7 @@ def test_fuzz_surrogate_train(base, case):
 
 
 # --------------------------------------------------------------------------------------------
-# python -m repro.report index
+# repro report index
 # --------------------------------------------------------------------------------------------
 
 ROW = {"id": "x", "claim": "c", "paper": "p", "reproduced": "r", "status": "reproduced", "report": "a.html",
@@ -1317,7 +1320,7 @@ def report_case(draw):
     else:
         del args["--profile"]
     argv = ["index", "--claims", *claims, *opts(args)]
-    return Case("python -m repro.report", argv, files, ro, which, unread)
+    return Case("repro report", argv, files, ro, which, unread)
 
 
 @fuzz(45)
@@ -1336,12 +1339,12 @@ REAL = [
          {"h.npy": b"", "out": DIR}, None, "empty .npy"),
     Case("repro", ["map", "--size", "32", "--seed", "-1", "--out", "{d}/out/m.npy"], {"out": DIR}, None,
          "negative seed (argparse)"),
-    Case("python -m repro.study", ["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "2", "--size", "16",
+    Case("repro study", ["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "2", "--size", "16",
                                    "--crop-px", "32", "--thresholds", "0.7,x", "--summary", "{d}/out/s.parquet",
                                    "--traces", "{d}/out/t.parquet"], {"out": DIR}, None, "bad thresholds"),
-    Case("python -m repro.surrogate", ["plus", "--out", "{d}/out/p", "--d0", "{d}/d0", "--deps", "{d}/d0"],
+    Case("repro surrogate", ["plus", "--out", "{d}/out/p", "--d0", "{d}/d0", "--deps", "{d}/d0"],
          {"out": DIR, "d0/manifest.json": b"{corrupt"}, None, "corrupt manifest"),
-    Case("python -m repro.report", ["index", "--claims", "{d}/c.json", "--profile", "ci", "--commit", "x",
+    Case("repro report", ["index", "--claims", "{d}/c.json", "--profile", "ci", "--commit", "x",
                                     "--out", "{d}/out/i.html"], {"out": DIR, "c.json": b'{"id": 1}'}, None,
          "claims not a list"),
 ]
@@ -1354,7 +1357,7 @@ def test_in_process_matches_real_processes(base):
     for case in REAL:
         d = Path(tempfile.mkdtemp(dir=base))
         argv = lay_out(case, d)
-        proc = subprocess.Popen([sys.executable, "-m", MODULE[case.prog], *argv], stdout=subprocess.PIPE,
+        proc = subprocess.Popen([sys.executable, "-m", *MODULE[case.prog], *argv], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         runs.append((case, argv, d, snapshot(d), proc))
     for case, argv, d, before, proc in runs:
@@ -1371,7 +1374,7 @@ def test_in_process_matches_real_processes(base):
 
 
 # --------------------------------------------------------------------------------------------
-# python -m repro.tiles plan | place | merge (the city in tiles)
+# repro tiles plan | place | merge (the city in tiles)
 # --------------------------------------------------------------------------------------------
 
 
@@ -1405,7 +1408,7 @@ def tiles_case(draw):
         args["--heights"] = draw(st.sampled_from(["{d}/plain.npy", "{d}/afile", "{d}/nothing.npy", "{d}/sub"]))
     elif which == "out":
         out = draw(st.sampled_from(["{d}/sub", "{d}/missing/r.json", ""]))
-        return Case("python -m repro.tiles", [cmd, *opts(args), f"--out={out}"], files, None, f"{cmd} out {out}")
+        return Case("repro tiles", [cmd, *opts(args), f"--out={out}"], files, None, f"{cmd} out {out}")
     elif which == "plan" and cmd != "plan":
         args["--plan"] = draw(st.sampled_from(["{d}/afile", "{d}/city.json", "{d}/nothing.json", "{d}/sub",
                                                "{d}/damaged.json"]))
@@ -1431,7 +1434,7 @@ def tiles_case(draw):
     else:  # merge: tile results that are not, or not all
         args["--tiles"] = draw(st.sampled_from(["{d}/afile", "{d}/plan.json", "{d}/nothing.json"]))
     argv = [cmd] + [k if v is None else f"{k}={v}" for k, v in args.items()]
-    return Case("python -m repro.tiles", argv + ["--out", "{d}/r.json"], files, None, f"{cmd} {which}")
+    return Case("repro tiles", argv + ["--out", "{d}/r.json"], files, None, f"{cmd} {which}")
 
 
 @fuzz(50)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from repro import geometry as geo
-from repro.errors import ReproError
-from repro.surrogate.data import SampleRef
+from repro.learned import spectrum as geo
+from repro.base.errors import ReproError
+from repro.learned.data import SampleRef
 
 
 def _refs(tmp_path, name, X):

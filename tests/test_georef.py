@@ -1,4 +1,4 @@
-"""Georeferenced outputs (repro.georef): the sensor table, GeoJSON / GeoPackage / CSV, coverage
+"""Georeferenced outputs (repro.geodata.georef): the sensor table, GeoJSON / GeoPackage / CSV, coverage
 bands, pedestrian counts and GeoTIFFs, read back with the tools a GIS user has."""
 
 import json
@@ -11,11 +11,11 @@ import pytest
 from pyproj import CRS, Transformer
 
 from conftest import blocky_map
-from repro import georef
-from repro.coverage import psi_of
-from repro.errors import ReproError
-from repro.metric import MapMeta, to_units, volume_m3
-from repro.visibility import viewshed
+from repro.geodata import georef
+from repro.engine.objective import psi_of
+from repro.base.errors import ReproError
+from repro.geodata.metric import MapMeta, to_units, volume_m3
+from repro.engine.viewsheds import viewshed
 
 M, N = 20, 30
 CELL = 2.0
@@ -301,7 +301,7 @@ def test_heights_tif_feeds_gdal_viewshed(tmp_path, meta, heights):
     engine's viewshed (in metres): the raster's orientation, transform and units are right."""
     import rasterio
 
-    from repro.metric import cell_centres
+    from repro.geodata.metric import cell_centres
 
     src = georef.write_heights_tif(tmp_path / "h.tif", heights * meta.m_per_unit, meta)
     r, c = np.argwhere(heights == 0)[57]

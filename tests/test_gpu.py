@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from repro.errors import ReproError
-from repro.surrogate.infer import pick_device
+from repro.base.errors import ReproError
+from repro.learned.infer import pick_device
 
 GPU = torch.cuda.is_available()
 
@@ -31,7 +31,7 @@ def test_the_workflow_and_the_cli_leave_the_device_to_auto():
     root = Path(__file__).resolve().parents[1]
     rules = "".join(p.read_text() for p in (root / "rules").glob("*.smk"))
     assert "--device" not in rules
-    from repro.cli import build_parser
+    from repro.interfaces.cli import build_parser
 
     a = build_parser().parse_args(["place", "--heights", "x.npy", "--out", "r.json"])
     assert a.device == "auto"
@@ -39,13 +39,13 @@ def test_the_workflow_and_the_cli_leave_the_device_to_auto():
 
 @pytest.mark.skipif(not GPU, reason="no GPU: torch.cuda.is_available() is False")
 def test_training_and_the_network_greedy_run_on_the_gpu(tmp_path):
-    from repro.environments import sample_environment
-    from repro.placement import Problem, place
-    from repro.surrogate.data import build_dataset
-    from repro.surrogate.greedy import surrogate_greedy
-    from repro.surrogate.infer import load_model
-    from repro.surrogate.model import TiramisuConfig
-    from repro.surrogate.train import train
+    from repro.maps.environments import sample_environment
+    from repro.placement.problem import Problem, place
+    from repro.learned.data import build_dataset
+    from repro.learned.net_greedy import surrogate_greedy
+    from repro.learned.infer import load_model
+    from repro.learned.model import TiramisuConfig
+    from repro.learned.train import train
 
     tiny = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
                           out_chans_first_conv=8)

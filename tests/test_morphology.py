@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from repro import morphology as mo
-from repro.environments import (check_map_scale, check_source, crop_mask, osm_extracts, osm_mask, resample_mask,
+from repro.maps import morphology as mo
+from repro.maps.environments import (check_map_scale, check_source, crop_mask, osm_extracts, osm_mask, resample_mask,
                                 sample_environment)
-from repro.errors import ReproError
+from repro.base.errors import ReproError
 
 S2 = np.sqrt(2.0)
 

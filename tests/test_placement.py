@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import blocky_map
-from repro import coverage as cv
-from repro.environments import sample_environment
-from repro.errors import ReproError
-from repro.placement import Problem, place
+from repro.engine import objective as cv
+from repro.maps.environments import sample_environment
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
 
 
 @pytest.fixture(scope="module")
@@ -226,8 +226,8 @@ def test_errors(maps):
 def test_recorded_gains_sum_to_the_objective(method):
     """Each recorded gain is the increase of f_k its sensor made (not the best candidate's G_k,
     which the (1 - eps) rule may pass over, nor Algorithm 2's order-1 score): they sum to f_k."""
-    from repro import coverage as cv
-    from repro.visibility import total_viewshed
+    from repro.engine import objective as cv
+    from repro.engine.viewsheds import total_viewshed
 
     env = sample_environment(48, 3, crop_px=96)
     p = Problem.build(env.heights, 3)
@@ -240,7 +240,7 @@ def test_recorded_gains_sum_to_the_objective(method):
 def test_top_order_is_a_prefix_of_the_stable_order():
     """The lazy step sorts only the top of its candidates: that prefix must be the full stable
     order's (ties by increasing id), ties at the cut included, whatever k."""
-    from repro.placement import _top_order
+    from repro.placement.problem import _top_order
 
     rng = np.random.default_rng(0)
     for trial in range(50):

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from conftest import blocky_map
-from repro import coverage as cv
-from repro.cli import main
-from repro.placement import Problem, place
-from repro.visibility import candidate_cells, range_cells, total_viewshed, viewshed
+from repro.engine import objective as cv
+from repro.interfaces.cli import main
+from repro.placement.problem import Problem, place
+from repro.engine.viewsheds import candidate_cells, range_cells, total_viewshed, viewshed
 
 GDAL = shutil.which("gdal_viewshed")
 
@@ -141,7 +141,7 @@ def test_cli_range_in_metres_and_cells(tmp_path, capsys, needs_gdal):
     pytest.importorskip("rasterio")
     import rasterio
 
-    from repro import metric
+    from repro.geodata import metric
 
     d = tmp_path
     assert main(["import", "bundled:helsinki", "--bbox", "24.940,60.165,24.945,60.168", "--cell-m", "2",
@@ -242,7 +242,7 @@ def test_window_cache_and_tiles_change_no_bit(extra_gib, ranged):
 
 
 def test_ranged_tiles_fit_one_word():
-    from repro.coverage import tile_size
+    from repro.engine.objective import tile_size
 
     for n, rc in ((40, 1.0), (128, 7.5), (512, 50.0), (2048, 50.0), (100, 200.0)):
         t = tile_size((n, n), rc)

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 from conftest import blocky_map
-from repro import coverage as cv
-from repro.placement import Problem, bound_slack, choice_threshold, place
-from repro.study import paired_tests
+from repro.engine import objective as cv
+from repro.placement.problem import Problem, bound_slack, choice_threshold, place
+from repro.analyses.batches import paired_tests
 
 
 # --------------------------------------------------------------------------------------------
@@ -67,8 +67,8 @@ def test_network_greedy_uses_the_same_rule_as_placement():
     """A tie at the ulp where the two formulas differ: both candidates are in the choice set of
     Algorithm 1, so the network greedy must pick either, depending on the seed (before the fix it
     used ``best - eps * |best|`` and only ever picked the first)."""
-    from repro.surrogate.greedy import surrogate_greedy
-    from repro.surrogate.infer import Surrogate
+    from repro.learned.net_greedy import surrogate_greedy
+    from repro.learned.infer import Surrogate
 
     h = blocky_map(24, seed=3)
     pr = Problem.build(h, 3, table=True)
@@ -89,7 +89,7 @@ def test_network_greedy_uses_the_same_rule_as_placement():
               for s in range(12)}
     assert firsts == {tuple(a_cell), tuple(b_cell)}
     # and Algorithm 1's own chooser draws from the same set
-    from repro.placement import _choose
+    from repro.placement.problem import _choose
 
     picks = {_choose(np.array([b, (1 - 0.01) * b]), np.array([0, 1]), 0.01, np.random.default_rng(s))[0]
              for s in range(12)}
@@ -196,7 +196,7 @@ def test_gains_are_not_changed_by_the_slack(wide_problem):
 
 @pytest.fixture(scope="module")
 def tiny_dataset(tmp_path_factory):
-    from repro.surrogate.data import build_dataset
+    from repro.learned.data import build_dataset
 
     root = tmp_path_factory.mktemp("tiny_data")
     build_dataset(root / "d0", name="d0", eps=0.0, n_maps=3, map_seed=5000, size=32, crop_px=64, val_fraction=0.34)
@@ -204,7 +204,7 @@ def tiny_dataset(tmp_path_factory):
 
 
 def _tiny():
-    from repro.surrogate.model import TiramisuConfig
+    from repro.learned.model import TiramisuConfig
 
     return TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
                           out_chans_first_conv=8)
@@ -213,7 +213,7 @@ def _tiny():
 def test_resumed_training_writes_the_same_bytes(tiny_dataset, tmp_path):
     """Before the fix the weights were equal but the files were not (pickle's memo of shared key
     strings, a TorchVersion object): the results digest of an interrupted workflow differed."""
-    from repro.surrogate.train import train
+    from repro.learned.train import train
 
     kw = dict(config=_tiny(), seed=0, max_train=16, torch_threads=1, progress=False, log=lambda s: None)
     train(tiny_dataset, tmp_path / "a", epochs=2, **kw)
@@ -229,8 +229,8 @@ def test_resumed_training_writes_the_same_bytes(tiny_dataset, tmp_path):
 def test_torch_threads_are_part_of_the_setup(tiny_dataset, tmp_path, monkeypatch):
     import torch
 
-    from repro.errors import ReproError
-    from repro.surrogate.train import TORCH_THREADS_ENV, load_model, set_torch_threads, train
+    from repro.base.errors import ReproError
+    from repro.learned.train import TORCH_THREADS_ENV, load_model, set_torch_threads, train
 
     before = torch.get_num_threads()
     try:
@@ -268,8 +268,8 @@ def _mark_ran():
 def test_a_model_file_cannot_run_code(tmp_path):
     import torch
 
-    from repro.errors import ReproError
-    from repro.surrogate.train import load_model
+    from repro.base.errors import ReproError
+    from repro.learned.train import load_model
 
     torch.save({"config": {}, "state": {}, "payload": _Payload()}, tmp_path / "model.pt")
     with pytest.raises(ReproError, match="not a model written by repro"):
@@ -279,8 +279,8 @@ def test_a_model_file_cannot_run_code(tmp_path):
 
 @pytest.mark.parametrize("text", ['[1, 2]', '{"format": true, "chunks": []}', '"x"', '{"format": 1}', '{"format'])
 def test_a_malformed_manifest_is_one_error_for_library_callers_too(tmp_path, text):
-    from repro.errors import ReproError
-    from repro.surrogate.data import load_manifest
+    from repro.base.errors import ReproError
+    from repro.learned.data import load_manifest
 
     (tmp_path / "manifest.json").write_text(text)
     with pytest.raises(ReproError, match="manifest"):

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from repro import study
+from repro.analyses import batches as study
 
 
 def test_batches_partition_the_maps():
@@ -97,7 +97,7 @@ def test_non_inferiority_within_a_margin():
 
 def test_batch_command(tmp_path):
     s, t = tmp_path / "s.parquet", tmp_path / "t.parquet"
-    r = subprocess.run([sys.executable, "-m", "repro.study", "batch", "--batch", "1", "--n-batches", "2",
+    r = subprocess.run([sys.executable, "-m", "repro", "study", "batch", "--batch", "1", "--n-batches", "2",
                         "--n-maps", "3", "--size", "32", "--crop-px", "64", "--methods", "lazy,random",
                         "--summary", str(s), "--traces", str(t)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-from repro import coverage as cv
-from repro.cli import main as cli
-from repro.errors import ReproError
-from repro.placement import Problem, place
-from repro.surrogate.greedy import surrogate_greedy
-from repro.surrogate.data import (PLUS_FRACTION, MemmapCache, build_dataset, compose_plus, greedy_samples,
+from repro.engine import objective as cv
+from repro.interfaces.cli import main as cli
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
+from repro.learned.net_greedy import surrogate_greedy
+from repro.learned.data import (PLUS_FRACTION, MemmapCache, build_dataset, compose_plus, greedy_samples,
                                   load_manifest, sample_refs, split_maps)
-from repro.surrogate.model import TiramisuConfig
-from repro.surrogate.train import (GainSamples, Surrogate, choice_metrics, load_model, masked_mse, pad_to, pick_device,
+from repro.learned.model import TiramisuConfig
+from repro.learned.train import (GainSamples, Surrogate, choice_metrics, load_model, masked_mse, pad_to, pick_device,
                                    sample_scale, train)
 
 from conftest import blocky_map
@@ -268,7 +268,8 @@ def test_memmap_cache_closes_the_least_recent(tmp_path):
 
 
 def test_study_cli_one_line_errors(tmp_path, capsys):
-    from repro.study import _main
+    def _main(argv):
+        return cli(["study", *argv])
 
     out = ["--summary", str(tmp_path / "s.parquet"), "--traces", str(tmp_path / "t.parquet")]
     assert _main(["batch", "--batch", "0", "--n-batches", "1", "--n-maps", "1", "--size", "24", "--crop-px", "48",

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from repro.surrogate.model import PAPER, REDUCED, FCDenseNet, n_parameters
+from repro.learned.model import PAPER, REDUCED, FCDenseNet, n_parameters
 
 
 def test_parameter_counts():

@@ -1,4 +1,4 @@
-"""Tests for repro.synthetic: API contract and statistics against Massachusetts Buildings targets.
+"""Tests for repro.maps.synthetic: API contract and statistics against Massachusetts Buildings targets.
 
 Targets (two real 1500 x 1500 tiles of the dataset, 1 m / px): tile building fraction 0.124
 and 0.151; buildings (4-connected components) of median area 113-136 px with sqrt(area)
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from repro.errors import ReproError
-from repro.synthetic import synthetic_mask
+from repro.base.errors import ReproError
+from repro.maps.synthetic import synthetic_mask
 
 TILE = 1500
 CROP = 128

@@ -1,4 +1,4 @@
-"""A city in tiles (repro.tiles): the plan partitions the map, a crop with a halo of the range sees
+"""A city in tiles (repro.city.tiles): the plan partitions the map, a crop with a halo of the range sees
 a core exactly as the whole map does, the merge reaches the whole map's target with the ceiling
 the single-machine problem has, the entry points refuse bad input in one line, and
 `snakemake city` runs end to end on a real bundle."""
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.placement import Problem, place
-from repro.tiles import crop_map, halo_cells, merge_tiles, plan_tiles, run_tile
-from repro.tiles import main as tiles_main
+from repro.placement.problem import Problem, place
+from repro.city.tiles import crop_map, halo_cells, merge_tiles, plan_tiles, run_tile
+from repro.interfaces.cli import main as repro_main
 
 ROOT = Path(__file__).resolve().parents[1]
 KAMPPI = "24.940,60.165,24.945,60.168"  # the README's neighbourhood: 173 x 145 cells at 2 m
@@ -36,14 +36,14 @@ def test_the_plan_partitions_the_map_and_grows_each_core_by_the_halo(shape, tile
 
 
 def test_the_halo_holds_every_sensor_within_range():
-    assert halo_cells(100, 2) == 51  # a sensor 50 cells away (exactly 100 m) sees the core's edge
-    assert halo_cells(99.9, 2) == 50
-    assert halo_cells(1, 2) == 1
-    from repro.errors import ReproError
+    assert halo_cells(100 / 2) == 51  # a sensor 50 cells away (exactly 100 m) sees the core's edge
+    assert halo_cells(99.9 / 2) == 50
+    assert halo_cells(1 / 2) == 1
+    from repro.base.errors import ReproError
 
     for bad in (0, -1, float("inf"), float("nan")):
         with pytest.raises(ReproError, match="range"):
-            halo_cells(bad, 2)
+            halo_cells(bad)
 
 
 def _random_map(seed, shape=(60, 70)):
@@ -61,7 +61,7 @@ def test_a_crop_with_the_halo_sees_its_core_as_the_whole_map_does(seed):
     side = max(h.shape)
     range_cells = 9.0
     rng_u = range_cells / side
-    tile = plan_tiles(h.shape, 25, halo_cells(range_cells * 2.0, 2.0))[seed]  # range 18 m at 2 m per cell
+    tile = plan_tiles(h.shape, 25, halo_cells(range_cells))[seed]  # range 18 m at 2 m per cell
     r0, r1, c0, c1 = tile["crop"]
     R0, R1, C0, C1 = tile["core"]
     rs = np.random.default_rng(seed + 10)
@@ -83,7 +83,7 @@ def test_merge_reaches_the_whole_maps_target_with_the_single_machine_ceiling():
     h = _random_map(5, (80, 90))
     side = max(h.shape)
     rng_u, top, mount = 10.0 / side, 0.35, 0.01
-    tiles = plan_tiles(h.shape, 30, halo_cells(10.0, 1.0))
+    tiles = plan_tiles(h.shape, 30, halo_cells(10.0))
     results = [run_tile(h, top, mount, rng_u, t, target=0.9) for t in tiles]
     merged, problem, info = merge_tiles(h, top, mount, rng_u, results, target=0.9)
     single = Problem.build(h, 3, top=top, sensor_height=mount, max_range=rng_u)
@@ -119,7 +119,7 @@ def test_fixed_sensors_and_a_candidate_mask_hold_in_both_rounds():
     rng_u, top, mount = 8.0 / side, 0.35, 0.01
     mask = (h == 0) & (np.add.outer(np.arange(60), np.arange(60)) % 3 == 0)  # poles on every third diagonal
     fixed = np.argwhere(mask)[[5, 200, 400]]
-    tiles = plan_tiles(h.shape, 20, halo_cells(8.0, 1.0))
+    tiles = plan_tiles(h.shape, 20, halo_cells(8.0))
     results = [run_tile(h, top, mount, rng_u, t, target=0.9, where="mask", mask=mask, fixed=fixed) for t in tiles]
     merged, problem, _ = merge_tiles(h, top, mount, rng_u, results, target=0.9, where="mask", fixed=fixed)
     assert merged.fixed_sensors == fixed.tolist()
@@ -138,7 +138,7 @@ def bundle(tmp_path_factory):
 
 
 def _run(argv, capsys):
-    code = tiles_main(argv)
+    code = repro_main(["tiles", *argv])
     out = capsys.readouterr()
     return code, out.out, out.err
 

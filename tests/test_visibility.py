@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import blocky_map
-from repro.errors import ReproError
-from repro.visibility import (
+from repro.base.errors import ReproError
+from repro.engine.viewsheds import (
     candidate_cells,
     iter_viewsheds,
     total_viewshed,
@@ -259,7 +259,7 @@ def _voxels_seen(g, h, top, levels):
 
 def test_sweep_vs_r3_accounting_against_voxel_counts(map32):
     """Each sensor's volumes, recomputed independently by counting voxels of both viewsheds."""
-    from repro.visibility import sweep_vs_r3
+    from repro.engine.viewsheds import sweep_vs_r3
 
     cells = candidate_cells(map32)[::40]
     top, levels = 1.0, 4000
@@ -284,7 +284,7 @@ def test_sweep_vs_r3_wall_shadow(row):
     """A wall of height H across the map, d cells east of the sensor: behind it the horizon is the
     plane z = H (c - c_s) / d in both models (the shadow reaches the top at c_s + d top / H), so
     the visible volume is known in closed form and neither model gains or loses anything."""
-    from repro.visibility import sweep_vs_r3
+    from repro.engine.viewsheds import sweep_vs_r3
 
     m, cw, cs, H = 24, 14, 10, 0.5
     h = np.zeros((m, m))

@@ -3,11 +3,11 @@ each one checks.
 
 Every claim row of the claims table comes from here for what does not depend on a run: where the
 paper makes the claim, its class, and the criterion its status is judged by, in words. The
-notebooks compute the reproduced value and the status; :func:`repro.report.claim` joins the two,
+notebooks compute the reproduced value and the status; :func:`repro.analyses.reporting.claim` joins the two,
 so a claim that is not registered cannot be written, and the index can show every registered
 claim, run or not. The workflow (``rules/common.smk``) takes its list of analyses from here.
 
-This module holds data only (no numerics): :mod:`repro.report` imports it.
+This module holds data only (no numerics): :mod:`repro.analyses.reporting` imports it.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ against greedy's count.
 
 The map is one synthetic map (the first seed from the report's ``seed`` with enough buildings)
 with a subset of its street cells as candidates, both drawn with ``seed``; the exact optima come
-from :mod:`repro.bounds` (a mixed-integer program on the free space cut into pieces seen by the
+from :mod:`repro.placement.theory` (a mixed-integer program on the free space cut into pieces seen by the
 same candidates). Only optima the solver proved take part.
 
 Pipeline (what the notebook calls, in order): :func:`setup` -> :func:`describe_maps`;
@@ -25,13 +25,13 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from repro import bounds as bd
+from repro.placement import theory as bd
 from repro.analyses.claims import claim
-from repro.coverage import default_weights
-from repro.environments import Environment, first_map_above
-from repro.errors import ReproError
-from repro.placement import Problem, place
-from repro.visibility import candidate_cells, total_viewshed
+from repro.engine.objective import default_weights
+from repro.maps.environments import Environment, first_map_above
+from repro.base.errors import ReproError
+from repro.placement.problem import Problem, place
+from repro.engine.viewsheds import candidate_cells, total_viewshed
 
 __all__ = ["MIN_BUILDING_FRACTION", "PAPER_TABLE", "GREEDY_SEEDS", "Setup", "Theorem", "MinSensors", "first_map",
            "setup", "describe_maps", "weight_cases", "weights_text", "propositions", "check_reference",
@@ -62,7 +62,7 @@ class Setup:
 
     Attributes
     ----------
-    env : :class:`repro.environments.Environment`, (M, M) heights in domain units
+    env : :class:`repro.maps.environments.Environment`, (M, M) heights in domain units
     seed : int, the report's seed (the first map seed tried, and the candidates' draw)
     cells : (n_street, 2) int64, every street cell
     cand : (n, 2) int64, the candidates (a sorted random subset of ``cells``)
@@ -90,14 +90,14 @@ class Setup:
 
 def first_map(size: int, seed: int, crop_px: int, min_fraction: float = MIN_BUILDING_FRACTION,
               tries: int = 500) -> Environment:
-    """:func:`repro.environments.first_map_above` with this report's threshold."""
+    """:func:`repro.maps.environments.first_map_above` with this report's threshold."""
     return first_map_above(size, seed, crop_px, min_fraction, tries)
 
 
 def setup(map_size: int, crop_px: int, seed: int, k: int, n_candidates: int, min_candidates: int) -> Setup:
     """The map (:func:`first_map`), ``n_candidates`` street cells as candidates and, among them,
     ``min_candidates`` for the exact minimum, both drawn with ``seed`` (one generator, in that
-    order); their g by :func:`repro.visibility.total_viewshed`."""
+    order); their g by :func:`repro.engine.viewsheds.total_viewshed`."""
     env = first_map(map_size, seed, crop_px)
     h = env.heights
     cells = candidate_cells(h)
@@ -112,7 +112,7 @@ def setup(map_size: int, crop_px: int, seed: int, k: int, n_candidates: int, min
 def describe_maps(s: Setup) -> str:
     """One line for the report's header: the map's source and seed, and the candidates' draw."""
     m, cp = s.env.heights.shape[0], s.env.meta["crop_px"]
-    return (f"one map of the synthetic generator (`repro.synthetic`, footprints at 1 m per pixel; a {cp} px crop "
+    return (f"one map of the synthetic generator (`repro.maps.synthetic`, footprints at 1 m per pixel; a {cp} px crop "
             f"resampled to {m} x {m} cells, {cp / m:g} m per cell; building heights U(0, 1)), seed "
             f"{s.env.meta['seed']} (the first from seed {s.seed} with building fraction > {MIN_BUILDING_FRACTION:g}; "
             f"{s.env.n_buildings} buildings); candidates: {len(s.cand)} of its {len(s.cells)} street cells, and "
@@ -158,7 +158,7 @@ def check_reference(viol: dict) -> None:
 def propositions(table: np.ndarray, k: int, trials: int, seed: int) -> dict:
     """Violations of Propositions 3.1 and 3.2 for each of :func:`weight_cases`, counted by the
     production kernels on ``trials`` random (A within B, z outside B) drawn with ``seed``
-    (:func:`repro.bounds.violation_counts`; ``table``: (n, M, N) float32 g of the candidates).
+    (:func:`repro.placement.theory.violation_counts`; ``table``: (n, M, N) float32 g of the candidates).
 
     Returns name -> the counts dict, with ``weights`` ((k,) float64) added; checked by
     :func:`check_reference`."""
@@ -235,8 +235,8 @@ class Theorem:
     Attributes
     ----------
     n_pieces : int, pieces of free space seen by the same candidates
-    optima : {l: :func:`repro.bounds.max_coverage` result} for l = 1..l_max
-    checks : {(eps, seed): :func:`repro.bounds.check_bound` result}: ``ratio``, ``bound`` and
+    optima : {l: :func:`repro.placement.theory.max_coverage` result} for l = 1..l_max
+    checks : {(eps, seed): :func:`repro.placement.theory.check_bound` result}: ``ratio``, ``bound`` and
         ``margin`` are (n_max, len(proven l)) float64, dimensionless
     proven_l : list of int, the l whose optimum is proven (the others: ``excluded``, {l: why})
     min_margin : float, the smallest ratio - guarantee over all checks (nan: none proven)
@@ -261,7 +261,7 @@ class Theorem:
 def theorem(s: Setup, l_max: int, n_max: int, eps_values, time_limit: float, seeds=GREEDY_SEEDS) -> Theorem:
     """The exact optimum for l = 1..``l_max`` (each solve under ``time_limit`` seconds) and greedy
     for n = 1..``n_max`` sensors with each eps of ``eps_values`` and each of ``seeds``; every
-    ratio against the guarantee (:func:`repro.bounds.check_bound`, proven optima only)."""
+    ratio against the guarantee (:func:`repro.placement.theory.check_bound`, proven optima only)."""
     t0 = time.perf_counter()
     sees, vol = bd.pieces(s.E, s.heights, s.env.top)
     opt = {l: bd.max_coverage(sees, vol, s.weights, l, time_limit=time_limit) for l in range(1, int(l_max) + 1)}
@@ -358,8 +358,8 @@ class MinSensors:
     reach : float, the order-k volume all the subset's candidates reach together (domain units)
     free_volume : float, V_free (domain units)
     goal : float, the target as a fraction of V_free: min_target * reach / V_free
-    best : :func:`repro.bounds.min_sensors` result; n_greedy : int or None (not reached)
-    comparison : :func:`repro.bounds.check_min_sensors` result; seconds : the solver's wall time
+    best : :func:`repro.placement.theory.min_sensors` result; n_greedy : int or None (not reached)
+    comparison : :func:`repro.placement.theory.check_min_sensors` result; seconds : the solver's wall time
     """
 
     n_candidates: int

@@ -4,14 +4,14 @@ maps are like real ones.
 The paper never says how many metres a cell of its 128 x 128 maps spans (DESIGN.md, "Map scale").
 The study's three methods run on the same maps at each candidate scale (``crop_px`` source pixels
 of 1 m resampled to ``map_size`` cells: ``crop_px / map_size`` metres per cell); every scale is
-compared with the paper's numbers by the distance D of :mod:`repro.calibration`, and the scale
+compared with the paper's numbers by the distance D of :mod:`repro.analyses.scales`, and the scale
 with the smallest D is the inferred one (claims ``map-scale`` and, on real footprints,
 ``map-scale-real``). The same runs on real footprints (an ``osm:`` source: OpenStreetMap extracts
 rasterized at 1 m) set the synthetic generator against real maps by the rule of
-:func:`repro.calibration.verdict` (claim ``synthetic-vs-real``). Then, at the chosen scale, one
+:func:`repro.analyses.scales.verdict` (claim ``synthetic-vs-real``). Then, at the chosen scale, one
 modelling choice at a time is changed to see what it does to the sensors Algorithm 1 needs.
 
-This module holds what the report computes, draws and decides; :mod:`repro.calibration` the
+This module holds what the report computes, draws and decides; :mod:`repro.analyses.scales` the
 statistics it builds on. Sensor counts are sensors; coverages are fractions of the free volume
 in [0, 1] (figures print percent); a run that never reaches 90% counts ``max_sensors + 1``.
 """
@@ -25,11 +25,12 @@ import numpy as np
 import pandas as pd
 
 from repro.analyses.claims import seed_ranges as _ranges
-from repro.plots import new_figure as _figure
-from repro import calibration as cal
-from repro import study
+from repro.analyses.plots import new_figure as _figure
+from repro.analyses import scales as cal
+from repro.analyses import batches as study
 from repro.analyses import method_label
 from repro.analyses.claims import claim
+from repro.maps.environments import osm_extracts, source_masks_fit
 
 __all__ = ["KINDS", "METHODS", "Runs", "sweep", "make_runs", "load_runs", "maps_note", "source_note", "Scale",
            "calibrate", "scale_text", "n90_figure", "coverage_figure", "Comparison", "compare_sources",
@@ -71,7 +72,6 @@ class Runs:
     ``kind`` column: synthetic / masks / real), ``map_size`` (cells per side), and per kind present
     (``sources``, in :data:`KINDS` order) its ``spec`` (the source string), ``crops`` (sorted
     crop_px), ``maps`` (maps per scale: the fewest over its crops) and ``seeds`` (its map seeds)."""
-
     summary: pd.DataFrame
     traces: pd.DataFrame
     map_size: int
@@ -99,8 +99,6 @@ def sweep(crops, n_maps: int, map_seed: int, map_size: int, max_sensors: int, re
     """A calibration sweep in place (the notebook's run without the workflow's tables): the study's
     ``methods`` on maps ``map_seed .. map_seed + n_maps - 1`` at every crop, synthetic and, where
     the crop fits every extract, the ``real`` source (None: none). Returns (summary, traces)."""
-    from repro.environments import source_masks_fit
-
     runs = [("synthetic", c) for c in crops] + [(real, c) for c in crops if real and source_masks_fit(real, c)[0]]
     parts = [study.run_batch(range(n_maps), n_maps=n_maps, map_seed=map_seed, size=map_size, crop_px=c, source=s,
                              methods=tuple(methods), max_sensors=max_sensors) for s, c in runs]
@@ -136,7 +134,6 @@ def load_runs(summary_paths, traces_paths, *, crops, n_maps: int, map_seed: int,
 def _extracts(spec: str) -> str:
     from pathlib import Path
 
-    from repro.environments import osm_extracts
 
     return ", ".join(e[len("bundled:"):] if e.startswith("bundled:") else Path(e).name for e in osm_extracts(spec))
 
@@ -174,12 +171,11 @@ def maps_note(runs: Runs, sensitivity_maps: int | None = None, map_seed: int | N
 
 @dataclass
 class Scale:
-    """The scale inference: per kind ``stats`` (crop -> :func:`repro.calibration.scale_statistics`),
-    ``dists`` (crop -> :func:`repro.calibration.distance`) and ``tables`` (one row per crop: metres
+    """The scale inference: per kind ``stats`` (crop -> :func:`repro.analyses.scales.scale_statistics`),
+    ``dists`` (crop -> :func:`repro.analyses.scales.distance`) and ``tables`` (one row per crop: metres
     per cell, the statistics, D, the statements failed); ``notes`` (kind -> which maps); the
     ``primary`` kind's ``best`` and ``runner`` (runner-up) crops by D; ``max_sensors``: the runs'
     cap (a run that never reached 90% counts one more)."""
-
     stats: dict
     dists: dict
     tables: dict
@@ -284,13 +280,12 @@ def coverage_figure(scale: Scale):
 @dataclass
 class Comparison:
     """Synthetic against real at every ``common`` crop: ``morph`` ((kind, crop) ->
-    :func:`repro.calibration.map_morphology`), ``greedy`` (crop -> kind ->
-    :func:`repro.calibration.greedy_statistics`), ``tables`` (crop -> the statistic-by-statistic
-    comparison), ``verdicts`` (crop -> :func:`repro.calibration.verdict`); at ``crop`` (the chosen
+    :func:`repro.analyses.scales.map_morphology`), ``greedy`` (crop -> kind ->
+    :func:`repro.analyses.scales.greedy_statistics`), ``tables`` (crop -> the statistic-by-statistic
+    comparison), ``verdicts`` (crop -> :func:`repro.analyses.scales.verdict`); at ``crop`` (the chosen
     scale, or the largest common one) the ``verdict`` with the extracts' ``capacity`` against the
     maps the profile needs; ``maps`` (kind -> maps per scale), ``label`` (the real source in words),
     ``max_sensors`` (the runs' cap)."""
-
     common: list
     crop: int
     morph: dict
@@ -481,7 +476,7 @@ BASELINE = "baseline (sweep, street height 0, top 1, U(0,1))"
 
 
 def variants(map_size: int) -> dict:
-    """The baseline and one change at a time (:func:`repro.calibration.sensitivity`'s variants):
+    """The baseline and one change at a time (:func:`repro.analyses.scales.sensitivity`'s variants):
     the R3 sight-line reference, sensors three cells high (``3 / map_size`` domain units), the top
     at 1.5, storey-based building heights."""
     return {BASELINE: {}, "R3 visibility": {"model": "r3"}, "sensors 3 cells high": {"sensor_height": 3.0 / map_size},
@@ -491,9 +486,8 @@ def variants(map_size: int) -> dict:
 @dataclass
 class Sensitivity:
     """Algorithm 1 under each variant: ``rows`` (one per variant and map:
-    :func:`repro.calibration.sensitivity`), the ``seeds``, the ``crop`` and ``map_size``,
+    :func:`repro.analyses.scales.sensitivity`), the ``seeds``, the ``crop`` and ``map_size``,
     ``max_sensors`` and the ``seconds`` it took."""
-
     rows: pd.DataFrame
     seeds: list
     crop: int

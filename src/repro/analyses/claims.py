@@ -1,7 +1,7 @@
 """Claim rows: the statuses a claim can have, one row of the claims table joined with its
 registered spec (:mod:`repro.analyses`), and the one rule for numbers read off a figure.
 
-The analyses (``repro.analyses.<name>``) decide their claims' statuses here; :mod:`repro.report`
+The analyses (``repro.analyses.<name>``) decide their claims' statuses here; :mod:`repro.analyses.reporting`
 (the interface that writes and renders them) re-exports these names.
 """
 

@@ -27,16 +27,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from repro.plots import new_figure as _figure
+from repro.analyses.plots import new_figure as _figure
 from repro.analyses import method_label
 from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, fmt
-from repro.coverage import ceiling_psi, cell_area, default_weights, free_volume
-from repro.environments import sample_environment, validate_heights
-from repro.errors import ReproError
-from repro.placement import Placement, Problem, place
-from repro.plots import OBSTACLE, draw_buildings_3d, draw_coverage_curves, draw_order, order_at_height, \
+from repro.engine.objective import ceiling_psi, cell_area, default_weights, free_volume
+from repro.maps.environments import sample_environment, validate_heights
+from repro.base.errors import ReproError
+from repro.placement.problem import Placement, Problem, place
+from repro.analyses.plots import OBSTACLE, draw_buildings_3d, draw_coverage_curves, draw_order, order_at_height, \
     order_vertical_slice
-from repro.visibility import viewshed
+from repro.engine.viewsheds import viewshed
 
 __all__ = ["PaperExample", "PAPER", "PAPER_TARGET", "METHODS", "REPORT", "ExampleMap", "load_map", "RunAt", "Examples",
            "compute", "coverage_at_count", "slice_row", "hidden_depth", "hidden_fraction", "summary_table",
@@ -139,7 +139,7 @@ class ExampleMap:
     def describe(self) -> str:
         """One line for the report's header: source, seed (and how it was chosen or checked), size, scale."""
         m, n = self.shape
-        gen = "the synthetic generator (repro.environments.sample_environment)" if self.source == "synthetic" \
+        gen = "the synthetic generator (repro.maps.environments.sample_environment)" if self.source == "synthetic" \
             else f"source {self.source}"
         scale = f"{m} x {n} cells"
         if self.crop_px is not None and (self.path is None or self.checked):

@@ -4,7 +4,7 @@ The paper explains why the network trained on D_+ beats the one trained on D_0 b
 of the datasets: X samples drawn uniformly from each dataset are projected onto the frame of a
 principal value analysis of D_+, and the sorted variances of the projections are compared from the
 11,000-th component (of D_+'s 24,697) on; D_+ is "significantly fuller" than D_0. This module
-runs that analysis on a profile's datasets (:mod:`repro.geometry` holds the kernels), in three
+runs that analysis on a profile's datasets (:mod:`repro.learned.spectrum` holds the kernels), in three
 views (:data:`PAPER_VIEW`, :data:`HELD_VIEW`, :data:`LABELS_VIEW`), draws its figures, sets its
 results beside the networks' and decides the claim ``geometry``.
 
@@ -23,10 +23,13 @@ import numpy as np
 import pandas as pd
 
 from repro.analyses.claims import seed_ranges as _ranges
-from repro.plots import new_figure as _figure
-from repro import geometry as geo
+from repro.analyses.plots import new_figure as _figure
+from repro.learned import spectrum as geo
 from repro.analyses.claims import claim
-from repro.surrogate.data import PAPER_SIZES
+from repro.learned.data import PAPER_SIZES
+from repro.analyses import batches as study
+from repro.learned.data import load_manifest, sample_refs
+from repro.learned.pipeline import tiny_pipeline
 
 __all__ = ["DATASETS", "LABELS", "TEX", "PAPER_VIEW", "HELD_VIEW", "LABELS_VIEW", "PAPER_SIDE", "CLAIM_TEXT",
            "Datasets", "View", "Geometry", "load_datasets", "maps_note", "maps_short", "scale_ratios", "datasets_text",
@@ -57,10 +60,9 @@ _MEDIAN_N90 = "greedy: median sensors for 90%"
 
 @dataclass
 class Datasets:
-    """The report's datasets: ``manifests`` (name -> :class:`repro.surrogate.data.Manifest`),
+    """The report's datasets: ``manifests`` (name -> :class:`repro.learned.data.Manifest`),
     ``refs`` (name -> every sample, in manifest order), ``model_paths`` (name -> model.pt, or
     None), ``shape`` (M, N): the cells of one map."""
-
     manifests: dict
     refs: dict
     model_paths: dict | None
@@ -75,13 +77,10 @@ class Datasets:
 def load_datasets(data_dirs: dict | None, model_paths: dict | None = None, folder=None) -> Datasets:
     """Load the datasets ``data_dirs`` (name -> folder, keys d0 / deps / dplus) and their networks'
     paths. ``data_dirs`` None builds toy datasets and networks in ``folder`` (a new temporary
-    folder when None; :func:`repro.surrogate.analysis.tiny_pipeline`): the notebook's in-place run."""
-    from repro.surrogate.data import load_manifest, sample_refs
-
+    folder when None; :func:`repro.learned.pipeline.tiny_pipeline`): the notebook's in-place run."""
     if data_dirs is None:
         import tempfile
 
-        from repro.surrogate.analysis import tiny_pipeline
 
         data_dirs, model_paths = tiny_pipeline(folder or tempfile.mkdtemp(prefix="geometry-nb-"))
     man = {k: load_manifest(data_dirs[k]) for k in DATASETS}
@@ -161,10 +160,9 @@ class View:
     numerical rank; ``n_frame`` samples of ``features`` numbers), ``start`` (0-based: the first
     component of the paper's plot, the same fraction of the rank as 11,000 / 24,697), and per
     dataset the drawn ``samples``, the ``spectra`` (sorted variances of the projections, (rank,)
-    float64, squared units of the samples) and ``stats`` (:func:`repro.geometry.bootstrap` plus
+    float64, squared units of the samples) and ``stats`` (:func:`repro.learned.spectrum.bootstrap` plus
     ``X``, the samples drawn); ``timings`` in seconds (gram_s, eigh_s, total_s); ``frame_refs``:
     the samples the frame was built from."""
-
     name: str
     what: str
     rank: int
@@ -182,7 +180,6 @@ class View:
 class Geometry:
     """The analysis: ``views`` (name -> :class:`View`, in order), ``sizes`` (dataset -> samples),
     ``shape`` (M, N), and the parameters it ran with."""
-
     views: dict
     sizes: dict
     shape: tuple
@@ -255,7 +252,7 @@ def paper_scale_cost(gram_s: float, eigh_s: float, n: int, features: int, n_pape
                      side_paper: int = PAPER_SIDE) -> dict:
     """The paper-scale analysis extrapolated from one frame's timings: the Gram matrix costs
     n^2 x features (``gram_h``, hours), the eigendecomposition n^3 (``eigh_min``, minutes; at
-    least 1 ms measured); ``mem_gib``: the peak memory of :mod:`repro.geometry` at ``n_paper``
+    least 1 ms measured); ``mem_gib``: the peak memory of :mod:`repro.learned.spectrum` at ``n_paper``
     samples of 4 x ``side_paper``^2 numbers (GiB)."""
     f_p = 4 * side_paper * side_paper
     gram = gram_s * (n_paper / n) ** 2 * (f_p / features)
@@ -316,7 +313,7 @@ def network_histories(model_paths: dict | None) -> dict:
     """name -> the training history (list of per-epoch dicts) of each network in ``model_paths``."""
     if not model_paths:
         return {}
-    from repro.surrogate.train import load_model
+    from repro.learned.train import load_model
 
     return {k: load_model(v, "cpu").meta["history"] for k, v in model_paths.items()}
 
@@ -325,7 +322,6 @@ def greedy_runs(summary_paths) -> pd.DataFrame:
     """The surrogate study's summary rows (street sensors, seed 0), or an empty table."""
     if not summary_paths:
         return pd.DataFrame()
-    from repro import study
 
     s = study.load_tables(summary_paths)
     return s[(s["where"] == "street") & (s["seed"] == 0)]

@@ -1,5 +1,5 @@
 """The study's analysis: every method on the sampled maps (the paper's Figures 9-11), its
-statistics, figures and claim verdicts. The study *runner* is :mod:`repro.study`; this module reads
+statistics, figures and claim verdicts. The study *runner* is :mod:`repro.analyses.batches`; this module reads
 its tables (or runs a tiny study in place) and turns them into what the report shows.
 
 Data flow::
@@ -12,7 +12,7 @@ Data flow::
 
 Conventions. A count of sensors is the number placed when order-3 coverage (of the free volume)
 first reaches the threshold; a run that never reaches it within ``max_sensors`` counts as
-``max_sensors + 1`` (:attr:`StudyResult.censor`), as in :func:`repro.study.paired_tests`. Every
+``max_sensors + 1`` (:attr:`StudyResult.censor`), as in :func:`repro.analyses.batches.paired_tests`. Every
 statistic is given on *all maps* (the primary, what the claims are judged on) and on the
 *non-empty maps* (building fraction > 0): a map without a building is seen to 100% by any 3
 sensors, so such maps are ties in every paired test. The paper's comparison is at street level
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from repro.plots import new_figure as _figure
-from repro import study
+from repro.analyses.plots import new_figure as _figure
+from repro.analyses import batches as study
 from repro.analyses import method_label
 from repro.analyses.claims import claim
 
@@ -61,7 +61,7 @@ _WILCOXON = "Wilcoxon signed-rank"
 
 @dataclass(frozen=True)
 class MapSet:
-    """The study's maps, regenerated from their seeds exactly as :func:`repro.study.run_batch` samples
+    """The study's maps, regenerated from their seeds exactly as :func:`repro.analyses.batches.run_batch` samples
     them (map ``i`` has seed ``map_seed + i``).
 
     Attributes
@@ -71,7 +71,7 @@ class MapSet:
     building_fraction : (n,) float64, share of building cells in [0, 1]
     n_buildings : (n,) int64, buildings (connected footprints) per map
     size, crop_px : cells per side, and source pixels (1 m each) per side of each crop
-    source : "synthetic", "masks:PATH" or "osm:SPEC" (:func:`repro.environments.sample_environment`)
+    source : "synthetic", "masks:PATH" or "osm:SPEC" (:func:`repro.maps.environments.sample_environment`)
     map_seed : the first seed
     """
 
@@ -112,8 +112,8 @@ class MapSet:
 
 
 def study_maps(n_maps: int, map_seed: int, size: int, crop_px: int, source: str = "synthetic") -> MapSet:
-    """Regenerate the study's ``n_maps`` maps (:func:`repro.study.study_map` of each of
-    :func:`repro.study.map_seeds`); deterministic in its arguments."""
+    """Regenerate the study's ``n_maps`` maps (:func:`repro.analyses.batches.study_map` of each of
+    :func:`repro.analyses.batches.map_seeds`); deterministic in its arguments."""
     seeds = study.map_seeds(n_maps, map_seed)
     envs = [study.study_map(s, size, crop_px, source) for s in seeds]
     return MapSet(seeds=np.asarray(seeds, dtype=np.int64), heights=tuple(e.heights for e in envs),
@@ -124,7 +124,7 @@ def study_maps(n_maps: int, map_seed: int, size: int, crop_px: int, source: str 
 
 def _source_words(source: str) -> str:
     if source == "synthetic":
-        return "synthetic generator (repro.environments, footprints at 1 m per pixel)"
+        return "synthetic generator (repro.maps.environments, footprints at 1 m per pixel)"
     kind, _, what = source.partition(":")
     if kind == "masks":
         return f"footprint masks from file ({what})"
@@ -181,7 +181,7 @@ def check_maps(summary: pd.DataFrame, maps: MapSet) -> None:
     same seed and the same building fraction (to 1e-12) as regenerated."""
     if summary.empty:
         raise ValueError("the study's summary table is empty")
-    kind = "masks" if maps.source.startswith("masks:") else maps.source  # as repro.study.run_batch records it
+    kind = "masks" if maps.source.startswith("masks:") else maps.source  # as repro.analyses.batches.run_batch records it
     if "source" in summary and summary["source"].notna().any():
         other = sorted(set(summary["source"].dropna()) - {kind})
         if other:
@@ -252,7 +252,7 @@ def min_p(n_untied: int, sided: str = "two") -> float:
 
 
 def tests_on(summary: pd.DataFrame, column: str, methods, censor: int, maps) -> pd.DataFrame:
-    """:func:`repro.study.paired_tests` (two-sided Wilcoxon signed-rank, paired maps) of the street
+    """:func:`repro.analyses.batches.paired_tests` (two-sided Wilcoxon signed-rank, paired maps) of the street
     runs on the map indices ``maps``, with ``untied`` (maps where the pair differs) and ``min_p``
     (:func:`min_p`); an empty table when no map is left."""
     runs = _runs(summary, "street")
@@ -300,7 +300,7 @@ def beyond_margin(counts: pd.DataFrame, ref: str, other: str, margin: float) -> 
     """Is ``other`` worse than ``ref`` by more than ``margin`` sensors? One-sided Wilcoxon signed-rank
     test of H0: median(other - ref) <= margin against H1: > margin on the per-map counts
     (``counts``: maps x methods, censored); pairs with other - ref == margin are dropped. Returns
-    {"p", "untied"}. The mirror of :func:`repro.study.non_inferiority`."""
+    {"p", "untied"}. The mirror of :func:`repro.analyses.batches.non_inferiority`."""
     from scipy.stats import wilcoxon
 
     d = counts[other].to_numpy(float) - counts[ref].to_numpy(float) - float(margin)

@@ -37,18 +37,19 @@ import numpy as np
 import pandas as pd
 
 from repro.analyses.claims import seed_ranges  # noqa: F401 - re-exported
-from repro.plots import new_figure as _figure
-from repro import coverage as cv
+from repro.analyses.plots import new_figure as _figure
+from repro.engine import objective as cv
 from repro.analyses import method_label
 from repro.analyses.claims import EXAMPLE_RULE, claim, example_status
-from repro.environments import sample_environment, study_map
-from repro.errors import ReproError
-from repro.placement import Placement, Problem, place
-from repro.plots import draw_order, order_at_height
-from repro.surrogate import analysis
-from repro.surrogate.data import LABEL_WEIGHTS, PAPER_SIZES, PLUS_FRACTION, Manifest, load_manifest, sample_refs
-from repro.surrogate.greedy import surrogate_greedy
-from repro.visibility import candidate_cells, viewshed
+from repro.maps.environments import sample_environment, study_map
+from repro.base.errors import ReproError
+from repro.placement.problem import Placement, Problem, place
+from repro.analyses.plots import draw_order, order_at_height
+from repro.learned import pipeline as analysis
+from repro.learned.data import LABEL_WEIGHTS, PAPER_SIZES, PLUS_FRACTION, Manifest, load_manifest, sample_refs
+from repro.learned.net_greedy import surrogate_greedy
+from repro.engine.viewsheds import candidate_cells, viewshed
+from repro.analyses import batches as study
 
 __all__ = ["REPORT", "DATASETS", "GREEDY_DATASETS", "COMPARED", "PAIRS", "PAPER_PARAMETERS", "PAPER_EPOCHS",
            "PAPER_EXAMPLE", "PAPER_TIMING", "OTHER_WEIGHTS", "CHECK_WEIGHTS", "SLICE_HEIGHT",
@@ -123,13 +124,12 @@ def dataset_label(name: str, tex: bool = False) -> str:
 class Inputs:
     """What the report works on.
 
-    ``manifests``, ``nets``: dataset name (:data:`DATASETS`) -> :class:`repro.surrogate.data.Manifest`
+    ``manifests``, ``nets``: dataset name (:data:`DATASETS`) -> :class:`repro.learned.data.Manifest`
     and the trained network (a ``Surrogate``); ``data_dirs``, ``model_paths``: their folders and
     files. ``summary``: the study's summary table (one row per map, method and placement seed;
     ``n90``, ``n70`` sensor counts, ``run_s`` seconds). ``heights``: (M, N) float64 example map;
     ``heights_timing``: the timing map. ``maps_*``: where each set of maps came from, in words;
     :attr:`maps` all of them in one line (the report's header)."""
-
     data_dirs: dict
     model_paths: dict
     manifests: dict
@@ -205,15 +205,14 @@ def load(data_dirs=None, model_paths=None, summary_paths=None, map_path=None, *,
 
     ``data_dirs``, ``model_paths``: dataset name -> folder and -> ``model.pt``; None (the
     notebook run by itself): toy datasets and networks are built in ``workdir`` (a new temporary
-    folder by default; :func:`repro.surrogate.analysis.tiny_pipeline`, ``map_size`` maps).
+    folder by default; :func:`repro.learned.pipeline.tiny_pipeline`, ``map_size`` maps).
     ``summary_paths``: the study's summary tables; None: greedy with each network, exact
     Algorithm 1, Algorithm 2 and random placement are run here on the study's ``n_maps`` maps
     (seeds from ``map_seed``, ``map_size`` cells, crop ``crop_px``; ``eps``, ``max_sensors``).
     The example map: :func:`example_map`; the timing map: the example map when it has
     ``timing_size`` cells a side, else the generator's map of ``seed`` at that size (crop 2 px a cell).
     """
-    from repro import study
-    from repro.surrogate.train import load_model
+    from repro.learned.train import load_model
 
     built = data_dirs is None
     if built:
@@ -248,7 +247,7 @@ def load(data_dirs=None, model_paths=None, summary_paths=None, map_path=None, *,
 
 def dataset_table(inputs: Inputs) -> pd.DataFrame:
     """One row per dataset: eps, maps and samples per split, samples per map, how the greedy runs
-    stopped, and the paper's size (:func:`repro.surrogate.analysis.dataset_table`)."""
+    stopped, and the paper's size (:func:`repro.learned.pipeline.dataset_table`)."""
     t = analysis.dataset_table(inputs.manifests)
     return t.rename(index=dataset_label)
 
@@ -271,7 +270,7 @@ def plus_text(inputs: Inputs) -> str:
 def network_table(inputs: Inputs) -> pd.DataFrame:
     """The paper's FC-DenseNet configuration beside the one trained here, with parameter counts
     (strings)."""
-    from repro.surrogate.model import PAPER
+    from repro.learned.model import PAPER
 
     net = inputs.nets["dplus"]
     return pd.DataFrame({"paper": {**PAPER.to_dict(), "parameters": PAPER_PARAMETERS},
@@ -294,7 +293,7 @@ def network_text(inputs: Inputs) -> str:
 
 
 def history_table(inputs: Inputs) -> pd.DataFrame:
-    """The training histories, one row per network and epoch (:func:`repro.surrogate.analysis.history_frame`:
+    """The training histories, one row per network and epoch (:func:`repro.learned.pipeline.history_frame`:
     losses, validation metrics, seconds per epoch)."""
     return analysis.history_frame(inputs.nets)
 
@@ -341,7 +340,6 @@ class Validation:
     """Every network on the same validation samples: ``table`` (one row per network and one for a
     uniformly random pick: loss, relative RMSE per channel, choice metrics by the G channel and
     by the V channels recombined, samples scored), on ``n_samples`` samples of ``n_maps`` maps."""
-
     table: pd.DataFrame
     n_samples: int
     n_maps: int
@@ -354,7 +352,7 @@ class Validation:
 
 def validation(inputs: Inputs, eps: float = 0.01) -> Validation:
     """:class:`Validation` on the validation maps of D_0 and D_eps together (D_+'s are among them)."""
-    from repro.surrogate.train import GainSamples, evaluate
+    from repro.learned.train import GainSamples, evaluate
 
     common = GainSamples(analysis.common_validation_refs(inputs.manifests), inputs.nets["dplus"].levels)
     t = pd.DataFrame({dataset_label(k): evaluate(net.model, common, net.scales, net.device, eps=eps,
@@ -376,8 +374,7 @@ class Comparison:
     ``counts``: column (``n90``, ``n70``) -> method -> (n_maps,) float sensor counts, maps where the
     method did not reach the threshold counted as ``censor`` (= max_sensors + 1); ``reached``: the
     same, False where not reached. ``quartiles``, ``run_s``, ``pairs``: tables (the paired
-    two-sided Wilcoxon signed-rank tests of :data:`PAIRS`, :func:`repro.study.paired_tests`)."""
-
+    two-sided Wilcoxon signed-rank tests of :data:`PAIRS`, :func:`repro.analyses.batches.paired_tests`)."""
     methods: list
     n_maps: int
     censor: int
@@ -399,8 +396,6 @@ class Comparison:
 
 def compare(summary: pd.DataFrame, max_sensors: int, maps: str = "") -> Comparison:
     """:class:`Comparison` of the runs in ``summary`` (the study's table; maps cut at ``max_sensors``)."""
-    from repro import study
-
     main = summary[(summary["seed"] == 0) & (summary["where"] == "street") & summary["method"].isin(COMPARED)]
     methods = [m for m in COMPARED if m in set(main["method"])]
     censor = int(max_sensors) + 1
@@ -509,7 +504,6 @@ class Example:
     the target with fewer: the same seed gives the same first sensors); ``n_early``: the sensors
     in that snapshot; ``coverage_early``: order-3 fraction of V_free there; ``gs``: (row, col) ->
     viewshed (M, N) of every sensor shown; ``heights`` (M, N); ``eps``, ``place_seed``."""
-
     heights: np.ndarray
     runs: dict
     early: dict
@@ -665,14 +659,14 @@ def other_weights_table(heights, net, weights=OTHER_WEIGHTS, eps: float = 0.01, 
 
 def label_gain_errors(x, y, mask, heights, weights=CHECK_WEIGHTS, cells=None, where: str = "street") -> dict:
     """For one stored sample, the gain of each weight vector rebuilt from the stored V_i labels
-    against the exact gain computed by :mod:`repro.coverage` from the definition.
+    against the exact gain computed by :mod:`repro.engine.objective` from the definition.
 
     ``x``: (4, M, N) float32 stored input (heights, Psi_1..3); ``y``: (4, M, N) float32 labels
     (G_3 with the label weights, V_1..V_3; domain volume units); ``mask``: (M, N) uint8, the
     candidates not yet chosen; ``heights``: (M, N) float64, the map regenerated from its seed;
     ``cells``: (n, 2) cells to check (default every masked cell). The sensor set P is the
     candidate cells (``where``) outside the mask. For weights w and cell x, exact =
-    f_k^w(P + x) - f_k^w(P) (:func:`repro.coverage.objective` of Psi rebuilt from the sensors'
+    f_k^w(P + x) - f_k^w(P) (:func:`repro.engine.objective.objective` of Psi rebuilt from the sensors'
     viewsheds), rebuilt = sum_i w_i V_i(x) of the stored labels (float64 sums), and bound =
     (N + 1) 2^-24 sum_i w_i |V_i(x)| + 2^-50 (the float32 rounding of the labels' row sums
     over N cells and of their storage, with float64 slack).
@@ -718,7 +712,6 @@ class WeightsCheck:
     seed, |P|, cells checked, of which with a positive gain, the largest |rebuilt - exact|, its
     ratio to the float32 bound, the largest exact gain); ``errors``, ``bounds``: every checked
     value; ``consistent``: every sample's map and Psi matched its stored input; ``weights``."""
-
     table: pd.DataFrame
     errors: np.ndarray
     bounds: np.ndarray
@@ -746,7 +739,7 @@ def check_label_weights(manifests: dict, weights=CHECK_WEIGHTS, n_samples: int =
     uniformly over the dataset's samples with seed (``seed``, dataset index)), each at up to
     ``n_cells`` masked cells with a positive stored gain (all masked cells when none has one),
     drawn with the same generator. The map of each sample is regenerated from its chunk's map
-    seed and the dataset's parameters (:func:`repro.environments.study_map`)."""
+    seed and the dataset's parameters (:func:`repro.maps.environments.study_map`)."""
     rows, errs, bnds, ok, total = [], [], [], True, 0
     for d_i, name in enumerate(datasets):
         man: Manifest = manifests[name]
@@ -808,7 +801,6 @@ class Scale:
     dataset, training samples the networks used, parameters, epochs; columns here, paper, ratio);
     ``data_ratio``: the smallest training-split size / the paper's dataset size over the three
     datasets (what ``surrogate-dplus`` is judged at), ``param_ratio``, ``epoch_ratio``."""
-
     table: pd.DataFrame
     data_ratio: float
     param_ratio: float
@@ -860,14 +852,13 @@ def scale_claim(sc: Scale, maps: str = "") -> dict:
 @dataclass(repr=False)
 class Timing:
     """One exact G_k against one forward pass, on this machine. ``exact``:
-    :func:`repro.surrogate.timing.exact_gain_times` (seconds); ``forward``: (device, network) ->
-    :func:`repro.surrogate.timing.forward_times` (seconds per sample, fp32 and channels_last +
+    :func:`repro.learned.timing.exact_gain_times` (seconds); ``forward``: (device, network) ->
+    :func:`repro.learned.timing.forward_times` (seconds per sample, fp32 and channels_last +
     bf16); ``size``: map cells a side; ``machine``: CPU, cores, threads, GPU in words; ``gpu``:
     the GPU's name or None; ``rounds``: the two speed-ups of each round of measurements (the
     exact paths and the paper's network timed one after the other, round after round, so that a
     change of the machine's load shows as rounds that disagree); ``exact`` and ``forward`` are
     the median round's."""
-
     exact: dict
     forward: dict
     size: int
@@ -912,8 +903,8 @@ def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: in
     import numba
     import torch
 
-    from repro.surrogate import timing
-    from repro.surrogate.model import PAPER
+    from repro.learned import timing
+    from repro.learned.model import PAPER
 
     size = int(np.shape(heights)[0])
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])

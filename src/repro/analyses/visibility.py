@@ -1,8 +1,8 @@
 """The visibility report: the paper's Figures 1-3 (an environment, phi_x, the order of visibility)
 and how much visible volume the fast sweep gains or loses against the sight-line reference R3.
 
-The maps: one 2D obstacle grid (:func:`repro.environments.random_obstacles_2d`) for the
-illustrations, and ``n_maps`` 3D maps of the synthetic generator (:func:`repro.environments.
+The maps: one 2D obstacle grid (:func:`repro.maps.environments.random_obstacles_2d`) for the
+illustrations, and ``n_maps`` 3D maps of the synthetic generator (:func:`repro.maps.environments.
 sample_environment`), the first of which is Figure 1's. Every random choice takes the report's
 ``seed``: the 2D grid, its three sensors, the 3D maps' seeds (the first seed from ``seed`` whose
 map has enough buildings, then the next ones) and the street sensors measured on each map.
@@ -23,11 +23,11 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import AutoLocator
 
 from repro.analyses.claims import claim
-from repro.coverage import free_volume
-from repro.environments import Environment, first_map_above, random_obstacles_2d
-from repro.errors import ReproError
-from repro.plots import draw_buildings_3d, draw_env_2d, draw_order_2d, draw_phi_2d, order_2d
-from repro.visibility import candidate_cells, sweep_vs_r3, visibility_2d
+from repro.engine.objective import free_volume
+from repro.maps.environments import Environment, first_map_above, random_obstacles_2d
+from repro.base.errors import ReproError
+from repro.analyses.plots import draw_buildings_3d, draw_env_2d, draw_order_2d, draw_phi_2d, order_2d
+from repro.engine.viewsheds import candidate_cells, sweep_vs_r3, visibility_2d
 
 __all__ = ["MIN_BUILDING_FRACTION", "MAX_MEDIAN_DIFFERENCE", "Maps", "TwoD", "Accuracy", "first_map", "choose_maps",
            "describe_maps", "figure_environments", "two_d", "describe_phi", "describe_order", "figure_phi",
@@ -56,7 +56,7 @@ class Maps:
     ----------
     obstacles : (size_2d, size_2d) bool, the 2D grid (True = obstacle)
     seed : int, the report's seed (the 2D grid's, and the first 3D seed tried)
-    envs : list of ``n_maps`` :class:`repro.environments.Environment`, (M, M) heights in domain
+    envs : list of ``n_maps`` :class:`repro.maps.environments.Environment`, (M, M) heights in domain
         units; ``envs[0]`` is Figure 1's
     map_size, crop_px : int, cells per side of a 3D map and source pixels (1 m) per side of its crop
     """
@@ -75,7 +75,7 @@ class Maps:
 
 def first_map(size: int, seed: int, crop_px: int, min_fraction: float = MIN_BUILDING_FRACTION,
               tries: int = 200) -> Environment:
-    """:func:`repro.environments.first_map_above` with this report's threshold."""
+    """:func:`repro.maps.environments.first_map_above` with this report's threshold."""
     return first_map_above(size, seed, crop_px, min_fraction, tries)
 
 
@@ -97,14 +97,14 @@ def describe_maps(maps: Maps) -> str:
     n2 = maps.obstacles.shape[0]
     m = maps.map_size
     return (f"2D illustrations: random rectangles and discs (`random_obstacles_2d`), {n2} x {n2} cells, seed "
-            f"{maps.seed}. 3D maps: the synthetic generator (`repro.synthetic`, footprints at 1 m per pixel; "
+            f"{maps.seed}. 3D maps: the synthetic generator (`repro.maps.synthetic`, footprints at 1 m per pixel; "
             f"{maps.crop_px} px crops resampled to {m} x {m} cells, {maps.crop_px / m:g} m per cell; building "
             f"heights U(0, 1)), seeds {', '.join(map(str, maps.seeds))} (from seed {maps.seed}, each the first "
             f"with building fraction > {MIN_BUILDING_FRACTION:g}); Figure 1 shows seed {maps.seeds[0]}.")
 
 
 def _cell_axes(ax):
-    """Ticks back on a map drawn by :mod:`repro.plots` (which hides them), axes labelled in cells."""
+    """Ticks back on a map drawn by :mod:`repro.analyses.plots` (which hides them), axes labelled in cells."""
     ax.xaxis.set_major_locator(AutoLocator())
     ax.yaxis.set_major_locator(AutoLocator())
     ax.set_xlabel("column (cells)")
@@ -282,7 +282,7 @@ def check_accuracy(summary: dict, limit: float = MAX_MEDIAN_DIFFERENCE) -> None:
 
 def sweep_accuracy(envs, sensors_per_map: int, seed: int) -> Accuracy:
     """The visible volume of ``sensors_per_map`` street sensors per map (:func:`sensor_sample`)
-    by the sweep and by R3 (:func:`repro.visibility.sweep_vs_r3`), as fractions of the free
+    by the sweep and by R3 (:func:`repro.engine.viewsheds.sweep_vs_r3`), as fractions of the free
     volume; checked by :func:`check_accuracy`."""
     rows = []
     for e in envs:

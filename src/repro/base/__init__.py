@@ -1,0 +1,1 @@
+"""The base layer: the one error type, files (atomic writes, checked reads), progress reports."""

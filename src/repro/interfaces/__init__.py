@@ -1,0 +1,1 @@
+"""Interfaces: the one command tree (``repro ...``) over the library."""
