@@ -215,3 +215,45 @@ def test_a_long_placement_reports_in_its_log(kamppi, tmp_path):
     repro.place(city, target=0.9, mount_m=4, method="greedy", progress=Progress(stream=s, every=0.2, tty=False))
     text = s.getvalue()
     assert "repro: placement" in text and "of the 90.0% target" in text and "max_sensors" not in text
+
+
+def test_frames_keep_their_rows_attributes_and_need_a_crs(kamppi):
+    import geopandas as gpd
+    from shapely.geometry import MultiPoint
+
+    city = repro.read_map(kamppi / "kamppi.npy")
+    plan = repro.place(city, target=0.5, mount_m=4)
+    pts = list(plan.to_geodataframe().geometry)
+    g = gpd.GeoDataFrame({"name": ["a", "none", "multi"]}, geometry=[pts[0], None, MultiPoint(pts[1:3])], crs=city.crs)
+    rows = repro.coverage(city, g).to_dict()["sensors"]
+    assert [r["name"] for r in rows] == ["a", "multi", "multi"]  # the empty row dropped, the MultiPoint split
+    assert [[r["row"], r["col"]] for r in rows] == plan.sensors[:3].tolist()
+    bare = gpd.GeoDataFrame({"name": ["a"]}, geometry=gpd.points_from_xy([0.0], [0.0]))  # no CRS
+    with pytest.raises(ReproError, match="has no CRS"):
+        repro.coverage(city, bare)
+    with pytest.raises(ReproError, match="shapely geometries"):
+        repro.place(city, region=[(1, 2)])
+
+
+def test_a_plans_coverage_keeps_its_candidates_and_region(kamppi):
+    city = repro.read_map(kamppi / "kamppi.npy")
+    mask = np.zeros(city.shape, dtype=bool)
+    mask[:, :80] = True
+    region = np.zeros(city.shape, dtype=bool)
+    region[40:120, :] = True
+    plan = repro.place(city, target=0.8, mount_m=4, candidates=mask & (city.heights == 0), region=region)
+    cov = plan.coverage_of()
+    assert cov.to_dict()["candidates"] == "mask" and cov.to_dict()["region_cells"] == int(region.sum())
+    np.testing.assert_allclose(cov.fractions, plan.coverage, rtol=1e-6)
+    np.testing.assert_allclose(cov.ceiling, plan.result.ceiling, rtol=1e-6)
+
+
+def test_a_budget_fills_its_bar_by_sensors(kamppi):
+    city = repro.read_map(kamppi / "kamppi.npy")
+    s = io.StringIO()
+    p = Progress(stream=s, every=0.05, tty=False)
+    plan = repro.place(city, budget=4, mount_m=4, method="greedy", progress=p)
+    assert plan.n_sensors == 4 and plan.stop_reason == "budget"
+    assert re.search(r"repro: placement: \d of 4 sensors, order-3 coverage", s.getvalue()), s.getvalue()
+    with pytest.raises(ReproError, match="repro.Progress"):
+        repro.place(city, progress=object())

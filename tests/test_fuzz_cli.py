@@ -1,9 +1,9 @@
 """Fuzzing the command lines with generated bad input (issue 7, deliverable 2).
 
 Every ``repro`` command (map, import, viewshed, place, coverage, and the metric flags of a map
-bundle) and every ``python -m`` entry point the
-workflow's rules call (``repro.analyses.batches batch``, ``repro.learned data | plus | train``,
-``repro.analyses.reporting index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
+bundle) and every workflow command the
+workflow's rules call (``repro study batch``, ``repro surrogate data | plus | train``,
+``repro report index``) gets inputs with exactly one thing wrong: wrong shapes and dtypes, NaN,
 inf, negative and huge values, empty, truncated and non-array files, malformed JSON and
 manifests, missing or unreadable paths, outputs into missing or read-only folders. Each case
 must end with exit code 2 and one line on stderr (argparse's usage block aside), no traceback,

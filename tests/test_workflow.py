@@ -217,12 +217,12 @@ def test_killed_three_times_and_resumed_gives_the_same_results_as_one_run(ci_run
 
     # the datasets come first: their jobs have no inputs and take about a second on the ci profile,
     # so a run killed elsewhere first would often find them done already
-    killed = [_run_until(cmd, env, "repro.learned data", chunks_written)]
+    killed = [_run_until(cmd, env, "repro surrogate data", chunks_written)]
     # training second and on its own (--until: the data and the nets, nothing beside them): run
     # beside the study batches, the ci profile's short training could finish while a batch ages
     # and leave the third run no training to interrupt
-    for extra, job, ready, age in ((["--until", "surrogate_train"], "repro.learned train", checkpoint_written, 0.0),
-                                   ([], "repro.analyses.batches batch", lambda: True, 2.0)):
+    for extra, job, ready, age in ((["--until", "surrogate_train"], "repro surrogate train", checkpoint_written, 0.0),
+                                   ([], "repro study batch", lambda: True, 2.0)):
         subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)
         killed.append(_run_until(cmd + ["--rerun-incomplete"] + extra, env, job, ready, min_age=age))
     subprocess.run(cmd + ["--unlock"], env=env, check=True, capture_output=True, timeout=120)

@@ -11,7 +11,6 @@ they do not. :func:`load_summary` joins them back for the reports.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 

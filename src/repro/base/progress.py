@@ -55,6 +55,7 @@ class Progress:
         self.tty = tty
         self.target = None  # the coverage fraction the placement aims at (None: a count of steps)
         self.order = None
+        self.total, self.unit = None, "it"
         self._phase = None
         self._announced = False
         self._t0 = None
@@ -69,32 +70,40 @@ class Progress:
     # -- phases -------------------------------------------------------------------------------
 
     @contextmanager
-    def phase(self, name: str, target: float | None = None, order: int | None = None):
-        """A phase of the work: reported when it starts, while it runs and when it ends.
-        ``target``: the coverage fraction a placement phase fills its bar toward (order ``order``)."""
-        self.start(name, target, order)
+    def phase(self, name: str, target: float | None = None, order: int | None = None, total: int | None = None,
+              unit: str = "it"):
+        """A phase of the work: reported while it runs and when it ends. ``target``: the coverage
+        fraction a placement phase fills its bar toward (order ``order``); ``total``: the steps a
+        counted phase makes (maps of a batch), in ``unit``."""
+        self.start(name, target, order, total, unit)
         try:
             yield self
-        finally:
-            self.end()
+        except BaseException:
+            self.end(failed=True)
+            raise
+        self.end()
 
-    def start(self, name: str, target: float | None = None, order: int | None = None) -> None:
+    def start(self, name: str, target: float | None = None, order: int | None = None, total: int | None = None,
+              unit: str = "it") -> None:
         self.end()
         self._phase, self._t0, self._steps, self._fraction = name, time.perf_counter(), 0, None
-        self.target, self.order = target, order
+        self.target, self.order, self.total, self.unit = target, order, total, unit
         if self.quiet:
             return
         if self.tty:
-            total = None if target is None else round(100 * target, 1)
-            self._bar = tqdm(total=total, desc=name, file=self.stream, leave=False,
-                             unit="%" if target is not None else "it",
-                             bar_format=None if target is not None else "{desc}: {elapsed}{postfix}")
+            if target is not None:
+                self._bar = tqdm(total=round(100 * target, 1), desc=name, file=self.stream, leave=False, unit="%")
+            elif total is not None:
+                self._bar = tqdm(total=total, desc=name, file=self.stream, leave=False, unit=unit)
+            else:
+                self._bar = tqdm(desc=name, file=self.stream, leave=False, bar_format="{desc}: {elapsed}{postfix}")
         self._announced = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._beat, args=(self._stop,), daemon=True)
         self._thread.start()
 
-    def end(self) -> None:
+    def end(self, failed: bool = False) -> None:
+        """End the running phase (its line, in a log, unless it ``failed``: the error says why)."""
         if self._phase is None:
             return
         took = time.perf_counter() - self._t0
@@ -107,7 +116,7 @@ class Progress:
             if self._bar is not None:
                 self._bar.close()
                 self._bar = None
-            if not self.tty and self._announced:
+            if not self.tty and self._announced and not failed:
                 self._line(f"{self._phase} done{self._status()} in {took:.1f} s")
         self._phase = None
 
@@ -146,10 +155,18 @@ class Progress:
         return False
 
     def _status(self) -> str:
+        parts = []
+        if self.total is not None:
+            parts.append(f"{self._steps} of {self.total} {self.unit}")
+        elif self._fraction is not None:
+            parts.append(f"{self._steps} sensors")
+        elif self._steps:
+            parts.append(f"{self._steps} steps")
         if self._fraction is not None:
+            order = f"order-{self.order} " if self.order is not None else ""
             tgt = f" of the {100 * self.target:.1f}% target" if self.target is not None else ""
-            return f": {self._steps} sensors, order-{self.order} coverage {100 * self._fraction:.1f}%{tgt}"
-        return f": {self._steps} steps" if self._steps else ""
+            parts.append(f"{order}coverage {100 * self._fraction:.1f}%{tgt}")
+        return ": " + ", ".join(parts) if parts else ""
 
     def _line(self, text: str) -> None:
         print(f"{self.prog}: {text}", file=self.stream, flush=True)
@@ -163,37 +180,3 @@ class Progress:
                 elif not self.tty:
                     self._announced = True
                     self._line(f"{self._phase}{self._status()}, {time.perf_counter() - self._t0:.0f} s")
-
-
-class LazyBar:
-    """A tqdm progress bar that appears at its first update: an error raised before any progress
-    (bad input found while starting) leaves stderr with its one line and no bar. ``tqdm`` keywords
-    as usual; the bar's clock starts when this object is made."""
-
-    def __init__(self, **kwargs):
-        self._kwargs = kwargs
-        self._bar = None
-        self._t0 = time.time()
-
-    def _get(self):
-        if self._bar is None:
-            self._bar = tqdm(**self._kwargs)
-            self._bar.start_t = self._t0
-        return self._bar
-
-    def update(self, n=1):
-        self._get().update(n)
-
-    def set_postfix_str(self, s="", refresh=True):
-        self._get().set_postfix_str(s, refresh)
-
-    def close(self):
-        if self._bar is not None:
-            self._bar.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False

@@ -64,6 +64,7 @@ class MapBundle:
         self.path = None if path is None else Path(path)
         self.facts = facts or {}
         self._units32 = None  # the float32 heights a write saves (an import's, before it is written)
+        self._heights_m = None  # an import's heights in metres, clipped to the top (its --geotiff)
 
     # -- making and writing -----------------------------------------------------------------
 
@@ -79,6 +80,7 @@ class MapBundle:
         units = bundle_units(heights_m, meta)
         b = cls(units.astype(np.float64), meta)
         b._units32 = units
+        b._heights_m = np.minimum(np.asarray(heights_m, dtype=np.float64), meta.top_m)  # what --geotiff writes
         return b
 
     def write(self, path, geotiff=None) -> list[Path]:
@@ -98,7 +100,7 @@ class MapBundle:
                 save_json(side, self.meta.to_dict())
                 written.append(side)
             if geotiff is not None:
-                write_heights_tif(geotiff, np.asarray(self.heights_m), self.meta)
+                write_heights_tif(geotiff, self._heights_m if self._heights_m is not None else self.heights_m, self.meta)
                 written.append(Path(geotiff))
         except BaseException:
             for p in written:  # a bundle is whole or gone
@@ -161,7 +163,8 @@ class MapBundle:
 
     def need_georeferenced(self, flag: str) -> None:
         if not self.georeferenced:
-            raise ReproError(f"{flag} needs a georeferenced map: {self.label} has no sidecar from repro import")
+            raise ReproError(f"{flag} needs a georeferenced map: {self.label} has no georeferenced sidecar (repro import "
+                             "writes one)")
 
     # -- the one path from metres to domain units ---------------------------------------------
 
@@ -184,10 +187,10 @@ class MapBundle:
         if meta is None:
             for flag, v in (("--top-m", top_m), ("--mount-m", mount_m)):
                 if v is not None:
-                    raise ReproError(f"{flag} needs a map in metres: {self.label} has no sidecar "
-                                     f"{str(sidecar_path(self.path)) if self.path else ''!r} (repro import writes one); "
-                                     f"on a plain map use {'--top' if flag == '--top-m' else '--sensor-height'} in "
-                                     "domain units")
+                    side = f" {str(sidecar_path(self.path))!r}" if self.path else ""
+                    raise ReproError(f"{flag} needs a map in metres: {self.label} has no sidecar{side} (repro import "
+                                     f"writes one); on a plain map use {'--top' if flag == '--top-m' else '--sensor-height'} "
+                                     "in domain units")
             t = top if top is not None else fp.get("top", 1.0)
             sh = sensor_height if sensor_height is not None else fp.get("sensor_height", 0.0)
             return Setup(h, t, sh, rng)

@@ -34,7 +34,8 @@ from repro.engine import objective as cv
 from repro.engine.viewsheds import as_sensor, candidate_cells, kind_mounts, total_viewshed
 from repro.engine.viewsheds import viewshed as sweep_viewshed
 from repro.geodata import georef
-from repro.geodata.constraints import burn_geometries, cells_of_points, check_mask_array, read_fixed, read_mask
+from repro.geodata.constraints import (burn_geometries, cells_of_points, check_mask_array, frame_in_map_crs,
+                                      read_fixed, read_mask, read_vector_frame)
 from repro.geodata.metric import metric_summary, sidecar_path, to_units, volume_m3
 from repro.placement.problem import METHODS, Placement, Problem
 from repro.placement.problem import place as run_method
@@ -126,28 +127,28 @@ def _is_geo(value) -> bool:
 
 
 def _geoseries(value, bundle: MapBundle, what: str):
-    """Geometries (GeoDataFrame, GeoSeries, a shapely geometry or a list of them) as a GeoSeries
-    in the map's CRS (a GeoDataFrame or GeoSeries without a CRS is taken to be in the map's)."""
+    """Geometries as a GeoSeries in the map's CRS: a GeoDataFrame or GeoSeries (reprojected from
+    its CRS; one without a CRS is refused, as a file without one is), or shapely geometries (a
+    geometry or a list of them: shapely knows no CRS, so they are taken in the map's)."""
+    return _frame(value, bundle, what).geometry
+
+
+def _frame(value, bundle: MapBundle, what: str):
+    """:func:`_geoseries` as a GeoDataFrame, each part keeping its feature's attributes."""
     import geopandas as gpd
     from shapely.geometry.base import BaseGeometry
 
     bundle.need_georeferenced(f"{what} as geometries")
     if isinstance(value, gpd.GeoDataFrame):
-        g = value.geometry
+        df = value
     elif isinstance(value, gpd.GeoSeries):
-        g = value
-    elif isinstance(value, BaseGeometry):
-        g = gpd.GeoSeries([value], crs=bundle.crs)
+        df = gpd.GeoDataFrame(geometry=value)
     else:
-        g = gpd.GeoSeries(list(value), crs=bundle.crs)
-    if g.crs is None:
-        g = g.set_crs(bundle.crs)
-    try:
-        g = g.to_crs(bundle.crs)
-    except Exception as err:  # noqa: BLE001 - pyproj
-        raise ReproError(f"cannot reproject {what} to the map's CRS ({type(err).__name__}); check their CRS") from None
-    g = g[g.notna() & ~g.is_empty]
-    return g.explode(index_parts=False) if len(g) else g
+        items = [value] if isinstance(value, BaseGeometry) else list(value)
+        if not all(isinstance(v, BaseGeometry) for v in items):
+            raise ReproError(f"{what} as geometries must be shapely geometries, a GeoSeries or a GeoDataFrame")
+        df = gpd.GeoDataFrame(geometry=gpd.GeoSeries(items, crs=bundle.crs))
+    return frame_in_map_crs(df, bundle.meta, what, "(geometries)")
 
 
 def mask_input(value, bundle: MapBundle, what: str = "--candidates") -> np.ndarray | None:
@@ -217,7 +218,7 @@ def fixed_input(value, bundle: MapBundle, what: str = "--fixed") -> tuple[np.nda
 # ---------------------------------------------------------------------------------------------
 
 
-@dataclass
+@dataclass(repr=False)
 class PlacementResult:
     """A placement on a map bundle: the method's :class:`~repro.placement.problem.Placement`
     (``result``: sensors in placement order, coverage after each, gains, stop reason), the
@@ -228,6 +229,11 @@ class PlacementResult:
     problem: Problem
     result: Placement
     options: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        fixed = f" beside {len(self.result.fixed_sensors)} fixed" if self.result.fixed_sensors else ""
+        return (f"PlacementResult({self.n_sensors} sensors{fixed} ({self.options.get('method_name', self.result.method)}), "
+                f"order-{self.problem.k} coverage {100 * self.coverage[-1]:.1f}%, stopped: {self.stop_reason})")
 
     @property
     def sensors(self) -> np.ndarray:
@@ -330,6 +336,15 @@ class PlacementResult:
                 f"coverage {100 * final[-1]:.1f}% {space}{volumes_text(b, p.free_volume, final[-1])} ({of_ceiling:.1f}% "
                 f"of the {100 * ceil:.1f}% that {where} sensors can reach; {setup_text(b, self.setup)}); stopped: "
                 f"{r.stop_reason}{wrote}")
+
+
+def _check_progress(progress) -> Progress:
+    if progress is None:
+        return Progress(quiet=True)
+    if not isinstance(progress, Progress):
+        raise ReproError(f"progress is a repro.Progress (phases and a bar toward the target), got "
+                         f"{type(progress).__name__}")
+    return progress
 
 
 def _candidates_where(anywhere: bool, mask) -> str:
@@ -435,7 +450,7 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
         if gain == "G" and not same:
             raise ReproError(f"the network's G channel is for weights {list(net.label_weights)}; use --gain V for "
                              f"weights {list(weights_used)}")
-    prog = progress if progress is not None else Progress(quiet=True)
+    prog = _check_progress(progress)
     problem = Problem.build(  # phases build (the table) and ceiling
         h, k, weights, setup.top, setup.sensor_height, _candidates_where(anywhere, mask), candidates=mask,
         # the surrogate sweeps only the sensors it places: no table unless asked for
@@ -456,7 +471,8 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
         kwargs["sample_eps"] = sample_eps
     if net is not None:
         kwargs.update(model=net, gain=gain)
-    with prog.phase("placement", target=goal, order=k):
+    bar = {"total": budget - len(problem.fixed)} if budget is not None else {"target": goal}
+    with prog.phase("placement", order=k, unit="sensors", **bar):
         if net is not None:  # the network greedy is called directly (repro.placement knows no network)
             from repro.learned.net_greedy import surrogate_greedy
 
@@ -577,13 +593,13 @@ def _read_sensor_path(path, bundle: MapBundle, what: str) -> SensorInput:
     p = input_file(path, what)
     ext = p.suffix.lower()
     is_geojson = False
-    if ext == ".json":
+    if ext not in (".geojson", ".gpkg", ".shp", ".csv", ".npy"):  # JSON under any other name, as always
         try:
             obj = json.loads(p.read_text())
             is_geojson = isinstance(obj, dict) and obj.get("type") in ("FeatureCollection", "Feature")
         except (OSError, ValueError, UnicodeDecodeError, RecursionError):
             is_geojson = False
-    if ext == ".json" and not is_geojson:  # a repro place result, or {"sensors": [...]}, or a bare list
+    if ext not in (".geojson", ".gpkg", ".shp", ".csv", ".npy") and not is_geojson:  # a result, {"sensors": ...}
         cells, meta = load_sensors(p)
         fp = file_parameters(meta, p)
         if "fixed_sensors" in meta:  # a result with existing sensors: its coverage is that of the union
@@ -593,11 +609,21 @@ def _read_sensor_path(path, bundle: MapBundle, what: str) -> SensorInput:
                 raise ReproError(f"'fixed_sensors' in {str(p)!r} must be a list of integer [row, col] pairs")
             cells = np.concatenate([np.asarray(fx, dtype=np.int64).reshape(-1, 2), cells])
         return SensorInput(cells, fp, meta=meta, label=repr(str(p)))
+    if ext not in (".csv", ".npy"):  # GeoJSON, GeoPackage, Shapefile
+        bundle.need_georeferenced(f"{what} {str(p)!r} (a vector file)")
+        return _from_frame(read_vector_frame(p, what, bundle.meta), bundle, what, repr(str(p)))
     cells, dropped, keep = read_fixed(p, bundle.shape, bundle.meta, what, return_index=True)
-    cols = _table_columns(p) or {}
+    cols = (_table_columns(p) or {}) if ext == ".csv" else {}
+    return _with_columns(cells, keep, dropped, cols, what, repr(str(p)))
+
+
+def _with_columns(cells, keep, dropped, cols: dict, what: str, label: str) -> SensorInput:
+    """Sensors with the columns of their file or frame (``cols``: name -> values, one per row of
+    the file, ``keep`` the rows kept): attributes carried, ``mount_m`` and ``range_m`` read, k from
+    the ``cov1..covk`` columns of an export."""
     n_all = max((len(v) for v in cols.values()), default=0)
-    attrs, mount_m, range_m = {}, None, None
-    if n_all and keep.size and keep.max() < n_all:
+    attrs, mount_m, range_m, k = {}, None, None, None
+    if n_all and len(keep) and int(np.max(keep)) < n_all:
         for name, values in cols.items():
             if name.lower() in _COMPUTED or (name.lower().startswith("cov") and name[3:].isdigit()):
                 continue
@@ -607,25 +633,43 @@ def _read_sensor_path(path, bundle: MapBundle, what: str) -> SensorInput:
                 try:
                     vals = np.asarray([float(cols[name][i]) for i in keep], dtype=np.float64)
                 except (TypeError, ValueError):
-                    raise ReproError(f"{what} {str(p)!r}: the column {name!r} must hold numbers (metres)") from None
+                    raise ReproError(f"{what} {label}: the column {name!r} must hold numbers (metres)") from None
                 if not (np.all(np.isfinite(vals)) and np.all(vals >= 0)):
-                    raise ReproError(f"{what} {str(p)!r}: the column {name!r} must hold finite metres >= 0")
+                    raise ReproError(f"{what} {label}: the column {name!r} must hold finite metres >= 0")
                 if name == "mount_m":
                     mount_m = vals
                 elif len(vals):
                     if not np.all(vals == vals[0]) or not vals[0] > 0:
-                        raise ReproError(f"{what} {str(p)!r}: the column 'range_m' must hold one range > 0 for every "
+                        raise ReproError(f"{what} {label}: the column 'range_m' must hold one range > 0 for every "
                                          "sensor; give --max-range-m instead")
                     range_m = float(vals[0])
         ks = sorted(int(c[3:]) for c in cols if c.lower().startswith("cov") and c[3:].isdigit())
         if ks and ks == list(range(1, len(ks) + 1)):
-            attrs_k = len(ks)
-        else:
-            attrs_k = None
-    else:
-        attrs_k = None
-    fp = {"k": attrs_k} if attrs_k else {}
-    return SensorInput(cells, fp, attrs, mount_m, range_m, repeats=dropped, label=repr(str(p)))
+            k = len(ks)
+    fp = {"k": k} if k else {}
+    return SensorInput(np.ascontiguousarray(cells), fp, attrs, mount_m, range_m, repeats=dropped, label=label)
+
+
+def _from_frame(df, bundle: MapBundle, what: str, label: str) -> SensorInput:
+    """Sensors from a GeoDataFrame in the map's CRS (one Point a sensor), with its columns."""
+    kinds = np.asarray(df.geom_type)
+    if len(df) and not (kinds == "Point").all():
+        raise ReproError(f"{what} {label} holds {', '.join(sorted(set(kinds[kinds != 'Point'].tolist())))} features; "
+                         "sensors are Point features (one a sensor)")
+    cells = cells_of_points(np.asarray(df.geometry.x, dtype=np.float64), np.asarray(df.geometry.y, dtype=np.float64),
+                            bundle.meta) if len(df) else np.zeros((0, 2), dtype=np.int64)
+    if len(cells) == 0:
+        raise ReproError(f"{what} {label} holds no sensor; give at least one point")
+    m, n = bundle.shape
+    off = (cells[:, 0] < 0) | (cells[:, 0] >= m) | (cells[:, 1] < 0) | (cells[:, 1] >= n)
+    if off.any():
+        j = int(np.argmax(off))
+        raise ReproError(f"{what} {label}: sensor {j + 1} at (row {cells[j, 0]}, col {cells[j, 1]}) is off the {m} x {n} "
+                         f"map (rows 0..{m - 1}, columns 0..{n - 1})")
+    _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
+    keep = np.sort(first)
+    cols = {str(c): df[c].tolist() for c in df.columns if c != df.geometry.name}
+    return _with_columns(cells[keep], keep, len(cells) - len(keep), cols, what, label)
 
 
 def sensors_input(value, bundle: MapBundle, what: str = "--sensors") -> SensorInput:
@@ -638,14 +682,9 @@ def sensors_input(value, bundle: MapBundle, what: str = "--sensors") -> SensorIn
         d = value.to_dict()
         cells = np.asarray(value.result.fixed_sensors + value.result.sensors, dtype=np.int64).reshape(-1, 2)
         return SensorInput(cells, file_parameters(d, "the placement"), meta=d, label="the placement")
-    cells = _cells_input(value, bundle, what)
-    attrs = {}
-    mod = type(value).__module__.split(".")[0]
-    if mod == "geopandas" and hasattr(value, "columns"):
-        attrs = {str(c): [_json_value(v) for v in value[c].tolist()] for c in value.columns
-                 if str(c).lower() not in _COMPUTED and not (str(c).lower().startswith("cov") and str(c)[3:].isdigit())
-                 and c != value.geometry.name}
-    return SensorInput(cells, attributes=attrs)
+    if _is_geo(value):
+        return _from_frame(_frame(value, bundle, what), bundle, what, "(geometries)")
+    return SensorInput(_cells_input(value, bundle, what))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -736,6 +775,13 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
     are carried into ``info["sensors"]``.
     """
     b = as_bundle(city)
+    if isinstance(sensors, PlacementResult):  # a plan: its own candidates and region, unless given
+        pp = sensors.problem
+        if candidates is None and not anywhere and pp.where == "mask":
+            candidates = np.zeros(b.shape, dtype=bool)
+            candidates[pp.candidates[:, 0], pp.candidates[:, 1]] = True
+        if region is None and pp.region is not None:
+            region = pp.region
     if candidates is not None and anywhere:
         raise ReproError("give --candidates MASK or --anywhere (every cell), not both")
     si = sensors_input(sensors, b, "--sensors") if sensors is not None else SensorInput(np.zeros((0, 2), dtype=np.int64))
@@ -770,16 +816,13 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
             raise ReproError(f"sensor ({r}, {c}) in {si.label} is not inside the {M} x {N} map "
                              f"(rows 0..{M - 1}, columns 0..{N - 1})")
     keep = np.arange(len(cells))
+    repeats = si.repeats
     if len(cells):
         _, first = np.unique(cells, axis=0, return_index=True)
         if len(first) < len(cells):
-            warn(f"{len(cells) - len(first)} repeated sensor location(s) in {si.label} "
-                 "counted once (a sensor set has each location once)")
+            repeats += len(cells) - len(first)
             keep = np.sort(first)
             cells = cells[keep]
-    if si.repeats:
-        warn(f"{si.repeats} repeated sensor location(s) in {si.label} counted once (a sensor set has each location "
-             "once)")
     if mask is not None:
         out_of = [(int(r), int(c)) for r, c in cells if not mask[r, c]]
         if out_of:
@@ -794,6 +837,8 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
             more = f" (and {len(on_roof) - 1} more)" if len(on_roof) > 1 else ""
             raise ReproError(f"sensor ({r}, {c}) in {si.label} stands on a building (height "
                              f"{h[r, c]:g}){more}, not a street cell; pass --anywhere to allow rooftop sensors")
+    if repeats:  # warned once every check has passed
+        warn(f"{repeats} repeated sensor location(s) in {si.label} counted once (a sensor set has each location once)")
     sh = setup.sensor_height
     if si.mount_m is not None and mount_m is None and sensor_height is None and b.meta is not None:
         mounts, ceiling_mount = _mount_of_column(si.mount_m[keep], b, h, cells)
@@ -802,7 +847,7 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
             setup.sensor_height = sh
     else:
         mounts = mount_for(sh, h, cells)
-    prog = progress if progress is not None else Progress(quiet=True)
+    prog = _check_progress(progress)
     with prog.phase("viewsheds"):
         psi = cv.psi_of(total_viewshed(h, cells, mounts, max_range=setup.max_range), k, top_u, shape=h.shape)
     with prog.phase("ceiling"):

@@ -295,7 +295,7 @@ def make_plan(bundle: MapBundle, tile_m: float = 1000.0, max_range_m: float | No
     return plan
 
 
-def resolve(bundle: MapBundle, *, k=3, weights=None, target=0.9, target_of="free", tile_target=None, method="lazy",
+def resolve(bundle: MapBundle, *, k=3, weights=None, target=None, target_of="free", tile_target=None, method="lazy",
             eps=0.01, seed=0, mount_m=None, top_m=None, max_range_m=None, anywhere=False, candidates=None,
             fixed=None, max_memory_gib=4.0) -> dict:
     """The map and the options of a tile run or a merge, resolved as ``repro place`` resolves them
@@ -318,8 +318,14 @@ def resolve(bundle: MapBundle, *, k=3, weights=None, target=0.9, target_of="free
         off = [j for j, (r, c) in enumerate(fx) if not allowed[r, c]]
         if off:
             r, c = fx[off[0]]
-            raise ReproError(f"--fixed: sensor {off[0] + 1} at row {r}, col {c} is not on a candidate cell; "
+            name = f" {str(fixed)!r}" if isinstance(fixed, (str, Path)) else ""
+            raise ReproError(f"--fixed{name}: sensor {off[0] + 1} at row {r}, col {c} is not on a candidate cell; "
                              "add it to --candidates or pass --anywhere")
+    target = 0.9 if target is None else target  # repro place's default
+    if not 0 < target <= 1 or (tile_target is not None and not 0 < tile_target <= 1):
+        raise ReproError("--target and --tile-target are fractions in (0, 1]")
+    if method not in ("lazy", "greedy", "stochastic"):
+        raise ReproError(f"the tiles' method is lazy, greedy or stochastic, got {method!r}")
     tile_target = target if tile_target is None else tile_target
     if tile_target < target:
         raise ReproError(f"--tile-target {tile_target:g} is below --target {target:g}: the tiles' union would not "
@@ -355,7 +361,7 @@ def place_tile(bundle: MapBundle, plan: dict, tile: int, *, progress=None, plan_
     _check_plan(plan, bundle, options["max_range_m"], plan_path)
     st, sh = s["setup"], s["shared"]
     prog = progress if progress is not None else Progress(quiet=True)
-    with prog.phase(f"tile {tile}"):
+    with prog.phase(f"tile {tile}", order=sh["k"]):
         out = run_tile(st.heights, st.top, st.sensor_height, st.max_range, plan["tiles"][tile], k=sh["k"],
                        weights=s["weights"], target=s["tile_target"], target_of=sh["target_of"], eps=sh["eps"],
                        seed=sh["seed"], method=sh["method"], where=s["where"], mask=s["mask"], fixed=s["fixed"],
@@ -393,7 +399,7 @@ def merge(bundle: MapBundle, plan: dict, tile_results, *, progress=None, plan_pa
     st, sh = s["setup"], s["shared"]
     t0 = time.perf_counter()
     prog = progress if progress is not None else Progress(quiet=True)
-    with prog.phase("merge"):
+    with prog.phase("merge", order=sh["k"]):
         result, problem, info = merge_tiles(
             st.heights, st.top, st.sensor_height, st.max_range, list(found.values()), k=sh["k"], weights=s["weights"],
             target=sh["target"], target_of=sh["target_of"], eps=sh["eps"], seed=sh["seed"], method=sh["method"],

@@ -32,7 +32,7 @@ from repro.geodata.metric import MapMeta
 from repro.base.checks import is_integral
 
 __all__ = ["MASK_FORMATS", "FIXED_FORMATS", "read_mask", "read_fixed", "check_mask_array", "burn_geometries",
-           "cells_of_points"]
+           "cells_of_points", "read_vector_frame", "frame_in_map_crs"]
 
 #: Extensions :func:`read_mask` reads (lower case).
 MASK_FORMATS = (".npy", ".tif", ".tiff", ".geojson", ".json", ".gpkg", ".shp")
@@ -92,6 +92,13 @@ def _load_npy(p: Path, what: str) -> np.ndarray:
 def _read_vector(p: Path, what: str, meta: MapMeta):
     """The non-empty geometries of a vector file as a GeoSeries in the map's CRS (GeoJSON without
     a ``crs`` member is CRS84, as RFC 7946 says)."""
+    return read_vector_frame(p, what, meta).geometry
+
+
+def read_vector_frame(p: Path, what: str, meta: MapMeta):
+    """The features of a vector file with a non-empty geometry, as a GeoDataFrame in the map's CRS
+    (GeoJSON without a ``crs`` member is CRS84, as RFC 7946 says), multi-part geometries split into
+    their parts, each part keeping its feature's attributes."""
     import geopandas as gpd
     import pyproj
 
@@ -110,25 +117,32 @@ def _read_vector(p: Path, what: str, meta: MapMeta):
         raise ReproError(f"cannot read {what} {str(p)!r} as a vector file ({_short(err)}); give a GeoJSON, "
                          "GeoPackage or Shapefile") from None
     if not isinstance(df, gpd.GeoDataFrame) or df._geometry_column_name not in df.columns:
-        return gpd.GeoSeries([], crs=meta.pyproj_crs())  # a table with no geometry column
-    g = df.geometry
-    g = g[g.notna() & ~g.is_empty]
-    if len(g) == 0:
-        return gpd.GeoSeries([], crs=meta.pyproj_crs())
+        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs()))  # a table with no geometry column
     crs = df.crs
+    if crs is None and p.suffix.lower() in (".geojson", ".json"):
+        crs = pyproj.CRS.from_user_input("OGC:CRS84")
+    return frame_in_map_crs(df, meta, what, repr(str(p)), crs, f"e.g. ogr2ogr -a_srs EPSG:XXXX out{p.suffix} {p.name}")
+
+
+def frame_in_map_crs(df, meta: MapMeta, what: str, label: str, crs=None, fix: str = "with GeoDataFrame.set_crs"):
+    """A GeoDataFrame's features with a non-empty geometry, reprojected to the map's CRS and split
+    into single parts (each keeping its attributes). ``crs`` overrides the frame's (None: its own;
+    a frame without one is refused, as a file without one is)."""
+    import geopandas as gpd
+
+    df = df[df.geometry.notna() & ~df.geometry.is_empty]
+    if len(df) == 0:
+        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs()))
+    crs = crs if crs is not None else df.crs
     if crs is None:
-        if p.suffix.lower() in (".geojson", ".json"):
-            crs = pyproj.CRS.from_user_input("OGC:CRS84")
-        else:
-            raise ReproError(f"{what} {str(p)!r} has no CRS; set one first, e.g. ogr2ogr -a_srs EPSG:XXXX out{p.suffix} "
-                             f"{p.name}")
+        raise ReproError(f"{what} {label} has no CRS; set one first, {fix}")
     try:
-        g = gpd.GeoSeries(g.to_numpy(), crs=crs).to_crs(meta.pyproj_crs())
+        df = df.set_crs(crs, allow_override=True).to_crs(meta.pyproj_crs())
     except Exception as err:  # noqa: BLE001 - pyproj cannot transform: a CRS it does not know, ...
-        raise ReproError(f"cannot reproject {what} {str(p)!r} to the map's CRS ({_short(err)}); check the file's "
+        raise ReproError(f"cannot reproject {what} {label} to the map's CRS ({_short(err)}); check its "
                          "CRS") from None
-    g = g[g.notna() & ~g.is_empty]
-    return g.explode(index_parts=False) if len(g) else g
+    df = df[df.geometry.notna() & ~df.geometry.is_empty]
+    return df.explode(index_parts=False).reset_index(drop=True) if len(df) else df
 
 
 # ---------------------------------------------------------------------------------------------
@@ -532,7 +546,7 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
             at = (f"{coords[0]}={coords[2][k]:{fmt}}, {coords[1]}={coords[3][k]:{fmt}} (row {r}, col {c})")
         more = int(off.sum()) - 1
         raise ReproError(f"{what} {str(p)!r}: sensor {k + 1} at {at} is off the {m} x {n} map"
-                         f"{f' (and {more} more)' if more else ''}; every fixed sensor must stand on the map "
+                         f"{f' (and {more} more)' if more else ''}; every {'fixed ' if what == '--fixed' else ''}sensor must stand on the map "
                          f"(rows 0..{m - 1}, columns 0..{n - 1})")
     flat = cells[:, 0] * n + cells[:, 1]
     _, first = np.unique(flat, return_index=True)

@@ -265,7 +265,8 @@ def _placement_options(p, **overrides) -> None:
 
 def _add_tiles(sub) -> None:
     t = sub.add_parser("tiles", help="a whole city in tiles: plan, place each tile, merge (two-round greedy)",
-                       description=tiles.__doc__.split("\n")[0])
+                       description="A whole city in tiles: each tile placed on its own, then merged by two-round "
+                                   "greedy (GreeDi).")
     t.set_defaults(prog="repro tiles")
     ts = commands(t, "tiles_command")
     pl = ts.add_parser("plan", help="cut a map bundle into tiles with a halo of the sensors' range")

@@ -262,12 +262,16 @@ def setup_options(a) -> dict:
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser that takes no abbreviated flag and whose every subcommand rejects an
-    unknown argument itself (with its own usage line), not its parent."""
+    """An ArgumentParser that takes no abbreviated flag (``--budg`` is not ``--budget``)."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
+
+
+class Subcommand(Parser):
+    """A subcommand's parser: it rejects an unknown argument itself, with its own usage line (argparse
+    leaves that to the tree's root, whose usage names no subcommand's flags)."""
 
     def parse_known_args(self, args=None, namespace=None):
         ns, extras = super().parse_known_args(args, namespace)
@@ -277,15 +281,15 @@ class Parser(argparse.ArgumentParser):
 
 
 def commands(p: argparse.ArgumentParser, dest: str = "command"):
-    """The subcommands of ``p`` (each a :class:`Parser`)."""
-    return p.add_subparsers(dest=dest, required=True, metavar="COMMAND", parser_class=Parser)
+    """The subcommands of ``p`` (each a :class:`Subcommand`)."""
+    return p.add_subparsers(dest=dest, required=True, metavar="COMMAND", parser_class=Subcommand)
 
 
 def run(prog: str, func, args) -> int:
     """The one error wrapper: bad input is one line on stderr and exit code 2; Ctrl-C is 130."""
     try:
         return func(args) or 0
-    except (ReproError, OSError, MemoryError) as err:
+    except (ReproError, OSError, MemoryError, Warning) as err:  # a warning made an error (python -W error)
         print(error_line(prog, err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -8,7 +8,6 @@ every dataset manifest read is checked before any work, and a failed step leaves
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import fields
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from repro.analyses.reporting import (checked_claims, render_index, results_dige
 from repro.base.checks import is_int
 from repro.base.errors import ReproError
 from repro.base.files import check_output, input_file, load_json, made_dirs
-from repro.base.progress import LazyBar
+from repro.base.progress import Progress
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
 from repro.placement.problem import METHODS
@@ -186,8 +185,7 @@ def _data(a) -> None:
         _check_manifest(out, "--out")
     with made_dirs(out):
         check_output(out / "manifest.json", "--out")
-        with LazyBar(total=a.n_maps, desc=f"dataset {a.name}", unit="map",
-                     mininterval=0.5 if sys.stderr.isatty() else 30) as bar:
+        with Progress("repro surrogate", every=30).phase(f"dataset {a.name}", total=a.n_maps, unit="maps") as bar:
             man = build_dataset(out, name=a.name, eps=a.eps, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size,
                                 crop_px=a.crop_px, source=a.source, val_fraction=a.val_fraction,
                                 split_seed=a.split_seed, target=a.target, max_sensors=a.max_sensors, progress=bar)
@@ -294,7 +292,7 @@ def _batch(a) -> int:
         check_output(traces_path, "--traces")
         check_output(timings_path(summary_path), "--summary")
         try:
-            with LazyBar(total=len(idx), desc=f"study batch {a.batch} ({a.where})", unit="map") as bar:
+            with Progress("repro study", every=30).phase(f"study batch {a.batch} ({a.where})", total=len(idx), unit="maps") as bar:
                 summary, traces, timings = run_batch(
                     idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
                     methods=methods, seeds=seeds, spread_methods=spread, spread_seeds=spread_seeds, where=a.where,
@@ -369,7 +367,8 @@ def add_commands(sub) -> None:
     b.add_argument("--spread-methods", default="")
     b.add_argument("--spread-seeds", default="")
     b.add_argument("--where", default="street", choices=["street", "anywhere"])
-    add(b, "--k", "--eps", "--target", **{"--target": {"default": 0.9}})
+    add(b, "--k", "--eps", "--target", **{"--target": {"default": 0.9, "help": "order-k coverage each run reaches "
+                                                                               "(default 0.9)"}})
     b.add_argument("--thresholds", default="0.7,0.9")
     add(b, "--max-sensors")
     b.add_argument("--models", default="", help="NAME=PATH,... for methods surrogate:NAME")
@@ -391,7 +390,8 @@ def add_commands(sub) -> None:
     add(d, "--size", "--crop-px", "--source")
     d.add_argument("--val-fraction", type=number(0, 1, True, True, what="val fraction"), default=0.15)
     d.add_argument("--split-seed", type=seed_arg, default=0)
-    add(d, "--target", "--max-sensors", **{"--target": {"default": 0.99}})
+    add(d, "--target", "--max-sensors", **{"--target": {"default": 0.99, "help": "order-3 coverage each map's run "
+                                                                                 "reaches (default 0.99)"}})
     d.set_defaults(func=_data)
     p = ss.add_parser("plus", help="compose D_+ from D_eps and a fraction of D_0")
     p.add_argument("--out", required=True)

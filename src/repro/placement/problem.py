@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from repro.engine import objective as cv
-from repro.base.errors import ReproError
+from repro.base.errors import ReproError, ReproWarning
 from repro.base.checks import as_heights
 from repro.base.progress import Progress
 from repro.engine.viewsheds import (as_candidates, candidate_cells, kind_mounts, range_cells, sensor_heights,
@@ -153,6 +153,7 @@ class Problem:
             warnings.warn(
                 f"weights {list(w)} increase somewhere: f_k is not submodular, the (1 - e^-1) bound does "
                 "not hold and lazy evaluation is not exact (use greedy)",
+                ReproWarning,
                 stacklevel=2,
             )
         cv.check_top(h, top)
@@ -175,15 +176,21 @@ class Problem:
         use_table = need <= max_table_gib if table is None else bool(table)
         if model != "sweep" and not use_table:
             raise ReproError(f"the {model} visibility model needs the in-memory table (streamed is sweep only)")
-        if progress is not None:
-            progress.start("build")
-        tab = total_viewshed(h, cand, mount, model=model, max_range=max_range) if use_table else None
-        timings["viewsheds_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        if progress is not None:
-            progress.start("ceiling")
-        ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range, region=reg)
-        timings["ceiling_s"] = time.perf_counter() - t
+        try:
+            if progress is not None:
+                progress.start("build")
+            tab = total_viewshed(h, cand, mount, model=model, max_range=max_range) if use_table else None
+            timings["viewsheds_s"] = time.perf_counter() - t
+            t = time.perf_counter()
+            if progress is not None:
+                progress.start("ceiling")
+            ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range,
+                                                       region=reg)
+            timings["ceiling_s"] = time.perf_counter() - t
+        except BaseException:
+            if progress is not None:
+                progress.end(failed=True)
+            raise
         if progress is not None:
             progress.end()
         fv = cv.free_volume(h, top, reg)
