@@ -257,3 +257,18 @@ def test_a_budget_fills_its_bar_by_sensors(kamppi):
     assert re.search(r"repro: placement: \d of 4 sensors, order-3 coverage", s.getvalue()), s.getvalue()
     with pytest.raises(ReproError, match="repro.Progress"):
         repro.place(city, progress=object())
+
+
+def test_on_a_terminal_the_bar_fills_toward_the_target():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = Tty()
+    p = Progress(stream=s)
+    assert p.tty
+    with p.phase("placement", target=0.9, order=3):
+        p.update(1)
+        p.placed(1, 0.3)
+    assert "placement: 30.0% of 90.0%" in s.getvalue() and "1 sensors" in s.getvalue()
+    assert "/200" not in s.getvalue()  # not toward --max-sensors

@@ -92,7 +92,8 @@ class Progress:
             return
         if self.tty:
             if target is not None:
-                self._bar = tqdm(total=round(100 * target, 1), desc=name, file=self.stream, leave=False, unit="%")
+                self._bar = tqdm(total=round(100 * target, 1), desc=name, file=self.stream, leave=False, unit="%",
+                                 bar_format="{desc}: {n:.1f}% of {total:.1f}% |{bar}| {elapsed}<{remaining}{postfix}")
             elif total is not None:
                 self._bar = tqdm(total=total, desc=name, file=self.stream, leave=False, unit=unit)
             else:
@@ -142,8 +143,7 @@ class Progress:
             if self._bar is not None and self.target is not None:
                 pct = round(100 * min(self._fraction, self.target), 1)
                 self._bar.n = pct
-                self._bar.set_postfix_str(f"{self._steps} sensors, order-{self.order} {100 * self._fraction:.1f}%",
-                                          refresh=True)
+                self._bar.set_postfix_str(f"{self._steps} sensors", refresh=True)
 
     # -- output -------------------------------------------------------------------------------
 
