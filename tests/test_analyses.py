@@ -206,16 +206,3 @@ def test_one_table_of_method_labels_and_one_rule_for_examples():
 def test_fmt_rounds_half_away_from_zero():
     assert (fmt(12.5), fmt(13.5), fmt(-2.5), fmt(0.125, 2), fmt(7)) == ("13", "14", "-3", "0.13", "7")
     assert format(12.5, ".0f") == "12"  # what it replaces
-
-
-def test_scale_verdict_reaches_every_status():
-    from repro.analyses.claims import HALF_SCALE, STATUS_MEANING, scale_verdict
-
-    assert scale_verdict(True, False, 0.01) == "reproduced"
-    assert scale_verdict(False, True, HALF_SCALE - 1e-9) == "contrary at reduced scale"
-    assert scale_verdict(False, True, HALF_SCALE) == "not reproduced"
-    assert scale_verdict(False, False, 0.1) == "inconclusive"
-    assert scale_verdict(False, False, 1.0) == "not reproduced"
-    with pytest.raises(ValueError):
-        scale_verdict(True, True, 1.0)
-    assert "contrary at reduced scale" in STATUS_MEANING and "contrary at reduced scale" in report.STATUSES

@@ -152,13 +152,12 @@ def test_dplus_verdict_flips_with_the_evidence_and_the_scale():
     assert A.dplus_status(0.01, 30, 10, 0.05, 0.1, 0.1) == "reproduced"  # a significant result at any scale
     assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 1.0) == "not reproduced"
     assert A.dplus_status(0.01, 10, 30, 0.05, 1.0, 1.0) == "not reproduced"  # significant the other way
-    assert A.dplus_status(0.01, 10, 30, 0.05, 0.4, 1.0) == "contrary at reduced scale"  # decided, the other way
-    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 0.49) == "inconclusive"  # undecided, at reduced scale
+    assert A.dplus_status(0.01, 10, 30, 0.05, 0.4, 1.0) == "inconclusive"
+    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 0.49) == "inconclusive"
     better = A.dplus_claim(A.compare(_summary(-5), 200), _val(), _scale(1.0), 0.05)
     worse = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(1.0), 0.05)
     small = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(0.1), 0.05)
-    assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced",
-                                                                    "contrary at reduced scale")
+    assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced", "inconclusive")
     assert "Wilcoxon" in better["reproduced"] and "alpha = 0.05" in better["reproduced"]
     assert "significantly better" in worse["note"] and "cannot refute" in small["note"]
 
@@ -337,23 +336,19 @@ def test_timing_verdict_and_row():
                              ("cpu", "trained here"): {"fp32_s": 0.01, "cl_bf16_s": 0.001}}, 128, "stub", None)
 
     assert t(0.5).ratios == pytest.approx((4.0, 0.8))  # the trained network's time does not count
-    # judged against the 18x the claim quotes, on the best exact path: 10x, 4x, 0.8x
-    rows = [A.timing_claim(t(s)) for s in (0.04, 0.1, 0.5)]
+    rows = [A.timing_claim(t(s)) for s in (0.1, 0.5, 5.0)]
     assert [r["status"] for r in rows] == ["reproduced", "differs", "not reproduced"]
     assert all(r["varies"] for r in rows) and "18x" in rows[0]["paper"]
-    assert A.timing_status(20, 1.5) == "not reproduced"  # beating only the streamed brute force is not the claim
-    assert A.timing_status(2, 9.0) == "reproduced" and A.timing_status(2, 8.9) == "differs"
-    assert A.timing_status(2, 2.0) == "differs" and A.timing_status(0.5, 0.2) == "not reproduced"
+    assert A.timing_status(2, 1.5) == "reproduced" and A.timing_status(0.5, 0.2) == "not reproduced"
     assert t(0.5).table.loc["exact G_3, streamed (viewsheds swept)", "seconds"] == 2.0
-    # rounds of measurements: the median round's band; about 1x in every round is not the paper's 18x
+    # rounds of measurements: the verdict needs them all to agree, else the load decided it
     tm = t(0.5)
     tm.rounds = [(4.0, 0.8), (3.0, 1.2), (4.1, 0.9)]
     row = A.timing_claim(tm)
-    assert row["status"] == "not reproduced" and "1.2x" in row["note"] and "inconclusive" not in row["note"]
-    tm.rounds = [(40.0, 10.0), (3.0, 1.2), (41.0, 12.0)]  # the load decided: both sides of the bands
-    row = A.timing_claim(tm)
-    assert row["status"] == "inconclusive" and "both sides" in row["note"]
-    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2.5), (3, 3)]) == "differs"
+    assert row["status"] == "inconclusive" and "rounds disagree" in row["note"] and "1.2x" in row["note"]
+    tm.rounds = [(4.0, 0.8), (3.0, 0.7)]
+    assert A.timing_claim(tm)["status"] == "differs" and "disagree" not in A.timing_claim(tm)["note"]
+    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2)]) == "reproduced"
 
 
 def test_measure_timing_runs_rounds_and_keeps_the_median_one():

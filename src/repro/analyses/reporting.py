@@ -177,7 +177,7 @@ body{font-family:system-ui,sans-serif;max-width:90em;margin:2em auto;padding:0 1
 table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em .6em;vertical-align:top}
 th{background:#f3f3f3;text-align:left}td.claim{font-style:italic;max-width:26em}td.crit{max-width:20em;color:#444}
 .reproduced{background:#e3f6e3}.differs{background:#fdf2d0}.not-reproduced{background:#f8dcdc}
-.contrary-at-reduced-scale{background:#fbe6d6}.inconclusive{background:#efe6f7}.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}
+.inconclusive{background:#efe6f7}.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}
 .stamp{color:#555}.stale{color:#a33;font-weight:bold}dl.legend dt{font-weight:bold}dl.legend dd{margin:0 0 .3em 1.5em}
 """
 

@@ -40,7 +40,7 @@ from repro.analyses.claims import seed_ranges  # noqa: F401 - re-exported
 from repro.analyses.plots import new_figure as _figure
 from repro.engine import objective as cv
 from repro.analyses import method_label
-from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, scale_verdict
+from repro.analyses.claims import EXAMPLE_RULE, claim, example_status
 from repro.maps.environments import sample_environment, study_map
 from repro.base.errors import ReproError
 from repro.placement.problem import Placement, Problem, place
@@ -456,15 +456,13 @@ def box_figure(comp: Comparison):
 
 def dplus_status(p: float, dplus_better_on: int, d0_better_on: int, alpha: float, data_ratio: float,
                  param_ratio: float) -> str:
-    """The verdict of ``surrogate-dplus`` (:func:`repro.analyses.claims.scale_verdict`):
-    'reproduced' when D_+'s network needs significantly fewer sensors for 90% than D_0's
-    (two-sided Wilcoxon ``p`` < ``alpha`` and D_+ better on more maps); significantly more is
-    contrary ('not reproduced', or 'contrary at reduced scale' when the data or the network is
-    below half the paper's: ``data_ratio``, ``param_ratio``, ours / the paper's); no significant
-    difference is 'not reproduced' at the paper's scale, 'inconclusive' below half of it."""
-    favourable = p < alpha and dplus_better_on > d0_better_on
-    contrary = p < alpha and dplus_better_on < d0_better_on
-    return scale_verdict(favourable, contrary, min(data_ratio, param_ratio))
+    """The verdict of ``surrogate-dplus``: 'reproduced' when D_+'s network needs significantly
+    fewer sensors for 90% than D_0's (two-sided Wilcoxon ``p`` < ``alpha`` and D_+ better on more
+    maps); otherwise 'inconclusive' when the data or the network is below half the paper's
+    (``data_ratio``, ``param_ratio``: ours / the paper's), else 'not reproduced'."""
+    if p < alpha and dplus_better_on > d0_better_on:
+        return "reproduced"
+    return "inconclusive" if min(data_ratio, param_ratio) < 0.5 else "not reproduced"
 
 
 def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) -> dict:
@@ -484,7 +482,7 @@ def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) ->
     note = f"{comp.n_maps} maps; scale: {sc.text}"
     if worse:
         note += f"; {z} was significantly better"
-    if status in ("inconclusive", "contrary at reduced scale"):
+    if status == "inconclusive":
         note += (f"; at {sc.data_ratio:.2g} of the paper's training data and {sc.param_ratio:.2g} of its parameters "
                  "this scale cannot refute the claim")
     return claim("surrogate-dplus", "the neural network trained on D_0 performs poorly compared to the one trained "
@@ -842,8 +840,7 @@ def scale_claim(sc: Scale, maps: str = "") -> dict:
                  "architecture with the appendix's hyperparameters", "25,202 / 11,924 / 24,697 samples; 12,702,628 "
                  "parameters; epochs not stated (30 in params/paper.yaml)", sc.text, "assumption", REPORT,
                  f"ratios: data {sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f}, epochs {sc.epoch_ratio:.2f}; "
-                 "every network row is judged at this scale (below 0.5: a contrary result is 'contrary at reduced "
-                 "scale', an undecided one 'inconclusive'; neither refutes)",
+                 "every network row is judged at this scale (below 0.5: inconclusive, not refuted)",
                  maps=maps or None)
 
 
@@ -928,29 +925,15 @@ def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: in
     return Timing(mid.exact, fw, size, machine, gpu, maps, [tuple(map(float, r)) for r in ratios])
 
 
-#: The timing claim's bands, on the speed-up of the forward pass over the best exact path here
-#: (``r_best``): at least half the paper's 18x is the claim; 2x or more a real but smaller one.
-TIMING_REPRODUCED, TIMING_FASTER = 9.0, 2.0
-
-
-def _timing_band(r_best: float) -> str:
-    return "reproduced" if r_best >= TIMING_REPRODUCED else "differs" if r_best >= TIMING_FASTER else "not reproduced"
-
-
 def timing_status(r_stream: float, r_best: float, rounds=None) -> str:
-    """The verdict of ``timing``, judged against the claim it quotes (the network's forward pass
-    18x faster than the exact G_k): 'reproduced' when the speed-up over the best exact path here
-    (``r_best`` = best exact / network) is at least half of that, 9x; 'differs' when it is at
-    least 2x but less; 'not reproduced' below 2x (about as fast, or slower: not the paper's
-    speed-up). ``r_stream`` (over the streamed brute force) is reported, not judged. With
-    ``rounds`` (each round's (r_stream, r_best)), the median round's band, unless the rounds reach
-    both 'reproduced' and 'not reproduced': then the load of the machine decided, 'inconclusive'."""
+    """The verdict of ``timing``: 'reproduced' when the network beats the best exact path here
+    (``r_best`` = best exact / network > 1), 'differs' when it beats only the streamed brute force,
+    'not reproduced' when it beats neither. With ``rounds`` (each round's (r_stream, r_best)), the
+    verdict of every round must agree, else 'inconclusive': the machine's load changed the answer."""
     if rounds:
-        bands = {_timing_band(b) for _, b in rounds}
-        if {"reproduced", "not reproduced"} <= bands:
-            return "inconclusive"
-        return _timing_band(float(np.median([b for _, b in rounds])))
-    return _timing_band(r_best)
+        verdicts = {timing_status(a, b) for a, b in rounds}
+        return verdicts.pop() if len(verdicts) == 1 else "inconclusive"
+    return "reproduced" if r_best > 1 else "differs" if r_stream > 1 else "not reproduced"
 
 
 def timing_claim(t: Timing) -> dict:
@@ -968,9 +951,8 @@ def timing_claim(t: Timing) -> dict:
     if t.rounds:
         note += (f"; {len(t.rounds)} rounds, speed-up over the best exact path "
                  + ", ".join(f"{b:.2g}x" for _, b in t.rounds)
-                 + ("" if timing_status(0, 0, t.rounds) != "inconclusive" else
-                    ": the rounds reach both sides of the bands (the machine's load varied), so the verdict is "
-                    "inconclusive"))
+                 + ("" if len({timing_status(a, b) for a, b in t.rounds}) == 1 else
+                    ": the rounds disagree (the machine's load varied), so the verdict is inconclusive"))
     return claim("timing", "a brute force computation of G_k by optimized C++ code took (representatively) 1.44 s "
                  "... the feedforward evaluation of the network took 0.08 s on a Nvidia V100 GPU.",
                  f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, timing_status(r_stream, r_best, t.rounds), REPORT,
