@@ -272,3 +272,19 @@ def test_on_a_terminal_the_bar_fills_toward_the_target():
         p.placed(1, 0.3)
     assert "placement: 30.0% of 90.0%" in s.getvalue() and "1 sensors" in s.getvalue()
     assert "/200" not in s.getvalue()  # not toward --max-sensors
+
+
+def test_no_output_is_one_of_the_inputs(kamppi, tmp_path):
+    """An output path that names an input (the sensors, the fixed sensors, a mask, the plan) is a
+    one-line error, exit 2, and the input is left as it was."""
+    h = kamppi / "kamppi.npy"
+    fixed = tmp_path / "fixed.json"
+    fixed.write_text('{"sensors": [[75, 105]]}')
+    before = fixed.read_bytes()
+    cases = [["place", "--heights", h, "--fixed", fixed, "--out", fixed],
+             ["coverage", "--heights", h, "--sensors", fixed, "--raster", fixed],
+             ["tiles", "place", "--plan", fixed, "--tile", "0", "--heights", h, "--max-range-m", "50", "--out", fixed]]
+    for argv in cases:
+        r = run_cli(*argv)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "is an input" in r.stderr, (argv, r.stderr)
+        assert fixed.read_bytes() == before

@@ -266,6 +266,4 @@ def import_map(source, *, bbox=None, cell_m: float | None = None, height_column:
                          "--bbox")
     b = MapBundle.from_metres(heights_m, meta)
     b.facts = facts
-    b.max_height_m = float(heights_m.max())
-    b.building_fraction = float(np.mean(heights_m > 0))
     return b

@@ -34,8 +34,8 @@ from repro.engine import objective as cv
 from repro.engine.viewsheds import as_sensor, candidate_cells, kind_mounts, total_viewshed
 from repro.engine.viewsheds import viewshed as sweep_viewshed
 from repro.geodata import georef
-from repro.geodata.constraints import (burn_geometries, cells_of_points, check_mask_array, frame_in_map_crs,
-                                      read_fixed, read_mask, read_vector_frame)
+from repro.geodata.constraints import (burn_geometries, cells_of_points, cells_on_map, check_mask_array,
+                                      frame_in_map_crs, read_fixed, read_mask, read_vector_frame)
 from repro.geodata.metric import metric_summary, sidecar_path, to_units, volume_m3
 from repro.placement.problem import METHODS, Placement, Problem
 from repro.placement.problem import place as run_method
@@ -200,17 +200,8 @@ def fixed_input(value, bundle: MapBundle, what: str = "--fixed") -> tuple[np.nda
     if isinstance(value, (str, Path)):
         return read_fixed(value, bundle.shape, bundle.meta, what)
     cells = _cells_input(value, bundle, what)
-    if len(cells) == 0:
-        raise ReproError(f"{what} holds no sensor; give at least one [row, col] cell or point")
-    m, n = bundle.shape
-    off = (cells[:, 0] < 0) | (cells[:, 0] >= m) | (cells[:, 1] < 0) | (cells[:, 1] >= n)
-    if off.any():
-        k = int(np.argmax(off))
-        raise ReproError(f"{what}: sensor {k + 1} at (row {cells[k, 0]}, col {cells[k, 1]}) is off the {m} x {n} map; "
-                         f"every fixed sensor must stand on the map (rows 0..{m - 1}, columns 0..{n - 1})")
-    _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
-    keep = np.sort(first)
-    return np.ascontiguousarray(cells[keep]), int(len(cells) - len(keep))
+    kept, keep = cells_on_map(cells, bundle.shape, what, "(given)")
+    return kept, int(len(cells) - len(keep))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -347,11 +338,14 @@ def _check_progress(progress) -> Progress:
     return progress
 
 
-def _candidates_where(anywhere: bool, mask) -> str:
+def candidates_where(anywhere: bool, mask) -> str:
+    """What the candidates are: 'anywhere', 'mask' (a --candidates mask) or 'street'."""
     return "anywhere" if anywhere else ("mask" if mask is not None else "street")
 
 
-def _masks(bundle: MapBundle, setup: Setup, candidates, region):
+def masks_for(bundle: MapBundle, setup: Setup, candidates, region):
+    """``candidates`` and ``region`` (:func:`mask_input`) on the map; a candidate mask that lets a
+    sensor stand on a roof clipped to the top is refused (as ``anywhere`` is, by the setup)."""
     mask = mask_input(candidates, bundle, "--candidates")
     reg = mask_input(region, bundle, "--region")
     if mask is not None and setup.clipped and np.any(mask & (setup.heights > 0)):
@@ -417,13 +411,13 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
     setup = b.setup(top=top, sensor_height=sensor_height, top_m=top_m, mount_m=mount_m, max_range=max_range,
                     max_range_m=max_range_m, anywhere=anywhere)
     h = setup.heights
-    mask, reg = _masks(b, setup, candidates, region)
+    mask, reg = masks_for(b, setup, candidates, region)
     fixed_cells = None
     if fixed is not None:
         fixed_cells, dup = fixed_input(fixed, b, "--fixed")
         label = f" {str(fixed)!r}" if isinstance(fixed, (str, Path)) else ""
         if dup:
-            warn(f"{dup} repeated fixed sensor cell(s){' in ' + repr(str(fixed)) if label else ''} counted once")
+            warn(f"{dup} repeated fixed sensor cell(s){' in' + label if label else ''} counted once")
         allowed = mask if mask is not None else (np.ones(h.shape, dtype=bool) if anywhere else h == 0)
         off = [j for j, (r, c) in enumerate(fixed_cells) if not allowed[r, c]]
         if off:
@@ -452,7 +446,7 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
                              f"weights {list(weights_used)}")
     prog = _check_progress(progress)
     problem = Problem.build(  # phases build (the table) and ceiling
-        h, k, weights, setup.top, setup.sensor_height, _candidates_where(anywhere, mask), candidates=mask,
+        h, k, weights, setup.top, setup.sensor_height, candidates_where(anywhere, mask), candidates=mask,
         # the surrogate sweeps only the sensors it places: no table unless asked for
         table=(False if net is not None else None) if memory == "auto" else memory == "table",
         max_table_gib=max_memory_gib, max_range=setup.max_range, region=reg, fixed=fixed_cells,
@@ -658,18 +652,9 @@ def _from_frame(df, bundle: MapBundle, what: str, label: str) -> SensorInput:
                          "sensors are Point features (one a sensor)")
     cells = cells_of_points(np.asarray(df.geometry.x, dtype=np.float64), np.asarray(df.geometry.y, dtype=np.float64),
                             bundle.meta) if len(df) else np.zeros((0, 2), dtype=np.int64)
-    if len(cells) == 0:
-        raise ReproError(f"{what} {label} holds no sensor; give at least one point")
-    m, n = bundle.shape
-    off = (cells[:, 0] < 0) | (cells[:, 0] >= m) | (cells[:, 1] < 0) | (cells[:, 1] >= n)
-    if off.any():
-        j = int(np.argmax(off))
-        raise ReproError(f"{what} {label}: sensor {j + 1} at (row {cells[j, 0]}, col {cells[j, 1]}) is off the {m} x {n} "
-                         f"map (rows 0..{m - 1}, columns 0..{n - 1})")
-    _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
-    keep = np.sort(first)
+    kept, keep = cells_on_map(cells, bundle.shape, what, label)
     cols = {str(c): df[c].tolist() for c in df.columns if c != df.geometry.name}
-    return _with_columns(cells[keep], keep, len(cells) - len(keep), cols, what, label)
+    return _with_columns(kept, keep, len(cells) - len(keep), cols, what, label)
 
 
 def sensors_input(value, bundle: MapBundle, what: str = "--sensors") -> SensorInput:
@@ -798,7 +783,7 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
     setup = b.setup(top=top, sensor_height=sensor_height, top_m=top_m, mount_m=mount_m, max_range=max_range,
                     max_range_m=max_range_m, anywhere=where == "anywhere", file_params=fp)
     h = setup.heights
-    mask, reg = _masks(b, setup, candidates, region)
+    mask, reg = masks_for(b, setup, candidates, region)
     if reg is None and "region_cells" in (si.meta.get("parameters") or {}):
         warn(f"the sensors in {si.label} were placed for a region of {si.meta['parameters']['region_cells']} cells; "
              "pass the same --region to count it (this is the whole map)")
@@ -876,8 +861,7 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
         info["region_cells"] = int(reg.sum())
     metric = metric_block(b, setup, fv, frac, ceil)
     if metric is not None:
-        out = info.setdefault("metric", metric)
-        del out  # noqa: F841 - the block is in info
+        info["metric"] = metric
     if si.attributes:
         info["sensors"] = [{"row": int(r), "col": int(c), **{a: v[i] for a, v in si.attributes.items()}}
                            for i, (r, c) in zip(keep, cells)]

@@ -46,7 +46,7 @@ from repro.base.errors import ReproError
 from repro.base.files import load_json
 from repro.base.progress import Progress
 from repro.city.bundle import MapBundle
-from repro.city.design import PlacementResult, fixed_input, mask_input
+from repro.city.design import PlacementResult, candidates_where, fixed_input, masks_for
 from repro.engine import objective as cv
 from repro.geodata.metric import volume_m3
 from repro.placement.problem import Problem, place
@@ -66,14 +66,23 @@ SHARED = ("k", "weights", "target", "tile_target", "target_of", "eps", "seed", "
 # --------------------------------------------------------------------------------------------
 
 
+_NO_RANGE = ("tiles need a finite sensor range > 0 (--max-range-m): without one a sensor sees the whole city and no "
+             "halo bounds a tile")
+
+
+def _need_range(max_range_m):
+    if max_range_m is None:
+        raise ReproError(_NO_RANGE)
+    return max_range_m
+
+
 def halo_cells(range_cells: float) -> int:
     """The halo, in cells, that holds every sensor seeing into a core: a sensor d cells from a core
     cell (centre to centre) sees it only if ``d <= range_cells`` (the range in cells, from
     :meth:`repro.city.bundle.MapBundle.setup`'s range in domain units), so ``floor(range_cells)``
     cells; one more guards a range that is a whole number of cells against rounding."""
     if not (range_cells > 0 and math.isfinite(range_cells)):
-        raise ReproError("tiles need a finite sensor range > 0 (--max-range-m): without one a sensor sees the whole "
-                         "city and no halo bounds a tile")
+        raise ReproError(_NO_RANGE)
     return int(math.floor(range_cells + 1e-9)) + 1
 
 
@@ -279,10 +288,7 @@ def make_plan(bundle: MapBundle, tile_m: float = 1000.0, max_range_m: float | No
     """The plan of a map bundle in tiles of at most ``tile_m`` metres a side, with a halo of the
     sensors' range ``max_range_m``: a JSON-ready dict (``repro tiles plan`` writes it)."""
     bundle.need_georeferenced("tiles (a map bundle from repro import)")
-    if max_range_m is None:
-        raise ReproError("tiles need a finite sensor range > 0 (--max-range-m): without one a sensor sees the whole "
-                         "city and no halo bounds a tile")
-    setup = bundle.setup(max_range_m=max_range_m)
+    setup = bundle.setup(max_range_m=_need_range(max_range_m))
     halo = halo_cells(bundle.range_cells(setup.max_range))
     meta = bundle.meta
     tile_cells = max(1, int(round(tile_m / meta.cell_m)))
@@ -301,16 +307,12 @@ def resolve(bundle: MapBundle, *, k=3, weights=None, target=None, target_of="fre
     """The map and the options of a tile run or a merge, resolved as ``repro place`` resolves them
     (:meth:`MapBundle.setup`: one conversion of metres)."""
     bundle.need_georeferenced("tiles (a map bundle from repro import)")
-    if max_range_m is None:
-        halo_cells(float("inf"))  # the error: tiles need a range
+    _need_range(max_range_m)
     if candidates is not None and anywhere:
         raise ReproError("give --candidates MASK or --anywhere (every cell), not both")
     setup = bundle.setup(mount_m=mount_m, top_m=top_m, max_range_m=max_range_m, anywhere=anywhere)
-    mask = mask_input(candidates, bundle, "--candidates")
-    if mask is not None and setup.clipped and np.any(mask & (setup.heights > 0)):
-        raise ReproError("--top-m is below the tallest building, which would move a sensor on a roof that "
-                         "--candidates allows; give a --top-m at least as tall as the buildings")
-    where = "anywhere" if anywhere else ("mask" if mask is not None else "street")
+    mask, _ = masks_for(bundle, setup, candidates, None)
+    where = candidates_where(anywhere, mask)
     fx = None
     if fixed is not None:
         fx, _ = fixed_input(fixed, bundle, "--fixed")

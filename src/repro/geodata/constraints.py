@@ -32,7 +32,7 @@ from repro.geodata.metric import MapMeta
 from repro.base.checks import is_integral
 
 __all__ = ["MASK_FORMATS", "FIXED_FORMATS", "read_mask", "read_fixed", "check_mask_array", "burn_geometries",
-           "cells_of_points", "read_vector_frame", "frame_in_map_crs"]
+           "cells_of_points", "cells_on_map", "read_vector_frame", "frame_in_map_crs"]
 
 #: Extensions :func:`read_mask` reads (lower case).
 MASK_FORMATS = (".npy", ".tif", ".tiff", ".geojson", ".json", ".gpkg", ".shp")
@@ -531,9 +531,20 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
     else:
         raise ReproError(f"{what} {str(p)!r}: cannot tell the sensors' format from its extension ({ext or 'none'}); "
                          f"give one of {', '.join(FIXED_FORMATS)}")
+    kept, keep = cells_on_map(cells, shape, what, repr(str(p)), coords)
+    dropped = len(np.asarray(cells).reshape(-1, 2)) - len(keep) - repeats
+    if return_index:
+        return kept, int(max(dropped, 0)), keep
+    return kept, int(max(dropped, 0))
+
+
+def cells_on_map(cells, shape, what: str, label: str, coords=None) -> tuple[np.ndarray, np.ndarray]:
+    """Sensors' cells checked: at least one, every one on the map (else a one-line error naming the
+    first off it, by its coordinates ``coords`` = (name_x, name_y, xs, ys) when given), each cell
+    once (its first occurrence). Returns (the cells kept, C-contiguous int64 (k, 2); their rows)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(cells) == 0:
-        raise ReproError(f"{what} {str(p)!r} holds no sensor; give at least one [row, col] cell or point")
+        raise ReproError(f"{what} {label} holds no sensor; give at least one [row, col] cell or point")
     m, n = int(shape[0]), int(shape[1])
     off = (cells[:, 0] < 0) | (cells[:, 0] >= m) | (cells[:, 1] < 0) | (cells[:, 1] >= n)
     if off.any():
@@ -545,13 +556,9 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
             fmt = ".3f" if coords[0] == "x" else ".6f"  # metres to the mm, degrees to 0.1 m
             at = (f"{coords[0]}={coords[2][k]:{fmt}}, {coords[1]}={coords[3][k]:{fmt}} (row {r}, col {c})")
         more = int(off.sum()) - 1
-        raise ReproError(f"{what} {str(p)!r}: sensor {k + 1} at {at} is off the {m} x {n} map"
-                         f"{f' (and {more} more)' if more else ''}; every {'fixed ' if what == '--fixed' else ''}sensor must stand on the map "
-                         f"(rows 0..{m - 1}, columns 0..{n - 1})")
-    flat = cells[:, 0] * n + cells[:, 1]
-    _, first = np.unique(flat, return_index=True)
+        raise ReproError(f"{what} {label}: sensor {k + 1} at {at} is off the {m} x {n} map"
+                         f"{f' (and {more} more)' if more else ''}; every {'fixed ' if what == '--fixed' else ''}"
+                         f"sensor must stand on the map (rows 0..{m - 1}, columns 0..{n - 1})")
+    _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
     keep = np.sort(first)
-    dropped = len(cells) - len(keep) - repeats
-    if return_index:
-        return np.ascontiguousarray(cells[keep]), int(max(dropped, 0)), keep
-    return np.ascontiguousarray(cells[keep]), int(max(dropped, 0))
+    return np.ascontiguousarray(cells[keep]), keep

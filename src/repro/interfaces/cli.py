@@ -38,12 +38,15 @@ PROG = "repro"
 # --------------------------------------------------------------------------------------------
 
 
-def distinct_outputs(heights, outputs) -> None:
-    """No two outputs may be one file, and none may be the map or its sidecar (``outputs``: (flag,
-    path) pairs; None paths are skipped)."""
+def distinct_outputs(heights, outputs, inputs=()) -> None:
+    """No two outputs may be one file, and none may be the map, its sidecar or another input
+    (``outputs``, ``inputs``: (flag, path) pairs; None paths are skipped)."""
     seen = {}
     if heights is not None:
         seen = {Path(heights).resolve(): "the map (--heights)", sidecar_path(heights).resolve(): "the map's sidecar"}
+    for flag, path in inputs:
+        if path is not None:
+            seen.setdefault(Path(path).resolve(), f"an input ({flag} {str(path)!r})")
     for flag, path in outputs:
         if path is None:
             continue
@@ -75,8 +78,8 @@ def _exports(a) -> list[tuple[str, str]]:
     return [(fmt, getattr(a, fmt)) for fmt in EXPORTS if getattr(a, fmt, None) is not None]
 
 
-def _check_exports(a, exports) -> None:
-    distinct_outputs(a.heights, [("--out", a.out)] + [(f"--{f}", p) for f, p in exports])
+def _check_exports(a, exports, inputs=()) -> None:
+    distinct_outputs(a.heights, [("--out", a.out)] + [(f"--{f}", p) for f, p in exports], inputs)
     check_output(a.out)
     for fmt, path in exports:
         check_output(path, f"--{fmt}")
@@ -121,7 +124,8 @@ def _cmd_import(a) -> int:
     bld = f"{meta.n_buildings} buildings, " if meta.n_buildings is not None else ""
     clipped = meta.heights.get("clipped_to_top_cells", 0)
     print(f"wrote {out} and {side.name}: {M} x {N} cells at {meta.cell_m:g} m per cell in {meta.crs or 'its CRS'} "
-          f"({src}); {bld}{100 * b.building_fraction:.1f}% building cells, heights up to {b.max_height_m:.1f} m, "
+          f"({src}); {bld}{100 * meta.heights['building_cells'] / (M * N):.1f}% building cells, heights up to "
+          f"{meta.heights['max_m']:.1f} m, "
           f"top {meta.top_m:g} m{f' ({clipped} cells clipped to it)' if clipped else ''}; 1 domain unit = "
           f"{meta.m_per_unit:g} m" + (f"; wrote {a.geotiff}" if a.geotiff else ""))
     return 0
@@ -149,7 +153,8 @@ def _cmd_viewshed(a) -> int:
 
 def _cmd_place(a) -> int:
     exports = _exports(a)
-    _check_exports(a, exports)
+    _check_exports(a, exports, [(f, getattr(a, f[2:].replace("-", "_"))) for f in ("--candidates", "--region", "--fixed",
+                                                                                   "--model")])
     b = MapBundle.read(a.heights)
     if exports:
         b.need_georeferenced(f"--{exports[0][0]}")
@@ -169,9 +174,8 @@ def _cmd_place(a) -> int:
 
 def _cmd_coverage(a) -> int:
     if a.raster is not None:
-        distinct_outputs(a.heights, [("--raster", a.raster), ("--sensors", None)])
-        if a.sensors is not None and Path(a.raster).resolve() == Path(a.sensors).resolve():
-            raise ReproError(f"--raster {a.raster!r} is the sensors file (--sensors); give the raster its own name")
+        distinct_outputs(a.heights, [("--raster", a.raster)], [("--sensors", a.sensors), ("--candidates", a.candidates),
+                                                               ("--region", a.region)])
         check_output(a.raster, "--raster")
     b = MapBundle.read(a.heights)
     if a.raster is not None:
@@ -214,9 +218,8 @@ def _cmd_tiles_plan(a) -> int:
 
 
 def _cmd_tiles_place(a) -> int:
-    distinct_outputs(a.heights, [("--out", a.out), ("--plan", None)])
-    if Path(a.out).resolve() == Path(a.plan).resolve():
-        raise ReproError(f"--out {a.out!r} is the plan (--plan); give the tile's result its own name")
+    distinct_outputs(a.heights, [("--out", a.out)], [("--plan", a.plan), ("--candidates", a.candidates),
+                                                     ("--fixed", a.fixed)])
     check_output(a.out)
     plan = tiles.load_plan(a.plan)
     out = tiles.place_tile(MapBundle.read(a.heights), plan, a.tile, progress=_progress(a), plan_path=a.plan,
@@ -229,12 +232,8 @@ def _cmd_tiles_place(a) -> int:
 
 def _cmd_tiles_merge(a) -> int:
     exports = _exports(a)
-    _check_exports(a, exports)
-    inputs = {Path(p).resolve(): f"the tile result {p!r}" for p in a.tiles}
-    inputs[Path(a.plan).resolve()] = "the plan (--plan)"
-    for flag, path in [("--out", a.out)] + [(f"--{f}", p) for f, p in exports]:
-        if Path(path).resolve() in inputs:
-            raise ReproError(f"{flag} {path!r} is {inputs[Path(path).resolve()]}; give each output its own file name")
+    _check_exports(a, exports, [("--plan", a.plan), ("--candidates", a.candidates), ("--fixed", a.fixed)]
+                   + [("--tiles", p) for p in a.tiles])
     plan = tiles.load_plan(a.plan)
     merged = tiles.merge(MapBundle.read(a.heights), plan, a.tiles, progress=_progress(a), plan_path=a.plan,
                          **_tile_options(a))
