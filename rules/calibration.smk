@@ -39,6 +39,8 @@ rule calib_batch:
         n_maps=lambda wildcards: CALIB_MAPS[wildcards.src],
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
+    benchmark:
+        f"{RES}/benchmarks/calib_{{src}}_{{crop}}_{{batch}}.tsv",
     log:
         f"{RES}/logs/calib_{{src}}_{{crop}}_{{batch}}.log",
     resources:

@@ -17,6 +17,8 @@ rule city_example:
         bbox=",".join(str(v) for v in CITY["bbox"]),
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
+    benchmark:
+        f"{RES}/benchmarks/city_example.tsv",
     log:
         f"{RES}/logs/city_example.log",
     resources:

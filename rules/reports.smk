@@ -6,6 +6,8 @@ rule example_map:
         f"{RES}/maps/example.npy",
     params:
         m=config["map"],
+    benchmark:
+        f"{RES}/benchmarks/example_map.tsv",
     log:
         f"{RES}/logs/example_map.log",
     resources:
@@ -92,6 +94,8 @@ rule analysis:
         env=lambda wildcards, threads: threads_env(threads),
     # the registry's threads: "all" for the reports that time kernels or run them in parallel
     threads: lambda wildcards: config["threads"] if REGISTRY[wildcards.name].threads == "all" else 1
+    benchmark:
+        f"{RES}/benchmarks/{{name}}.tsv",
     log:
         f"{RES}/logs/{{name}}.log",
     resources:
@@ -110,6 +114,8 @@ rule render:
         name="|".join(REGISTRY),
     params:
         templates=os.path.join(workflow.basedir, "templates"),  # templates/offline: nothing from a CDN
+    benchmark:
+        f"{RES}/benchmarks/render_{{name}}.tsv",
     log:
         f"{RES}/logs/render_{{name}}.log",
     resources:
@@ -122,6 +128,8 @@ rule render:
 rule plotly_js:
     output:
         f"{REPORTS}/{PLOTLY_JS}",
+    benchmark:
+        f"{RES}/benchmarks/plotly_js.tsv",
     log:
         f"{RES}/logs/plotly_js.log",
     resources:
@@ -153,6 +161,8 @@ rule index:
         # what the optional file holds, read when the DAG is built (not when the Snakefile is parsed): a
         # change of it (the calibration run, or removed) is a change of params, and the index reruns
         optional_state=lambda wildcards: optional_state(f"{REPORTS}/calibration.json"),
+    benchmark:
+        f"{RES}/benchmarks/index.tsv",
     log:
         f"{RES}/logs/index.log",
     resources:

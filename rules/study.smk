@@ -19,6 +19,8 @@ rule study_batch:
         spread_seeds=",".join(str(v) for v in S["spread_seeds"]),
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
+    benchmark:
+        f"{RES}/benchmarks/study_{{where}}_{{batch}}.tsv",
     log:
         f"{RES}/logs/study_{{where}}_{{batch}}.log",
     resources:

@@ -19,6 +19,8 @@ rule surrogate_data:
         folder=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
+    benchmark:
+        f"{RES}/benchmarks/surrogate_data_{{ds}}.tsv",
     log:
         f"{RES}/logs/surrogate_data_{{ds}}.log",
     resources:
@@ -40,6 +42,8 @@ rule surrogate_plus:
     params:
         seed=N["plus_seed"],
         folder=f"{RES}/surrogate/data",
+    benchmark:
+        f"{RES}/benchmarks/surrogate_plus.tsv",
     log:
         f"{RES}/logs/surrogate_plus.log",
     resources:
@@ -66,6 +70,8 @@ rule surrogate_train:
         folder=lambda wildcards: f"{RES}/surrogate/nets/{wildcards.ds}",
         env=lambda wildcards, threads: threads_env(threads),
     threads: config["threads"]
+    benchmark:
+        f"{RES}/benchmarks/surrogate_train_{{ds}}.tsv",
     log:
         f"{RES}/logs/surrogate_train_{{ds}}.log",
     resources:
@@ -97,6 +103,8 @@ rule surrogate_study:
         models=lambda wildcards, input: ",".join(f"{ds}={m}" for ds, m in zip(NETS, input.models)),
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
+    benchmark:
+        f"{RES}/benchmarks/surrogate_study_{{batch}}.tsv",
     log:
         f"{RES}/logs/surrogate_study_{{batch}}.log",
     resources:

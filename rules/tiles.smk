@@ -31,6 +31,8 @@ rule city_import:
         t=T,
     resources:
         **rule_resources("city_import"),
+    benchmark:
+        f"{RES}/benchmarks/city_tiles_{_tiles_name()}_import.tsv",
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_import.log",
     shell:
@@ -46,6 +48,8 @@ checkpoint city_plan:
         t=T,
     resources:
         **rule_resources("city_plan"),
+    benchmark:
+        f"{RES}/benchmarks/city_tiles_{_tiles_name()}_plan.tsv",
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_plan.log",
     shell:
@@ -68,6 +72,8 @@ rule city_tile:
     threads: 1
     resources:
         **rule_resources("city_tile"),
+    benchmark:
+        f"{RES}/benchmarks/city_tiles_{_tiles_name()}_tile_{{tile}}.tsv",
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_tile_{{tile}}.log",
     shell:
@@ -99,6 +105,8 @@ rule city_merge:
     threads: config["threads"]
     resources:
         **rule_resources("city_merge"),
+    benchmark:
+        f"{RES}/benchmarks/city_tiles_{_tiles_name()}_merge.tsv",
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_merge.log",
     shell:
@@ -119,6 +127,8 @@ rule city_coverage:
     threads: config["threads"]
     resources:
         **rule_resources("city_coverage"),
+    benchmark:
+        f"{RES}/benchmarks/city_tiles_{_tiles_name()}_coverage.tsv",
     log:
         f"{RES}/logs/city_tiles_{_tiles_name()}_coverage.log",
     shell:
