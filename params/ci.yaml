@@ -10,6 +10,7 @@ study:
   map_size: 32
   spread_seeds: [1]
   n_batches: 2
+  real: {n_maps: 4, n_batches: 1}
 calibration:
   crops: [32, 64, 128]        # crop_px candidates, multiples of map_size
   n_maps: 4

@@ -4,6 +4,8 @@ profile: default
 reports_dir: reports          # rendered reports (committed for this profile)
 timeout: 3000                 # papermill --execution-timeout per cell, seconds
 threads: 2                    # for heavy rules; -j2 then runs one of them at a time
+cpu_isa: avx2                 # the instruction set torch's kernels dispatch to (repro.base.isa): the same
+                              # networks on every x86 machine; 'native' leaves it to the machine
 map_scale_m: 2                # metres per cell of every sampled map (DESIGN.md: a crop of map_size * map_scale_m
                               # source pixels of 1 m): the one place the scale is set; the calibration sweeps it
 map:                          # the example map
@@ -47,6 +49,11 @@ study:                        # every method on the same sampled maps (its own m
   k: 3
   eps: 0.01
   max_sensors: 200
+  real:                       # the same exact methods on real footprints, side by side (null: off)
+    source: osm:helsinki,kotka  # non-overlapping squares of the extracts (88 of 256 m); or masks:DIR, osm:FILE,...
+    n_maps: 50
+    map_seed: 3000            # orders the squares and draws the heights
+    n_batches: 4              # per placement rule
 calibration:                  # `snakemake -j2 calibration`: the map scale against the paper's numbers
   crops: [128, 256, 384, 512]    # crop_px candidates (1 m source pixels per side), multiples of map_size
   n_maps: 50
@@ -74,7 +81,7 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
   plus_seed: 0                # D_+ = D_eps + 12,773 / 25,202 of D_0 (the paper's proportion)
   train:
     model: reduced            # 'paper' (12.7 M parameters), 'reduced' (0.78 M) or a dict of TiramisuConfig fields
-    epochs: 4
+    epochs: 2                 # 2 x 1,200 samples: the three networks in about 15 min of the default run
     batch_size: 8
     lr: 0.001
     seed: 0
@@ -83,8 +90,12 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     max_train: 1200           # training samples per network, evenly spaced over the split (CPU budget)
     channels_last: true
     bf16: false
-  torch_threads: 2  # torch threads of training and inference, fixed whatever -j gives a rule: the
-                              # networks' bits depend on it (see repro.learned.train)
+  torch_threads: 1            # torch threads of training (the rule's threads), fixed whatever -j gives
+                              # it: the networks' bits depend on it (see repro.learned.train); two
+                              # networks train side by side at -j2 (1.37 s per step of 8 on 1 thread
+                              # against 1.1 s on 2, measured here)
+  infer_threads: 1            # torch threads of every other rule that runs a network (the network study's
+                              # batches run two side by side at -j2)
   study_batches: 2            # greedy with each network on the study's maps
   example_eps: 0.01
 notebooks:

@@ -6,6 +6,7 @@ import shlex
 from repro.analyses import REGISTRY
 from repro.analyses.reporting import PLOTLY_JS, stamp
 from repro.base.errors import ReproError
+from repro.base.isa import isa_env
 from repro.maps.environments import crop_for_scale
 
 def _derive_crops(cfg):
@@ -43,11 +44,15 @@ def nb_params(name, **extra):
     return "-y " + shlex.quote(json.dumps(values))
 
 
-def threads_env(threads):
-    """The rule's threads for numba and BLAS; torch's are the profile's own (surrogate.torch_threads,
-    whatever -j gives the rule), since a network's bits depend on them."""
+def threads_env(threads, torch_threads=None):
+    """A rule's environment: its threads for numba and BLAS; torch's threads, fixed by the profile
+    whatever -j gives the rule (a network's bits depend on them): ``torch_threads`` for training
+    (surrogate.torch_threads), else surrogate.infer_threads; and the instruction set torch's
+    kernels dispatch to (the profile's cpu_isa, repro.base.isa), for the same reason."""
+    torch_threads = config["surrogate"]["infer_threads"] if torch_threads is None else torch_threads
+    isa = " ".join(f"{k}={v}" for k, v in isa_env(config["cpu_isa"]).items())
     return (f"NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
-            f"REPRO_TORCH_THREADS={config['surrogate']['torch_threads']}")
+            f"REPRO_TORCH_THREADS={torch_threads} REPRO_CPU_ISA={config['cpu_isa']} {isa}").rstrip()
 
 
 def rule_resources(name):

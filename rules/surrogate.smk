@@ -68,8 +68,8 @@ rule surrogate_train:
         flags=(" --channels-last" if N["train"].get("channels_last") else "") + (" --bf16" if N["train"].get("bf16") else ""),
         data=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
         folder=lambda wildcards: f"{RES}/surrogate/nets/{wildcards.ds}",
-        env=lambda wildcards, threads: threads_env(threads),
-    threads: config["threads"]
+        env=lambda wildcards, threads: threads_env(threads, N["torch_threads"]),
+    threads: N["torch_threads"]  # torch's own count: the rule never runs more
     benchmark:
         f"{RES}/benchmarks/surrogate_train_{{ds}}.tsv",
     log:
@@ -102,7 +102,7 @@ rule surrogate_study:
         methods=",".join(f"surrogate:{ds}" for ds in NETS),
         models=lambda wildcards, input: ",".join(f"{ds}={m}" for ds, m in zip(NETS, input.models)),
         env=lambda wildcards, threads: threads_env(threads),
-    threads: 1
+    threads: N["infer_threads"]  # torch's inference threads: the rule never runs more
     benchmark:
         f"{RES}/benchmarks/surrogate_study_{{batch}}.tsv",
     log:

@@ -27,13 +27,14 @@ definitions:
       eps: {type: number, minimum: 0, exclusiveMaximum: 1}
       n_maps: {type: integer, minimum: 2}
       map_seed: {$ref: "#/definitions/seed"}
-required: [profile, reports_dir, timeout, threads, map_scale_m, map, city, city_tiles, study, calibration, surrogate, notebooks,
+required: [profile, reports_dir, timeout, threads, cpu_isa, map_scale_m, map, city, city_tiles, study, calibration, surrogate, notebooks,
            resources]
 properties:
   profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
   reports_dir: {type: string, description: "where rendered reports go"}
   timeout: {type: integer, minimum: 1, description: "papermill --execution-timeout per cell, seconds"}
   threads: {$ref: "#/definitions/count", description: "threads of the heavy rules"}
+  cpu_isa: {type: string, enum: [default, avx2, avx512, native], description: "the instruction set torch's kernels dispatch to (repro.base.isa)"}
   map_scale_m: {type: number, exclusiveMinimum: 0, description: "metres per cell of every sampled map (the crop is
     map_size * map_scale_m source pixels of 1 m, a whole number): set here only, the workflow derives each section's crop_px"}
   map:
@@ -105,6 +106,18 @@ properties:
       k: {$ref: "#/definitions/count"}
       eps: {$ref: "#/definitions/eps"}
       max_sensors: {$ref: "#/definitions/count"}
+      real:
+        description: "the same exact methods on non-overlapping squares of real footprints (null: off)"
+        oneOf:
+          - type: "null"
+          - type: object
+            additionalProperties: false
+            required: [source, n_maps, map_seed, n_batches]
+            properties:
+              source: {type: string, pattern: "^(osm|masks):.+", description: "an osm:SPEC or masks:DIR source"}
+              n_maps: {$ref: "#/definitions/count"}
+              map_seed: {$ref: "#/definitions/seed"}
+              n_batches: {$ref: "#/definitions/count"}
   calibration:
     type: object
     additionalProperties: false
@@ -127,7 +140,7 @@ properties:
     type: object
     additionalProperties: false
     required: [map_size, source, target, max_sensors, val_fraction, split_seed, datasets, plus_seed, train,
-               study_batches, example_eps, torch_threads]
+               study_batches, example_eps, torch_threads, infer_threads]
     properties:
       map_size: {$ref: "#/definitions/count"}
       source: {$ref: "#/definitions/source"}
@@ -135,7 +148,8 @@ properties:
       max_sensors: {$ref: "#/definitions/count"}
       val_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       split_seed: {$ref: "#/definitions/seed"}
-      torch_threads: {$ref: "#/definitions/count", description: "torch threads of training and inference, whatever -j gives a rule (the networks' bits depend on it)"}
+      torch_threads: {$ref: "#/definitions/count", description: "torch threads of training, the training rule's threads, whatever -j gives it (the networks' bits depend on it)"}
+      infer_threads: {$ref: "#/definitions/count", description: "torch threads of every other rule that runs a network (at most its threads)"}
       datasets:
         type: object
         additionalProperties: false

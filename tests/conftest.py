@@ -10,6 +10,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from repro.base.isa import pin_cpu_isa
+
+pin_cpu_isa()  # before any test module imports torch: the kernels' instruction set (repro.base.isa)
+
 
 def blocky_map(size: int, seed: int, block: int = 4, density: float = 0.3) -> np.ndarray:
     """Rectangular buildings on a grid of ``block``-cell lots, heights U(0, 1) rounded to float32."""

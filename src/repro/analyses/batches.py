@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from repro.maps.environments import map_seeds, study_map  # noqa: F401 - re-exported: the study's maps
+from repro.maps.environments import grid_crops, map_seeds, study_map  # noqa: F401 - re-exported: the study's maps
 from repro.base.errors import ReproError
 from repro.base.files import atomic_path
 from repro.placement.problem import Problem, place
@@ -41,7 +41,8 @@ def needed(coverage: np.ndarray, threshold: float) -> int | None:
 
 def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic", methods=("lazy", "parallel",
               "random"), seeds=(0,), spread_methods=(), spread_seeds=(), where="street", k=3, eps=0.01,
-              target=0.9, thresholds=(0.7, 0.9), max_sensors=200, models=None, table=True, progress=None):
+              target=0.9, thresholds=(0.7, 0.9), max_sensors=200, models=None, table=True, progress=None,
+              crops="random"):
     """Run ``methods`` (seed ``seeds``; ``spread_methods`` also with ``spread_seeds``) on the maps
     ``map_indices`` of the study. Returns (summary, traces, timings) DataFrames.
 
@@ -49,6 +50,14 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
     model.pt path); its rows carry the method name as given. ``table=False`` builds no viewshed
     table (what the surrogate needs: it sweeps only the sensors it places)."""
     seeds_all = map_seeds(n_maps, map_seed)
+    if crops not in ("random", "grid"):
+        raise ReproError(f"crops must be 'random' or 'grid', got {crops!r}")
+    squares = None
+    if crops == "grid":
+        squares = grid_crops(source, crop_px, seed=map_seed)
+        if n_maps > len(squares):
+            raise ReproError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}; "
+                             "lower --n-maps or --crop-px")
     nets = {}
     for m in list(methods) + list(spread_methods):
         if m.startswith("surrogate:"):
@@ -62,13 +71,15 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
     for i in map_indices:
         if not 0 <= i < n_maps:
             raise ReproError(f"map index {i} is outside 0..{n_maps - 1}")
-        env = study_map(seeds_all[i], size, crop_px, source)
+        env = study_map(seeds_all[i], size, crop_px, source, crop_at=None if squares is None else squares[i])
+        square = {} if squares is None else {"extract": squares[i][0], "crop_row": squares[i][1],
+                                              "crop_col": squares[i][2]}
         t = time.perf_counter()
         try:
             pr = Problem.build(env.heights, k, where=where, table=None if table else False)
         except ReproError as err:  # a map without street cells: recorded, not fatal
             rows.append({"map": i, "map_seed": seeds_all[i], "method": "none", "where": where, "size": int(size),
-                         "crop_px": int(crop_px), "error": str(err)})
+                         "crop_px": int(crop_px), "error": str(err)} | square)
             continue
         build_s = time.perf_counter() - t
         runs = [(m, s) for m in methods for s in seeds]
@@ -88,7 +99,7 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
                    "n_sensors": r.n_sensors, "stop_reason": r.stop_reason, "final": float(cov[-1, -1]) if len(cov) else 0.0,
                    "ceiling": float(pr.ceiling[-1]), "building_fraction": env.building_fraction,
                    "n_buildings": env.n_buildings, "n_candidates": len(pr.candidates),
-                   "evaluations": r.n_evaluations, "error": ""}
+                   "evaluations": r.n_evaluations, "error": ""} | square
             time_rows.append({key: row[key] for key in TIMING_KEYS} | {"build_s": build_s, "run_s": run_s})
             for th in thresholds:
                 n = needed(cov, th) if len(cov) else None

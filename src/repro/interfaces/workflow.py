@@ -23,6 +23,7 @@ from repro.base.files import check_output, input_file, load_json, made_dirs
 from repro.base.progress import Progress
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
+from repro.maps.environments import grid_crops
 from repro.placement.problem import METHODS
 
 PROG = "repro surrogate"
@@ -251,6 +252,11 @@ def _batch(a) -> int:
     if not 0 <= a.batch < a.n_batches:
         raise ReproError(f"--batch must be in 0..{a.n_batches - 1}, got {a.batch}")
     check_map_args(a.size, a.crop_px, a.source)
+    if a.crops == "grid":
+        n_squares = len(grid_crops(a.source, a.crop_px, seed=a.map_seed))
+        if a.n_maps > n_squares:
+            raise ReproError(f"{a.source} holds {n_squares} non-overlapping squares of {a.crop_px} px, not "
+                             f"{a.n_maps}; lower --n-maps or --crop-px")
     models = {}
     for item in items(a.models, "--models"):
         if "=" not in item or not item.split("=", 1)[0] or not item.split("=", 1)[1]:
@@ -297,7 +303,7 @@ def _batch(a) -> int:
                     idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
                     methods=methods, seeds=seeds, spread_methods=spread, spread_seeds=spread_seeds, where=a.where,
                     k=a.k, eps=a.eps, target=a.target, thresholds=thresholds, max_sensors=a.max_sensors,
-                    models=models, table=a.table != "no", progress=bar)
+                    models=models, table=a.table != "no", progress=bar, crops=a.crops)
             write_tables(summary, traces, summary_path, traces_path, timings)
         except BaseException:
             for p, was in existed.items():  # never leave one of the two tables without the other
@@ -373,6 +379,9 @@ def add_commands(sub) -> None:
     add(b, "--max-sensors")
     b.add_argument("--models", default="", help="NAME=PATH,... for methods surrogate:NAME")
     b.add_argument("--table", choices=["auto", "no"], default="auto", help="no: never build the viewshed table")
+    b.add_argument("--crops", choices=["random", "grid"], default="random",
+                   help="grid: map i is the i-th of the source's non-overlapping squares in a seeded order "
+                        "(masks: and osm: sources; default random crops)")
     b.add_argument("--summary", required=True)
     b.add_argument("--traces", required=True)
     b.set_defaults(func=_batch)

@@ -10,4 +10,12 @@
 - :mod:`repro.learned.pipeline`: the whole chain at toy size (tests and the surrogate report).
 
 ``repro surrogate data|plus|train ...`` runs each step (the workflow's rules call it).
+
+Importing the package pins the instruction set torch's kernels dispatch to
+(:func:`repro.base.isa.pin_cpu_isa`, ``avx2`` unless ``$REPRO_CPU_ISA`` says otherwise) before any
+of its modules imports torch: the networks' bits are then the same on every x86 machine.
 """
+
+from repro.base.isa import pin_cpu_isa
+
+pin_cpu_isa()

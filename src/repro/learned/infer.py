@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from repro.base.errors import ReproError
+from repro.base.isa import pinned_env
 from repro.learned.model import FCDenseNet, TiramisuConfig
 
 __all__ = ["TORCH_THREADS_ENV", "set_torch_threads", "environment", "pick_device", "pad_to", "Surrogate", "load_model"]
@@ -46,9 +47,9 @@ def set_torch_threads(threads: int | None = None) -> int:
 
 def environment(device) -> dict:
     """What a network's bits depend on besides its setup: torch, the CPU's vector capability, the
-    device and the thread count."""
+    device, the thread count and the instruction-set pin (:func:`repro.base.isa.pinned_env`)."""
     return {"torch": str(torch.__version__), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "device": str(device), "torch_threads": torch.get_num_threads()}
+            "device": str(device), "torch_threads": torch.get_num_threads(), "cpu_isa": pinned_env()}
 
 
 def pick_device(device: str | None = None) -> torch.device:

@@ -23,6 +23,11 @@ Sources
     cached) like a Massachusetts tile; a map picks one extract uniformly (each extract counts as
     one tile, whatever its area, as ``masks:`` picks a file uniformly) and a uniformly random crop
     of it. Every extract of the list must hold the crop.
+
+Grid crops (:func:`grid_crops`, ``crops="grid"`` of the study): instead of random crops, which may
+overlap, the non-overlapping ``crop_px`` squares of every mask or extract (row-major from its
+north-west corner), in a seeded order; map ``i`` of a set is square ``i`` of that order, so no two
+maps of a set share a pixel (Helsinki and Kotka hold 88 squares of 256 m).
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ __all__ = [
     "osm_extracts",
     "osm_mask",
     "source_masks_fit",
+    "grid_crops",
     "DEFAULT_REAL",
     "BUNDLED_NAMES",
     "MAX_MAP_SIZE",
@@ -147,6 +153,28 @@ def crop_mask(mask: np.ndarray, size: int, rng: np.random.Generator) -> tuple[np
     r0 = int(rng.integers(0, h - size + 1))
     c0 = int(rng.integers(0, w - size + 1))
     return mask[r0 : r0 + size, c0 : c0 + size].copy(), (r0, c0)
+
+
+def grid_crops(source: str, crop_px: int, seed: int = 0) -> list[tuple[str, int, int]]:
+    """The non-overlapping ``crop_px`` x ``crop_px`` squares of a ``masks:`` or ``osm:`` source,
+    in an order shuffled by ``seed``: a list of (mask file or extract, row0, col0), rows from the
+    north. Each mask or extract is tiled row-major from its north-west corner; the remainder at
+    its south and east edges is left out. A one-line :class:`ReproError` for another source or
+    when no square fits."""
+    crop_px = int(crop_px)
+    if source.startswith("osm:"):
+        items = [(item, osm_mask(item).shape) for item in osm_extracts(source)]
+    elif source.startswith("masks:"):
+        items = [(str(f), load_mask(f).shape) for f in list_masks(source[len("masks:"):])]
+    else:
+        raise ReproError(f"grid crops take a masks:DIR or osm:SPEC source, got {source!r} (synthetic maps are "
+                         "drawn afresh per seed and never overlap)")
+    squares = [(item, r, c) for item, (h, w) in items for r in range(0, h - crop_px + 1, crop_px)
+               for c in range(0, w - crop_px + 1, crop_px)]
+    if not squares:
+        raise ReproError(f"no square of {crop_px} px fits in {source!r}; lower --crop-px")
+    order = np.random.default_rng(np.random.SeedSequence([int(seed), crop_px])).permutation(len(squares))
+    return [squares[j] for j in order]
 
 
 def resample_mask(mask: np.ndarray, size: int) -> np.ndarray:
@@ -322,6 +350,22 @@ def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int)
     raise ReproError(f"unknown environment source {source!r}; use 'synthetic', 'masks:DIR' or 'osm:SPEC'")
 
 
+def _square_mask(source: str, crop_px: int, crop_at) -> tuple[np.ndarray, dict]:
+    item, r0, c0 = crop_at
+    r0, c0 = int(r0), int(c0)
+    if source.startswith("osm:"):
+        full, meta = osm_mask(item), {"source": "osm", "spec": source, "extract": item}
+    elif source.startswith("masks:"):
+        full, meta = load_mask(item), {"source": "masks", "file": str(item)}
+    else:
+        raise ReproError(f"a grid crop takes a masks:DIR or osm:SPEC source, got {source!r}")
+    h, w = full.shape
+    if not (0 <= r0 <= h - crop_px and 0 <= c0 <= w - crop_px):
+        raise ReproError(f"the square at ({r0}, {c0}) of {crop_px} px is outside {item} ({h} x {w} px)")
+    meta["crop_origin"] = [r0, c0]
+    return full[r0:r0 + crop_px, c0:c0 + crop_px].copy(), meta
+
+
 # The largest map side sample_environment makes (a 4096 x 4096 float64 map is 128 MiB).
 MAX_MAP_SIZE = 4096
 
@@ -378,6 +422,7 @@ def sample_environment(
     crop_px: int | None = None,
     top: float = 1.0,
     heights: str = "uniform",
+    crop_at: tuple[str, int, int] | None = None,
 ) -> Environment:
     """Sample one 3D environment as the paper does, at the map scale of DESIGN.md.
 
@@ -391,6 +436,8 @@ def sample_environment(
     top : the domain top, >= 1 since heights are drawn U(0, 1) as in the paper (default 1)
     heights : "uniform" (the paper: U(0, 1) per building) or "storeys" (:func:`storey_heights`:
         3 m storeys in domain units, the domain's side being ``crop_px`` metres)
+    crop_at : (mask file or extract, row0, col0), one of :func:`grid_crops`: that square instead
+        of a random crop (``masks:`` and ``osm:`` sources); the heights are still drawn from ``seed``
 
     Returns
     -------
@@ -405,7 +452,10 @@ def sample_environment(
     if not (np.isfinite(top) and top >= 1.0):
         raise ReproError(f"top must be >= 1 (building heights are drawn U(0, 1)), got {top!r}")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), size, crop_px]))
-    mask, meta = _source_mask(source, crop_px, rng, seed)
+    if crop_at is None:
+        mask, meta = _source_mask(source, crop_px, rng, seed)
+    else:
+        mask, meta = _square_mask(source, crop_px, crop_at)
     cells = resample_mask(mask, size)
     if heights == "uniform":
         h, labels, n = heights_from_mask(cells, rng)
@@ -470,9 +520,10 @@ def map_seeds(n_maps: int, seed: int) -> list[int]:
     return [int(seed) + i for i in range(int(n_maps))]
 
 
-def study_map(map_seed: int, size: int, crop_px: int, source: str = "synthetic"):
-    """The study's map for one seed (same sampling as ``repro map``)."""
-    return sample_environment(size, map_seed, source=source, crop_px=crop_px)
+def study_map(map_seed: int, size: int, crop_px: int, source: str = "synthetic", crop_at=None):
+    """The study's map for one seed (same sampling as ``repro map``); ``crop_at``: a square of
+    :func:`grid_crops` instead of a random crop."""
+    return sample_environment(size, map_seed, source=source, crop_px=crop_px, crop_at=crop_at)
 
 
 def first_map_above(size: int, seed: int, crop_px: int, min_fraction: float, tries: int = 500) -> Environment:
