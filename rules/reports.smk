@@ -22,8 +22,9 @@ rule example_map:
 def group_files(group):
     if group == "example_map":
         return {"example": rules.example_map.output[0]}
-    if group == "study_tables":  # the study's tables joined by greedy with each network
-        return {kind: study_tables(kind) + surrogate_tables(kind) for kind in ("summary", "traces", "timings")}
+    if group == "study_tables":  # the study's tables joined by greedy with each network; real footprints apart
+        return {**{kind: study_tables(kind) + surrogate_tables(kind) for kind in ("summary", "traces", "timings")},
+                **{f"real_{kind}": real_study_tables(kind) for kind in ("summary", "traces", "timings")}}
     if group == "surrogate_tables":
         return {"summary": surrogate_tables("summary")}
     if group == "surrogate_data":
@@ -38,7 +39,11 @@ def group_files(group):
 def group_params(group, input):
     if group == "example_map":
         return {"map_path": str(input.example)}
-    if group in ("study_tables", "calibration_tables"):
+    if group == "study_tables":
+        return {"summary_paths": list(input.summary), "traces_paths": list(input.traces),
+                "real_summary_paths": list(input.real_summary), "real_traces_paths": list(input.real_traces),
+                "real_source": R["source"] if R else None}
+    if group == "calibration_tables":
         return {"summary_paths": list(input.summary), "traces_paths": list(input.traces)}
     if group == "surrogate_tables":
         return {"summary_paths": list(input.summary)}

@@ -70,7 +70,7 @@ class AnalysisSpec:
 #: themselves are the workflow's: rules/reports.smk).
 INPUT_GROUPS = {
     "example_map": "map_path: the example map (repro map, seed map.seed)",
-    "study_tables": "summary_paths, traces_paths: the study's tables and greedy with each network on its maps",
+    "study_tables": "summary_paths, traces_paths: the study's tables and greedy with each network on its maps; real_summary_paths, real_traces_paths, real_source: the exact methods on real footprints (study.real)",
     "surrogate_tables": "summary_paths: greedy with each network on the study's maps",
     "surrogate_data": "data_dirs: dataset name -> its folder (D_0, D_eps, D_+)",
     "surrogate_models": "model_paths: dataset name -> its trained model.pt",
