@@ -27,10 +27,8 @@ surrogate:
   train:
     model: {down_blocks: [1, 1, 1, 1, 1, 1], up_blocks: [1, 1, 1, 1, 1, 1], bottleneck_layers: 1, growth_rate: 4,
             out_chans_first_conv: 8}
-    epochs: 2
     max_train: null
     channels_last: false
-  torch_threads: 1
   study_batches: 1
 notebooks:
   visibility: {size_2d: 48, map_size: 48, n_maps: 2, sensors_per_map: 3}

@@ -63,8 +63,9 @@ rule calibration:
         html=f"{REPORTS}/calibration.html",
         claims=f"{RES}/claims/calibration.json",
     output:
-        f"{REPORTS}/calibration.json",
+        claims=f"{REPORTS}/calibration.json",
+        stamp=f"{REPORTS}/calibration.stamp.json",  # the commit and date the report was made at
     resources:
         **rule_resources("calibration"),
     shell:
-        "cp {input.claims} {output}"
+        "cp {input.claims} {output.claims} && cp {RES}/claims/calibration.stamp.json {output.stamp}"

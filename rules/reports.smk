@@ -41,8 +41,7 @@ def group_params(group, input):
         return {"map_path": str(input.example)}
     if group == "study_tables":
         return {"summary_paths": list(input.summary), "traces_paths": list(input.traces),
-                "real_summary_paths": list(input.real_summary), "real_traces_paths": list(input.real_traces),
-                "real_source": R["source"] if R else None}
+                "real_summary_paths": list(input.real_summary), "real_traces_paths": list(input.real_traces)}
     if group == "calibration_tables":
         return {"summary_paths": list(input.summary), "traces_paths": list(input.traces)}
     if group == "surrogate_tables":

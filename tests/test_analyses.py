@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from repro.analyses import reporting as report
-from repro.analyses import (ANALYSES, CLASSES, DERIVED, INPUT_GROUPS, METHOD_LABELS, REGISTRY, ClaimSpec, analysis_of,
-                            claim_spec, method_label)
+from repro.analyses import (ANALYSES, CLASSES, DERIVED, INPUT_GROUPS, METHOD_LABELS, REAL_SUFFIX, REGISTRY, ClaimSpec,
+                            analysis_of, claim_spec, method_label)
 from repro.analyses.claims import example_status, fmt
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,6 +32,8 @@ def _notebook_claim_ids(name):
 def test_every_claim_a_notebook_writes_is_registered_with_its_analysis(name):
     ids = _notebook_claim_ids(name)
     assert ids, name
+    if name == "study":  # each row also on the real footprints: claim("study-70" + sx, ...)
+        ids |= {i + REAL_SUFFIX for i in ids}
     assert ids == {c.id for c in REGISTRY[name].claims}
     for cid in ids:
         assert analysis_of(cid).name == name
@@ -96,11 +98,41 @@ def test_index_counts_classes_explains_statuses_and_marks_stale_reports(tmp_path
                         stale={"study.html": "rendered at abc123; since then 3 file(s) it depends on changed"})
     page = out.read_text()
     assert re.search(r"<tr class=inconclusive id=geometry>", page)
-    assert "class: statistics over maps" in page and "By class:" in page and "assumption" in page
+    assert "class: statistics over maps" in page and "assumption" in page
+    # the counts by class (each class by status) come first, before the counts by status
+    counts = page[page.index("<table class=counts>"):page.index("By status:")]
+    assert "<tr><td>statistics over maps</td><td>" in counts and "<th>inconclusive</th>" in counts
     assert html.escape(claim_spec("map-scale").criterion) in page  # filled from the registry
     for meaning in report.STATUS_MEANING.values():
         assert html.escape(meaning) in page
     assert page.count("<small class=stale>stale</small>") == 1 and "older than the code" in page
+
+
+def test_the_registry_class_wins_over_an_older_row_and_the_banner_states_the_scale(tmp_path):
+    st = {"profile": "ci", "commit": "abc123", "date": "2026-12-15 00:00 UTC"}
+    old = {"id": "synthetic-vs-real", "claim": "w", "paper": "p", "reproduced": "r", "status": "differs",
+           "report": "calibration.html", "note": "", "class": "assumption", "criterion": "none"}
+    facts = {"study": {"synthetic": "50 maps from the generator", "real": "50 squares of Kotka", "heights": "U(0, 1)"},
+             "surrogate": {"samples_trained": 1200, "paper_samples": 25202, "trained_ratio": 1200 / 25202,
+                           "data_ratio": 0.09, "parameters": 780000, "param_ratio": 0.062, "epochs": 2,
+                           "epoch_ratio": 2 / 30, "cpu_isa": "avx2 (dispatched: AVX2)"},
+             "bounds": {"map": "32 x 32"}}
+    lines = report.banner(facts, "Some CPU, 2 cores")
+    text = " ".join(lines)
+    for words in ("50 maps from the generator", "50 squares of Kotka", "1200 samples each (0.048", "0.062",
+                  "32 x 32", "U(0, 1)", "Some CPU, 2 cores", "avx2"):
+        assert words in text, words
+    assert report.banner({}, None) == []  # no facts, no sentence
+    out = tmp_path / "index.html"
+    report.render_index([old], out, st, [], banner_lines=lines)
+    page = out.read_text()
+    assert page.index("class=banner") < page.index("<table class=counts>")
+    row = page[page.index("id=synthetic-vs-real"):]
+    assert "<td>statistics over maps</td>" in row[:row.index("</tr>")]
+    d = tmp_path / "claims"
+    d.mkdir()
+    report.write_claims(d / "study.json", [], st, facts=facts["study"])
+    assert report.read_facts([d / "study.json", d / "none.json"]) == {"study": facts["study"]}
 
 
 def _git(*args):
@@ -206,3 +238,16 @@ def test_one_table_of_method_labels_and_one_rule_for_examples():
 def test_fmt_rounds_half_away_from_zero():
     assert (fmt(12.5), fmt(13.5), fmt(-2.5), fmt(0.125, 2), fmt(7)) == ("13", "14", "-3", "0.13", "7")
     assert format(12.5, ".0f") == "12"  # what it replaces
+
+
+def test_scale_verdict_reaches_every_status():
+    from repro.analyses.claims import HALF_SCALE, STATUS_MEANING, scale_verdict
+
+    assert scale_verdict(True, False, 0.01) == "reproduced"
+    assert scale_verdict(False, True, HALF_SCALE - 1e-9) == "contrary at reduced scale"
+    assert scale_verdict(False, True, HALF_SCALE) == "not reproduced"
+    assert scale_verdict(False, False, 0.1) == "inconclusive"
+    assert scale_verdict(False, False, 1.0) == "not reproduced"
+    with pytest.raises(ValueError):
+        scale_verdict(True, True, 1.0)
+    assert "contrary at reduced scale" in STATUS_MEANING and "contrary at reduced scale" in report.STATUSES

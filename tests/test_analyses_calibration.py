@@ -156,7 +156,7 @@ def test_claims_statuses_follow_the_evidence():
     assert ok["map-scale-real"]["maps"] == "real OpenStreetMap extracts helsinki, kotka, map seeds 2000-2007"
     bad = {r["id"]: r for r in A.claims(runs, sc, _cmp(False), None)}
     assert bad["synthetic-vs-real"]["status"] == "differs"
-    assert A.synthetic_vs_real_status({"adequate": True}) == "assumption"
+    assert A.synthetic_vs_real_status({"adequate": True}) == "reproduced"
 
 
 def test_no_real_source_means_no_comparison():

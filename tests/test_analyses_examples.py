@@ -307,3 +307,24 @@ def test_view_3d_stays_light_on_a_128_map():
     json.loads(fig.to_json())  # valid JSON
     big = A.view_3d(np.pad(h, ((0, 128), (0, 128))), sensors, [np.pad(g, ((0, 128), (0, 128))) for g in gs[:3]])
     assert len(big.to_json()) < 1.5e6  # a 256 map is drawn at the block maximum
+
+
+def test_the_paper_numbers_fall_at_a_percentile_of_the_study_maps():
+    import pandas as pd
+
+    assert A.percentile_of(5, [1, 2, 3, 4]) == 100 and A.percentile_of(0, [1, 2]) == 0
+    assert A.percentile_of(2, [1, 2, 3, 4]) == 37.5  # one below, one equal: (1 + 0.5) / 4
+    assert np.isnan(A.percentile_of(1, []))
+    n90 = [20, 30, None, 40]  # map 2 never reaches 90% within the cap: counts as 201
+    summary = pd.DataFrame({"map": range(4), "method": "lazy", "where": "street", "seed": 0,
+                            "n90": pd.array(n90, dtype="Int64")})
+    traces = pd.DataFrame([{"map": m, "method": "lazy", "where": "street", "seed": 0, "step": s,
+                            "order3": min(1.0, 0.05 * s * (m + 1))} for m in range(4) for s in range(1, 13)])
+    t = A.percentile_table(summary, traces, 200, {"example-alg1-90": 24.0},
+                           {"example-alg1-90": ("lazy", "sensors", 24.0, "count", 10),
+                            "example-alg1-10": ("lazy", "coverage", 45.0, "coverage", 10)})
+    assert t.loc["example-alg1-90", "paper's percentile"] == 25.0 and t.loc["example-alg1-90", "study median"] == 35
+    # coverage at 10 sensors per map: 50%, 100%, 100%, 100%; the paper's 45% is below all of them
+    assert t.loc["example-alg1-10", "paper's percentile"] == 0 and t.loc["example-alg1-10", "study median"] == 100
+    assert "the paper's coverage is at percentile 0 of our maps, its count at percentile 25" in A.scale_conflict_text(t)
+    assert A.scale_conflict_text(t.iloc[0:0]) == "no study maps to compare with"

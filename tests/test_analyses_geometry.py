@@ -92,14 +92,19 @@ def test_verdict_flips_with_the_evidence(tmp_path):
     thin = A.analyse(_sets(tmp_path / "b", dplus_full=False), 20, 40, 0, False, SHAPE[1:])
     assert A.fuller_than(thin.views[A.PAPER_VIEW]) == (False, False)
     row = A.claims(thin, pd.DataFrame(), maps="synthetic generator, map seeds 1-2")[0]
-    assert row["status"] == "inconclusive" and "below the half" in row["note"]  # 60 of 24,697 samples
+    assert A.fuller_than(thin.views[A.PAPER_VIEW], "d0", "dplus") != (False, False)  # D_0 fuller: contrary
+    assert row["status"] == "contrary at reduced scale" and "below the half" in row["note"]  # 60 of 24,697 samples
     assert row["maps"] == "synthetic generator, map seeds 1-2"
     big = dataclasses.replace(thin, sizes={**thin.sizes, "dplus": 20000})
     assert A.claims(big, pd.DataFrame())[0]["status"] == "not reproduced"
     # the rule itself
     assert A.geometry_status(True, True, 0.01) == "reproduced"
-    assert A.geometry_status(True, False, 0.49) == "inconclusive"
+    assert A.geometry_status(True, False, 0.49) == "inconclusive"  # overlapping on one measure, reduced scale
     assert A.geometry_status(False, True, 0.5) == "not reproduced"
+    assert A.geometry_status(False, False, 0.1, less_tail=True) == "contrary at reduced scale"
+    assert A.geometry_status(False, False, 0.6, less_tail=True, less_rank=True) == "not reproduced"
+    assert A.geometry_status(True, False, 0.1, less_rank=True) == "inconclusive"  # one way and the other
+    assert A.geometry_status(False, False, 0.1) == "inconclusive"
 
 
 def _view(stats):

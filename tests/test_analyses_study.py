@@ -262,7 +262,13 @@ def test_analysis_gives_all_and_non_empty_maps_side_by_side():
 def test_claims_are_the_registered_ones_with_test_alpha_and_subsets_stated():
     _, res = _study(saturate=False)
     rows = A.claims(res)
-    assert {r["id"] for r in rows} == {c.id for c in REGISTRY["study"].claims}
+    real = A.claims(res, real=True)  # the same evidence as if from real footprints: the "-real" rows
+    assert {r["id"] for r in rows + real} == {c.id for c in REGISTRY["study"].claims}
+    assert [r["id"] for r in real] == [r["id"] + "-real" for r in rows]
+    assert [r["status"] for r in real] == [r["status"] for r in rows]
+    side = A.side_by_side(rows + real)
+    assert list(side.index) == [r["id"] for r in rows] and (side["synthetic"] == side["real footprints"]).all()
+    assert (A.side_by_side(rows)["real footprints"] == "not run").all()
     by = {r["id"]: r for r in rows}
     for cid in ("study-70", "study-90-random", "study-alg2", "street-restriction"):
         text = by[cid]["reproduced"] + by[cid]["note"]
@@ -285,6 +291,11 @@ def test_claims_flip_when_the_evidence_flips():
     assert by["premature-saturation"]["status"] == "reproduced"
     assert "on 1 of 10 maps" in by["premature-saturation"]["reproduced"]
     assert "1 'max_sensors'" in by["premature-saturation"]["note"]
+    # each run short of 90% is examined in the note: its stop reason, its ceiling, why
+    assert "Algorithm 1 (G_k) (street) on map 9: stop 'max_sensors'" in by["premature-saturation"]["note"]
+    un = A.unreached_table(res.summary, 200)
+    assert list(un["map"]) == [9] and un["why"].iloc[0] == A.unreached_kind("max_sensors", un["final (%)"].iloc[0] / 100,
+                                                                           un["ceiling (%)"].iloc[0] / 100)
     assert by["study-90-random"]["status"] in ("not reproduced", "inconclusive")
     assert res.saturation.loc[9, "saturated"] and res.saturation.loc[9, "lifted"]
     _, worse = _study(saturate=False, alg2_worse=True)
@@ -295,6 +306,33 @@ def test_claims_flip_when_the_evidence_flips():
     res2 = A.analyse(summary, res.traces, res.maps, max_sensors=200, alpha=0.05)
     by2 = {r["id"]: r for r in A.claims(res2)}
     assert by2["premature-saturation"]["status"] == "not yet" and by2["street-restriction"]["status"] == "not yet"
+
+
+def test_why_a_run_stops_short_each_kind():
+    assert A.unreached_kind("max_sensors", 0.85, 0.88) == "ceiling below the target"
+    assert A.unreached_kind("saturated", 0.95, 0.95) == "saturated at the ceiling"
+    assert A.unreached_kind("sequences_done", 0.80, 0.95) == "saturated below the ceiling"
+    assert A.unreached_kind("max_sensors", 0.89, 0.97) == "plateau at the cap"
+    assert A.unreached_kind("budget", 0.5, 0.97) == "budget"
+
+
+def test_grid_maps_are_regenerated_and_checked_against_their_tables():
+    maps = A.study_maps(3, 3000, 16, 32, "osm:helsinki", crops="grid")
+    assert len(maps.squares) == 3 and len(set(maps.squares)) == 3
+    item, r0, c0 = maps.squares[0]
+    assert item == "bundled:helsinki" and r0 % 32 == 0 and c0 % 32 == 0
+    assert "non-overlapping 32 m squares" in A.maps_line(maps) and "3 of helsinki" in A.maps_line(maps)
+    summary, traces = A.study_tables(None, None, maps, spread_seeds=(), where=("street",))
+    assert set(summary["extract"]) == {"bundled:helsinki"}
+    A.check_maps(summary, maps)
+    moved = summary.copy()
+    moved["crop_row"] = moved["crop_row"] + 32
+    with pytest.raises(ValueError, match="square"):
+        A.check_maps(moved, maps)
+    with pytest.raises(ValueError, match="random crops"):
+        A.check_maps(summary.drop(columns=["extract", "crop_row", "crop_col"]), maps)
+    with pytest.raises(ValueError, match="not 100000"):
+        A.study_maps(100000, 3000, 16, 32, "osm:helsinki", crops="grid")
 
 
 def test_a_tiny_study_in_place_runs_both_placement_rules(tiny_maps):

@@ -152,12 +152,13 @@ def test_dplus_verdict_flips_with_the_evidence_and_the_scale():
     assert A.dplus_status(0.01, 30, 10, 0.05, 0.1, 0.1) == "reproduced"  # a significant result at any scale
     assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 1.0) == "not reproduced"
     assert A.dplus_status(0.01, 10, 30, 0.05, 1.0, 1.0) == "not reproduced"  # significant the other way
-    assert A.dplus_status(0.01, 10, 30, 0.05, 0.4, 1.0) == "inconclusive"
-    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 0.49) == "inconclusive"
+    assert A.dplus_status(0.01, 10, 30, 0.05, 0.4, 1.0) == "contrary at reduced scale"  # decided, the other way
+    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 0.49) == "inconclusive"  # undecided, at reduced scale
     better = A.dplus_claim(A.compare(_summary(-5), 200), _val(), _scale(1.0), 0.05)
     worse = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(1.0), 0.05)
     small = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(0.1), 0.05)
-    assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced", "inconclusive")
+    assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced",
+                                                                    "contrary at reduced scale")
     assert "Wilcoxon" in better["reproduced"] and "alpha = 0.05" in better["reproduced"]
     assert "significantly better" in worse["note"] and "cannot refute" in small["note"]
 
@@ -336,19 +337,23 @@ def test_timing_verdict_and_row():
                              ("cpu", "trained here"): {"fp32_s": 0.01, "cl_bf16_s": 0.001}}, 128, "stub", None)
 
     assert t(0.5).ratios == pytest.approx((4.0, 0.8))  # the trained network's time does not count
-    rows = [A.timing_claim(t(s)) for s in (0.1, 0.5, 5.0)]
+    # judged against the 18x the claim quotes, on the best exact path: 10x, 4x, 0.8x
+    rows = [A.timing_claim(t(s)) for s in (0.04, 0.1, 0.5)]
     assert [r["status"] for r in rows] == ["reproduced", "differs", "not reproduced"]
     assert all(r["varies"] for r in rows) and "18x" in rows[0]["paper"]
-    assert A.timing_status(2, 1.5) == "reproduced" and A.timing_status(0.5, 0.2) == "not reproduced"
+    assert A.timing_status(20, 1.5) == "not reproduced"  # beating only the streamed brute force is not the claim
+    assert A.timing_status(2, 9.0) == "reproduced" and A.timing_status(2, 8.9) == "differs"
+    assert A.timing_status(2, 2.0) == "differs" and A.timing_status(0.5, 0.2) == "not reproduced"
     assert t(0.5).table.loc["exact G_3, streamed (viewsheds swept)", "seconds"] == 2.0
-    # rounds of measurements: the verdict needs them all to agree, else the load decided it
+    # rounds of measurements: the median round's band; about 1x in every round is not the paper's 18x
     tm = t(0.5)
     tm.rounds = [(4.0, 0.8), (3.0, 1.2), (4.1, 0.9)]
     row = A.timing_claim(tm)
-    assert row["status"] == "inconclusive" and "rounds disagree" in row["note"] and "1.2x" in row["note"]
-    tm.rounds = [(4.0, 0.8), (3.0, 0.7)]
-    assert A.timing_claim(tm)["status"] == "differs" and "disagree" not in A.timing_claim(tm)["note"]
-    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2)]) == "reproduced"
+    assert row["status"] == "not reproduced" and "1.2x" in row["note"] and "inconclusive" not in row["note"]
+    tm.rounds = [(40.0, 10.0), (3.0, 1.2), (41.0, 12.0)]  # the load decided: both sides of the bands
+    row = A.timing_claim(tm)
+    assert row["status"] == "inconclusive" and "both sides" in row["note"]
+    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2.5), (3, 3)]) == "differs"
 
 
 def test_measure_timing_runs_rounds_and_keeps_the_median_one():
@@ -371,3 +376,23 @@ def test_the_module_writes_exactly_the_registered_claims(dataset):
     rows = A.claims(A.compare(_summary(-5), 200), _val(), _example(0.57, 47), _scale(1.0), wc, tm, 0.05)
     assert [r["id"] for r in rows] == [c.id for c in REGISTRY["surrogate"].claims]
     assert all(r["report"] == A.REPORT for r in rows)
+
+
+def test_other_weights_on_the_network_reach_every_status():
+    st = A.weights_net_status
+    assert st([(40, 37), (30, 28)], 0.06) == "reproduced"           # within 25% for every weight
+    assert st([(113, 37), (30, 28)], 0.06) == "contrary at reduced scale"  # more than twice the exact count
+    assert st([(113, 37)], 0.9) == "not reproduced"                  # ... at the paper's scale
+    assert st([(None, 37)], 0.06) == "contrary at reduced scale"     # 90% never reached
+    assert st([(60, 37)], 0.06) == "differs"                         # between 25% and twice
+    assert st([(60, None)], 0.06) == "inconclusive" and st([], 0.06) == "inconclusive"
+    t = pd.DataFrame({"sensors for 90% order 3": [113, 37, 30, 28], "order-3 coverage at 20 sensors (%)": [1, 2, 3, 4]},
+                     index=pd.MultiIndex.from_tuples([("(1.0, 0.0, 0.0)", "network, V channels recombined"),
+                                                      ("(1.0, 0.0, 0.0)", "exact G_k (Algorithm 1)"),
+                                                      ("(1.0, 1.0, 1.0)", "network, V channels recombined"),
+                                                      ("(1.0, 1.0, 1.0)", "exact G_k (Algorithm 1)")],
+                                                     names=["weights", "gain"]))
+    sc = A.Scale(pd.DataFrame(), 0.09, 0.062, 2 / 30, "")
+    row = A.weights_net_claim(t, sc)
+    assert row["id"] == "surrogate-weights-net" and row["status"] == "contrary at reduced scale"
+    assert "w = (1.0, 0.0, 0.0): network 113, exact 37" in row["reproduced"]

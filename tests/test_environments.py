@@ -156,3 +156,27 @@ def test_a_map_scale_becomes_pixels_in_one_place():
     assert sample_environment(32, 0, crop_px=crop_for_scale(32, 2)).meta["metres_per_cell"] == 2
     with pytest.raises(ReproError, match="not a whole number"):
         crop_for_scale(128, 0.3)
+
+
+def test_grid_crops_tile_each_extract_without_overlap_in_a_seeded_order():
+    from repro.maps.environments import grid_crops, osm_mask, sample_environment
+
+    sq = grid_crops("osm:helsinki,kotka", 256, seed=3000)
+    assert len(sq) == 88  # 24 squares of 256 m in Helsinki's extract, 64 in Kotka's
+    assert len(set(sq)) == len(sq) and sq == grid_crops("osm:helsinki,kotka", 256, seed=3000)
+    assert sq != grid_crops("osm:helsinki,kotka", 256, seed=3001)
+    for item in ("bundled:helsinki", "bundled:kotka"):
+        h, w = osm_mask(item).shape
+        mine = sorted((r, c) for i, r, c in sq if i == item)
+        assert len(mine) == (h // 256) * (w // 256)
+        for a, b in zip(mine, mine[1:]):  # row-major squares of one grid: no two share a pixel
+            assert (a[0] != b[0] and abs(a[0] - b[0]) >= 256) or abs(a[1] - b[1]) >= 256
+    env = sample_environment(128, 5, source="osm:helsinki,kotka", crop_px=256, crop_at=sq[0])
+    item, r0, c0 = sq[0]
+    assert env.meta["crop_origin"] == [r0, c0] and env.meta["extract"] == item
+    with pytest.raises(ReproError, match="masks:DIR or osm:SPEC"):
+        grid_crops("synthetic", 64)
+    with pytest.raises(ReproError, match="no square"):
+        grid_crops("osm:helsinki", 100000)
+    with pytest.raises(ReproError, match="outside"):
+        sample_environment(128, 5, source="osm:helsinki", crop_px=256, crop_at=("bundled:helsinki", 10**6, 0))

@@ -23,7 +23,7 @@ from repro.base.files import atomic_path
 from repro.placement.problem import Problem, place
 from repro.learned.net_greedy import surrogate_greedy
 
-__all__ = ["map_seeds", "study_map", "run_batch", "write_tables", "load_tables", "needed", "per_map_counts", "paired_tests",
+__all__ = ["map_seeds", "study_map", "grid_crops", "run_batch", "write_tables", "load_tables", "needed", "per_map_counts", "paired_tests",
            "load_summary", "with_timings", "timings_path", "TIMING_KEYS",
            "batches"]
 

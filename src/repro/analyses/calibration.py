@@ -574,9 +574,9 @@ def sensitivity_figure(sens: Sensitivity):
 
 
 def synthetic_vs_real_status(verdict: dict) -> str:
-    """'assumption' (measured, not judged) when the generator is adequate for the study by the
-    rule; 'differs' when it differs on the study's own numbers."""
-    return "assumption" if verdict["adequate"] else "differs"
+    """'reproduced' when the generator is adequate for the study by the rule (it stands in for real
+    footprints); 'differs' when it differs on the study's own numbers."""
+    return "reproduced" if verdict["adequate"] else "differs"
 
 
 def claims(runs: Runs, scale: Scale, cmp: Comparison | None, sens: Sensitivity | None) -> list[dict]:

@@ -9,17 +9,25 @@ from __future__ import annotations
 
 from repro.analyses import analysis_of, claim_spec
 
-__all__ = ["STATUSES", "STATUS_MEANING", "claim", "status_within", "EXAMPLE_RULE", "example_status", "fmt", "seed_ranges"]
+__all__ = ["STATUSES", "STATUS_MEANING", "HALF_SCALE", "scale_verdict", "claim", "status_within", "EXAMPLE_RULE", "example_status", "fmt", "seed_ranges"]
 
-STATUSES = ("reproduced", "differs", "not reproduced", "inconclusive", "not yet", "assumption")
+STATUSES = ("reproduced", "differs", "not reproduced", "contrary at reduced scale", "inconclusive", "not yet",
+            "assumption")
+
+#: Below this share of the paper's scale (data, parameters, samples) a contrary measurement is
+#: "contrary at reduced scale", not "not reproduced".
+HALF_SCALE = 0.5
 
 #: What each status means (the index's legend).
 STATUS_MEANING = {
     "reproduced": "measured, and within the claim's criterion",
     "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
-    "not reproduced": "measured at a scale that can decide, and contrary to the claim",
-    "inconclusive": "measured, but at a scale (data, network, maps) below what the claim needs, or with repeated "
-                    "measurements that disagree: the note says which; not a refutation",
+    "not reproduced": "measured at a scale that can decide (at least half the paper's), and contrary to the claim",
+    "contrary at reduced scale": "measured, and contrary to the claim (a decided test or disjoint intervals the "
+                                 "other way), at below half the paper's scale (data, network): the note gives the "
+                                 "ratio; the paper's scale may still reproduce it",
+    "inconclusive": "measured, but the measurement cannot decide: too few untied maps for the test to reach alpha, "
+                    "overlapping intervals, or repeated measurements that disagree (the note says which)",
     "not yet": "the analysis has not run in this profile",
     "assumption": "a convention the paper leaves open: measured, not judged",
 }
@@ -43,6 +51,22 @@ def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report:
     if varies:
         row["varies"] = True
     return row
+
+
+def scale_verdict(favourable: bool, contrary: bool, ratio: float) -> str:
+    """The verdict of a claim measured at ``ratio`` of the paper's scale (ours / the paper's):
+    'reproduced' when the measurement is ``favourable`` (at any scale); when it is ``contrary``
+    (decided the other way), 'not reproduced' at half the paper's scale or more, else 'contrary at
+    reduced scale'; when it is neither (undecided), 'not reproduced' at half the scale or more
+    (the claimed effect, at the paper's size, did not show), else 'inconclusive'."""
+    if favourable and contrary:
+        raise ValueError("a measurement cannot be both favourable and contrary")
+    if favourable:
+        return "reproduced"
+    small = ratio < HALF_SCALE
+    if contrary:
+        return "contrary at reduced scale" if small else "not reproduced"
+    return "inconclusive" if small else "not reproduced"
 
 
 def status_within(reproduced: float, paper: float, rel: float | None = None, abs_: float | None = None) -> str:

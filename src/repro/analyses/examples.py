@@ -665,19 +665,30 @@ def _target(p: PaperExample, nb: RunNumbers) -> tuple[str, str, str, str]:
     return p.words_target, f"{p.n_target} sensors", got, count_verdict(nb.needed, p.n_target)
 
 
-def claim_rows(numbers: dict, hidden_fraction: float, maps: str, size: tuple[int, int]) -> list[dict]:
+def claim_rows(numbers: dict, hidden_fraction: float, maps: str, size: tuple[int, int],
+               percentiles=None) -> list[dict]:
     """The report's five claim rows: for Algorithm 1 (``numbers["lazy"]``, a :class:`RunNumbers`)
     and Algorithm 2 (``numbers["parallel"]``) the snapshot coverage and the count for 90%, by
     :data:`EXAMPLE_RULE`; and the rooftop claim from ``hidden_fraction`` (of V_free). ``maps``
-    (source and seed) and ``size`` (M, N) go in the rows."""
+    (source and seed) and ``size`` (M, N) go in the rows; ``percentiles`` (:func:`percentile_table`)
+    adds to each example row where the paper's value and this map's fall among the study's maps."""
     note = f"one {size[0]} x {size[1]} map ({maps}); the paper's map is another. Rule: {EXAMPLE_RULE}"
     a1, a2 = numbers["lazy"], numbers["parallel"]
     p1, p2 = PAPER["lazy"], PAPER["parallel"]
+
+    def note_of(cid):
+        if percentiles is None or cid not in percentiles.index:
+            return note
+        r = percentiles.loc[cid]
+        p_paper, p_mine = fmt(r["paper's percentile"], 0), fmt(r["this map's percentile"], 0)
+        return (f"{note}. Over the study's {int(r['study maps'])} maps: median {fmt(r['study median'], 1)} "
+                f"(quartiles {fmt(r['study 25%'], 1)}-{fmt(r['study 75%'], 1)}); the paper's value at percentile "
+                f"{p_paper}, this map's at {p_mine}")
     return [
-        claim("example-alg1-10", *_early(p1, a1), REPORT, note, maps=maps),
-        claim("example-alg1-90", *_target(p1, a1), REPORT, note, maps=maps),
-        claim("example-alg2-9", *_early(p2, a2), REPORT, note, maps=maps),
-        claim("example-alg2-90", *_target(p2, a2), REPORT, note, maps=maps),
+        claim("example-alg1-10", *_early(p1, a1), REPORT, note_of("example-alg1-10"), maps=maps),
+        claim("example-alg1-90", *_target(p1, a1), REPORT, note_of("example-alg1-90"), maps=maps),
+        claim("example-alg2-9", *_early(p2, a2), REPORT, note_of("example-alg2-9"), maps=maps),
+        claim("example-alg2-90", *_target(p2, a2), REPORT, note_of("example-alg2-90"), maps=maps),
         claim("rooftop", "Urban environment. The red area is impossible to observe from the ground.",
               "some free space unseen from the streets", f"{fmt(100 * hidden_fraction, 3)}% of the free volume unseen",
               rooftop_verdict(hidden_fraction), REPORT,
@@ -685,18 +696,109 @@ def claim_rows(numbers: dict, hidden_fraction: float, maps: str, size: tuple[int
     ]
 
 
+def percentile_of(value: float, values) -> float:
+    """Where ``value`` falls among ``values`` (a 1-D array), in percent: the share of values below
+    it plus half of those equal (mid-rank), 0-100; NaN without values."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return float("nan")
+    return float(100.0 * ((v < value).sum() + 0.5 * (v == value).sum()) / v.size)
+
+
+def study_values(summary, traces, method: str, n_early: int, max_sensors: int, threshold: float = PAPER_TARGET):
+    """Per map of a study (street sensors, placement seed 0, ``method``): order-3 coverage (%) after
+    ``n_early`` sensors (the run's last value when it stopped sooner, at the target) and the sensors
+    for ``threshold`` (``max_sensors + 1`` when not reached). Returns (coverage, counts), float64
+    arrays over the maps the method ran on, in map order."""
+    import pandas as pd
+
+    col = f"n{round(100 * threshold)}"
+    s = summary[(summary["method"] == method) & (summary["where"] == "street") & (summary["seed"] == 0)]
+    s = s.sort_values("map")
+    counts = s[col].astype("Float64").fillna(float(max_sensors + 1)).to_numpy(np.float64)
+    t = traces[(traces["method"] == method) & (traces["where"] == "street") & (traces["seed"] == 0)]
+    t = t[t["step"] <= n_early].sort_values(["map", "step"]).groupby("map")["order3"].last()
+    cov = 100.0 * t.reindex(s["map"].to_numpy()).astype(float).fillna(0.0).to_numpy(np.float64)
+    return cov, counts
+
+
+#: The example numbers of the paper, per claim: (method, what, the paper's value, kind).
+PAPER_NUMBERS = {
+    "example-alg1-10": ("lazy", "order-3 coverage (%) at 10 sensors", 45.0, "coverage", 10),
+    "example-alg1-90": ("lazy", "sensors for 90% order 3", 24.0, "count", 10),
+    "example-alg2-9": ("parallel", "order-3 coverage (%) at 9 sensors", 43.0, "coverage", 9),
+    "example-alg2-90": ("parallel", "sensors for 90% order 3", 18.0, "count", 9),
+}
+
+
+def percentile_table(summary, traces, max_sensors: int, mine: dict | None = None, numbers=None):
+    """Each example number against the study's maps: one row per claim id with what it is, the
+    paper's value, this map's (``mine``: claim id -> value, optional), the study maps' median and
+    quartiles, and the percentiles of the paper's value and of this map's among them
+    (:func:`percentile_of`). ``numbers``: claim id -> (method, what, paper, kind, n_early), by
+    default :data:`PAPER_NUMBERS`."""
+    import pandas as pd
+
+    rows = {}
+    for cid, (method, what, paper, kind, n_early) in (numbers or PAPER_NUMBERS).items():
+        cov, counts = study_values(summary, traces, method, n_early, max_sensors)
+        v = cov if kind == "coverage" else counts
+        m = (mine or {}).get(cid)
+        rows[cid] = {"number": what, "method": method_label(method), "paper": paper,
+                     "this map": m if m is not None else np.nan, "study maps": int(v.size),
+                     "study median": float(np.median(v)) if v.size else np.nan,
+                     "study 25%": float(np.percentile(v, 25)) if v.size else np.nan,
+                     "study 75%": float(np.percentile(v, 75)) if v.size else np.nan,
+                     "paper's percentile": round(percentile_of(paper, v), 1),
+                     "this map's percentile": round(percentile_of(m, v), 1) if m is not None else np.nan}
+    t = pd.DataFrame(rows).T
+    t.index.name = "claim"
+    return t
+
+
+def scale_conflict_text(table) -> str:
+    """What the percentiles say about the map scale: for each method, where the paper's coverage
+    and its count fall among the study maps. A map with a higher coverage needs fewer sensors, so
+    a paper map typical of ours would put its coverage percentile near 100 minus its count
+    percentile; the gap between the two says how far the paper's map is from one of ours."""
+    parts = []
+    for early, target in (("example-alg1-10", "example-alg1-90"), ("example-alg2-9", "example-alg2-90")):
+        if early not in table.index or target not in table.index:
+            continue
+        pc, pn = float(table.loc[early, "paper's percentile"]), float(table.loc[target, "paper's percentile"])
+        parts.append(f"{table.loc[early, 'method']}: the paper's coverage is at percentile {pc:g} of our maps, its "
+                     f"count at percentile {pn:g} (a map like ours with that coverage would sit near {100 - pc:g}; "
+                     f"gap {abs(100 - pc - pn):g} points)")
+    if not parts:
+        return "no study maps to compare with"
+    return ("; ".join(parts) + ". Coverage and count cannot both be typical at one map scale when the gap is large: "
+            "the calibration report measures every scale against these four numbers, and none fits all four.")
+
+
 def _numbers(r: RunAt) -> RunNumbers:
     fin = 100 * float(r.run.coverage[-1][-1]) if r.run.n_sensors else 0.0
     return RunNumbers(r.n_early, 100 * r.coverage_early, r.needed(PAPER_TARGET), fin, r.run.n_sensors)
 
 
-def claims(ex: Examples) -> list[dict]:
-    """:func:`claim_rows` of ``ex``. A run whose target is below :data:`PAPER_TARGET` cannot
-    judge the counts for 90%: it is a ValueError."""
+def my_numbers(ex: Examples) -> dict:
+    """This map's value of each example number (claim id -> coverage % or sensors; a count not
+    reached is max_sensors + 1, as in the study), for :func:`percentile_table`."""
+    out = {}
+    for cid, (method, _, _, kind, _) in PAPER_NUMBERS.items():
+        nb = _numbers(ex.runs[method])
+        out[cid] = nb.coverage_early_pct if kind == "coverage" else float(
+            nb.needed if nb.needed is not None else ex.max_sensors + 1)
+    return out
+
+
+def claims(ex: Examples, percentiles=None) -> list[dict]:
+    """:func:`claim_rows` of ``ex`` (with ``percentiles``, :func:`percentile_table`, in the notes).
+    A run whose target is below :data:`PAPER_TARGET` cannot judge the counts for 90%: it is a
+    ValueError."""
     if ex.target < PAPER_TARGET:
         raise ValueError(f"the paper's counts are for {PAPER_TARGET:.0%}; the runs stopped at {ex.target:.0%}")
     return claim_rows({m: _numbers(r) for m, r in ex.runs.items()}, ex.hidden_fraction, ex.map.short(),
-                      ex.map.shape)
+                      ex.map.shape, percentiles)
 
 
 # ---------------------------------------------------------------------------------------------

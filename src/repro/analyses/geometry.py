@@ -25,7 +25,7 @@ import pandas as pd
 from repro.analyses.claims import seed_ranges as _ranges
 from repro.analyses.plots import new_figure as _figure
 from repro.learned import spectrum as geo
-from repro.analyses.claims import claim
+from repro.analyses.claims import claim, scale_verdict
 from repro.learned.data import PAPER_SIZES
 from repro.analyses import batches as study
 from repro.learned.data import load_manifest, sample_refs
@@ -377,12 +377,16 @@ def explanation_of(g: Geometry, side: pd.DataFrame) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def geometry_status(fuller_tail: bool, fuller_rank: bool, ratio: float) -> str:
-    """The claim's status: 'reproduced' when D_+ is fuller on both measures (paper view); else
-    'inconclusive' when D_+ has below half the paper's samples (``ratio``), else 'not reproduced'."""
-    if fuller_tail and fuller_rank:
-        return "reproduced"
-    return "inconclusive" if ratio < 0.5 else "not reproduced"
+def geometry_status(fuller_tail: bool, fuller_rank: bool, ratio: float, less_tail: bool = False,
+                    less_rank: bool = False) -> str:
+    """The claim's status (:func:`repro.analyses.claims.scale_verdict`, paper view): 'reproduced'
+    when D_+ is fuller on both measures (its intervals above D_0's); contrary when D_+ is less full
+    on one (its interval below D_0's: ``less_*``) and fuller on neither: 'not reproduced', or
+    'contrary at reduced scale' when D_+ has below half the paper's samples (``ratio``); intervals
+    that overlap decide nothing: 'not reproduced' at the paper's scale, 'inconclusive' below half."""
+    favourable = fuller_tail and fuller_rank
+    contrary = (less_tail or less_rank) and not (fuller_tail or fuller_rank)
+    return scale_verdict(favourable, contrary, ratio)
 
 
 def claims(g: Geometry, side: pd.DataFrame, maps: str | None = None) -> list[dict]:
@@ -390,9 +394,10 @@ def claims(g: Geometry, side: pd.DataFrame, maps: str | None = None) -> list[dic
     the datasets' maps (:func:`maps_short`; None: the analysis's registered default)."""
     pv, hv = g.views[PAPER_VIEW].stats, g.views[HELD_VIEW].stats
     f_tail, f_rank = fuller_than(g.views[PAPER_VIEW])
+    l_tail, l_rank = fuller_than(g.views[PAPER_VIEW], "d0", "dplus")
     ratios = scale_ratios(g.sizes, g.shape)
     ratio = ratios["dplus"]
-    status = geometry_status(f_tail, f_rank, ratio)
+    status = geometry_status(f_tail, f_rank, ratio, l_tail, l_rank)
     M, N = g.shape
     nx = min(pv[k]["X"] for k in pv)
     ci = lambda r, key: f"[{r[key][0]:.1f}, {r[key][1]:.1f}]"  # noqa: E731
@@ -406,8 +411,8 @@ def claims(g: Geometry, side: pd.DataFrame, maps: str | None = None) -> list[dic
             f"D_+ of {g.sizes['dplus']} samples ({ratio:.3g} of the paper's {PAPER_SIZES['dplus']:,}), D_0 of "
             f"{g.sizes['d0']} ({ratios['d0']:.3g} of {PAPER_SIZES['d0']:,}); reproduced = D_+'s 95% intervals lie above "
             "D_0's for both effective rank and tail energy"
-            + (f"; inconclusive, not refuted: D_+ has {ratio:.3g} of the paper's samples, below the half the claim "
-               "is judged at" if status == "inconclusive" else ""))
+            + (f"; {status}, not refuted: D_+ has {ratio:.3g} of the paper's samples, below the half the claim "
+               "is judged at" if status in ("inconclusive", "contrary at reduced scale") else ""))
     return [claim("geometry", CLAIM_TEXT, "D_+ fuller than D_0", reproduced, status, "geometry.html", note,
                   maps=maps)]
 

@@ -27,7 +27,7 @@ from repro.base.files import load_json, sha256_file
 
 __all__ = ["STATUSES", "STATUS_MEANING", "stamp", "claim", "write_claims", "read_claims", "varying_path", "stamp_path",
            "VARYING", "results_files", "file_digests", "results_digest", "render_index", "stale_reports",
-           "status_within", "PENDING", "DEPENDS"]
+           "status_within", "PENDING", "DEPENDS", "facts_path", "read_facts", "machine_words", "banner"]
 
 # Claims of analyses still to come; an analysis's own claims file replaces its rows.
 PENDING = [
@@ -86,11 +86,21 @@ def stamp_path(path) -> Path:
     return p.with_name(f"{p.stem}.stamp{p.suffix}")
 
 
-def write_claims(path, rows: list[dict], stamp_: dict | None = None) -> None:
+def facts_path(path) -> Path:
+    """Where a claims file's facts go: ``<name>.facts.json`` beside it."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.facts{p.suffix}")
+
+
+def write_claims(path, rows: list[dict], stamp_: dict | None = None, facts: dict | None = None) -> None:
     """Write claim rows atomically: the rows that repeat bit for bit to ``path``, those flagged
     ``varies`` (timings) to :func:`varying_path` (removed when there are none), and ``stamp_``
     (the report's :func:`stamp`) to :func:`stamp_path`; :func:`read_claims` puts it back into
-    every row."""
+    every row. ``facts``: what the report's numbers rest on (maps, scale ratios; JSON values that
+    repeat bit for bit), to :func:`facts_path`, for the index's banner (:func:`banner`)."""
+    if facts is not None:
+        with atomic_path(facts_path(path)) as tmp:
+            Path(tmp).write_text(json.dumps(facts, indent=1, sort_keys=True) + "\n")
     if stamp_ is not None:
         with atomic_path(stamp_path(path)) as tmp:
             Path(tmp).write_text(json.dumps(stamp_, indent=1) + "\n")
@@ -177,8 +187,10 @@ body{font-family:system-ui,sans-serif;max-width:90em;margin:2em auto;padding:0 1
 table{border-collapse:collapse;width:100%}td,th{border:1px solid #ccc;padding:.4em .6em;vertical-align:top}
 th{background:#f3f3f3;text-align:left}td.claim{font-style:italic;max-width:26em}td.crit{max-width:20em;color:#444}
 .reproduced{background:#e3f6e3}.differs{background:#fdf2d0}.not-reproduced{background:#f8dcdc}
-.inconclusive{background:#efe6f7}.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}
+.contrary-at-reduced-scale{background:#fbe6d6}.inconclusive{background:#efe6f7}.not-yet{background:#eee;color:#666}.assumption{background:#e4ecfa}
 .stamp{color:#555}.stale{color:#a33;font-weight:bold}dl.legend dt{font-weight:bold}dl.legend dd{margin:0 0 .3em 1.5em}
+.banner{background:#fff8e1;border:1px solid #e0c060;padding:.6em .9em;margin:1em 0}
+table.counts{width:auto;margin:.5em 0}
 """
 
 _CHECKOUT = Path(__file__).resolve().parents[3]  # the checkout of an editable install (git answers None elsewhere)
@@ -220,11 +232,70 @@ def stale_reports(rows: list[dict], head: str | None, cwd=None) -> dict[str, str
     return out
 
 
+def read_facts(paths) -> dict:
+    """The facts beside claims files (:func:`facts_path`), merged: report name -> its facts."""
+    out = {}
+    for p in paths:
+        fp = facts_path(p)
+        if fp.is_file():
+            data = load_json(fp, "facts file")
+            if not isinstance(data, dict):
+                raise ReproError(f"facts file {str(fp)!r} must hold a JSON object")
+            out[Path(p).stem] = data
+    return out
+
+
+def machine_words() -> str:
+    """This machine in words: the CPU's model, its cores, the OS."""
+    import os
+    import platform
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}"
+
+
+def banner(facts: dict, machine: str | None = None) -> list[str]:
+    """What every number of the claims table rests on, in sentences (the index's banner, and the
+    README's, checked against it by a test): the maps (from the study's and the examples' facts),
+    the networks' scale against the paper's (the surrogate's), the theorem's map (the bounds'), the
+    height convention, the machine. A report without facts leaves its sentence out."""
+    out = []
+    st, ex, sg, bd = (facts.get(k, {}) for k in ("study", "examples", "surrogate", "bounds"))
+    maps = [f"the study's {st['synthetic']}" if st.get("synthetic") else "",
+            f"and {st['real']}" if st.get("real") else "",
+            f"the examples on one map: {ex['map']}" if ex.get("map") else ""]
+    if any(maps):
+        out.append("Maps: " + "; ".join(m for m in maps if m) + ".")
+    if sg:
+        out.append(f"Networks: trained on {sg['samples_trained']} samples each ({sg['trained_ratio']:.3f} of the "
+                   f"paper's {sg['paper_samples']}), training splits at least {sg['data_ratio']:.3f} of the paper's "
+                   f"datasets, {sg['parameters']:,} parameters ({sg['param_ratio']:.3f} of the paper's), "
+                   f"{sg['epochs']} epochs ({sg['epoch_ratio']:.3f} of the 30 assumed); every network row is "
+                   "judged at this scale.")
+    if bd.get("map"):
+        out.append(f"Theory: Theorem 3.1 checked against proven optima on {bd['map']} maps.")
+    if st.get("heights"):
+        out.append(f"Heights: {st['heights']}.")
+    if machine:
+        isa = f"; torch's kernels pinned to {sg['cpu_isa']}" if sg.get("cpu_isa") else ""
+        out.append(f"Machine: {machine}{isa}.")
+    return out
+
+
 def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title: str = "Claims table",
-                 notes: list[str] | None = None, digest: dict | None = None, stale: dict | None = None) -> None:
-    """Write the claims table as one HTML page (atomically); ``digest`` (from :func:`results_digest`)
-    is printed with its per-file list; ``stale`` (from :func:`stale_reports`) marks rows whose
-    report is older than what it depends on."""
+                 notes: list[str] | None = None, digest: dict | None = None, stale: dict | None = None,
+                 banner_lines: list[str] | None = None) -> None:
+    """Write the claims table as one HTML page (atomically): ``banner_lines`` (:func:`banner`)
+    first, then the counts by class (each class by status), then by status; ``digest`` (from
+    :func:`results_digest`) is printed with its per-file list; ``stale`` (from
+    :func:`stale_reports`) marks rows whose report is older than what it depends on."""
     have = {r["id"] for r in rows}
     rows = list(rows) + [dict(r, reproduced="", status="not yet", note="analysis not run yet")
                          for r in PENDING if r["id"] not in have]
@@ -234,12 +305,23 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
     by_class = {c: sum(r.get("class") == c for r in rows) for c in CLASSES}
     e = html.escape
     body = [f"<h1>{e(title)}</h1>",
-            "<p>Optimizing Sensor Network Design for Multiple Coverage (Taus &amp; Tsai), reproduced.</p>",
-            f"<p class=stamp>this page: profile <b>{e(stamp_['profile'])}</b> &middot; commit "
-            f"<code>{e(stamp_['commit'])}</code> &middot; {e(stamp_['date'])}; each row carries its own report's "
-            "stamp</p>",
-            "<p>By status: " + " &middot; ".join(f"{n} {e(s)}" for s, n in counts.items() if n) + "</p>",
-            "<p>By class: " + " &middot; ".join(f"{n} {e(c)}" for c, n in by_class.items() if n) + "</p>"]
+            "<p>Optimizing Sensor Network Design for Multiple Coverage (Taus &amp; Tsai), reproduced.</p>"]
+    if banner_lines:
+        body.append("<div class=banner><b>What these numbers rest on.</b> " + " ".join(e(b) for b in banner_lines)
+                    + "</div>")
+    body.append(f"<p class=stamp>this page: profile <b>{e(stamp_['profile'])}</b> &middot; commit "
+                f"<code>{e(stamp_['commit'])}</code> &middot; {e(stamp_['date'])}; each row carries its own report's "
+                "stamp</p>")
+    used = [s for s in STATUSES if counts[s]]
+    body.append("<table class=counts><tr><th>class</th><th>rows</th>" + "".join(f"<th>{e(s)}</th>" for s in used)
+                + "</tr>")
+    for c, n in by_class.items():
+        if n:
+            body.append(f"<tr><td>{e(c)}</td><td>{n}</td>" + "".join(
+                f"<td>{sum(r.get('class') == c and r['status'] == s for r in rows) or ''}</td>" for s in used)
+                + "</tr>")
+    body.append("</table>")
+    body.append("<p>By status: " + " &middot; ".join(f"{n} {e(s)}" for s, n in counts.items() if n) + "</p>")
     if stale:
         body.append(f"<p class=stale>{len(stale)} report(s) older than the code they depend on: "
                     + "; ".join(f"{e(k)}: {e(v)}" for k, v in stale.items()) + "</p>")
@@ -279,13 +361,15 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
 
 
 def _with_spec(r: dict) -> dict:
-    """A row with its registered class, place in the paper and criterion (rows written before the
-    registry, e.g. a committed claims file, get them here; an unregistered id keeps what it has)."""
+    """A row with its registered class, place in the paper and criterion: the registry's, over what
+    the row was written with (they do not depend on a run, so a committed claims file written
+    before a change of the registry shows the registry's); its maps, when the row has none, its
+    analysis's. An unregistered id keeps what it has."""
     try:
         spec, an = claim_spec(r["id"]), analysis_of(r["id"])
     except KeyError:
         return r
-    return {"class": spec.cls, "where": spec.where, "criterion": spec.criterion, "maps": an.maps, **r}
+    return {"maps": an.maps, **r, "class": spec.cls, "where": spec.where, "criterion": spec.criterion}
 
 
 def checked_claims(paths) -> list[dict]:
@@ -341,14 +425,14 @@ def header(profile: str, commit: str | None = None, maps: str | None = None) -> 
     return st
 
 
-def finish(rows: list[dict], claims_out, stamp_: dict):
-    """End a report: write its claim rows (when ``claims_out`` is set) and return them as the
-    table the report shows."""
+def finish(rows: list[dict], claims_out, stamp_: dict, facts: dict | None = None):
+    """End a report: write its claim rows (and ``facts``, for the index's banner) when
+    ``claims_out`` is set, and return them as the table the report shows."""
     import pandas as pd
     from IPython.display import Markdown, display
 
     if claims_out:
-        write_claims(claims_out, rows, stamp_)
+        write_claims(claims_out, rows, stamp_, facts)
     display(Markdown("### Claims checked here"))
     if not rows:
         return pd.DataFrame()

@@ -29,7 +29,7 @@ import pandas as pd
 
 from repro.analyses.plots import new_figure as _figure
 from repro.analyses import batches as study
-from repro.analyses import method_label
+from repro.analyses import REAL_SUFFIX, method_label
 from repro.analyses.claims import claim
 
 __all__ = ["SUBSETS", "CORE", "MapSet", "StudyResult", "study_maps", "maps_line", "study_tables", "check_maps",
@@ -37,7 +37,7 @@ __all__ = ["SUBSETS", "CORE", "MapSet", "StudyResult", "study_maps", "maps_line"
            "beyond_margin", "street_vs_anywhere", "saturation_table", "spread_over_seeds", "analyse",
            "status_no_gap", "status_random_worse", "status_under_100", "status_alg2", "status_saturation",
            "status_street", "claims", "overview_table", "quartile_table", "tests_table", "saturation_summary",
-           "spread_table", "compute_table", "fig_map_gallery", "fig_building_fractions", "fig_sensors_needed",
+           "spread_table", "compute_table", "unreached_kind", "unreached_table", "side_by_side", "facts", "fig_map_gallery", "fig_building_fractions", "fig_sensors_needed",
            "fig_scatter", "fig_pvalues", "fig_saturation", "fig_spread"]
 
 #: The two sets of maps every statistic is given on: all maps (the primary) and the maps with at
@@ -73,6 +73,8 @@ class MapSet:
     size, crop_px : cells per side, and source pixels (1 m each) per side of each crop
     source : "synthetic", "masks:PATH" or "osm:SPEC" (:func:`repro.maps.environments.sample_environment`)
     map_seed : the first seed
+    squares : for grid crops, per map its square (mask file or extract, row0, col0) of
+        :func:`repro.maps.environments.grid_crops`; () for random crops
     """
 
     seeds: np.ndarray
@@ -83,6 +85,7 @@ class MapSet:
     crop_px: int
     source: str
     map_seed: int
+    squares: tuple = ()
 
     @property
     def n(self) -> int:
@@ -111,15 +114,26 @@ class MapSet:
         raise ValueError(f"subset must be one of {SUBSETS}, got {name!r}")
 
 
-def study_maps(n_maps: int, map_seed: int, size: int, crop_px: int, source: str = "synthetic") -> MapSet:
+def study_maps(n_maps: int, map_seed: int, size: int, crop_px: int, source: str = "synthetic",
+               crops: str = "random") -> MapSet:
     """Regenerate the study's ``n_maps`` maps (:func:`repro.analyses.batches.study_map` of each of
-    :func:`repro.analyses.batches.map_seeds`); deterministic in its arguments."""
+    :func:`repro.analyses.batches.map_seeds`); deterministic in its arguments. ``crops="grid"``:
+    map i is square i of :func:`repro.maps.environments.grid_crops` (as ``repro study batch
+    --crops grid``); a ValueError when the source holds fewer than ``n_maps`` squares."""
     seeds = study.map_seeds(n_maps, map_seed)
-    envs = [study.study_map(s, size, crop_px, source) for s in seeds]
+    squares = ()
+    if crops == "grid":
+        squares = tuple(study.grid_crops(source, crop_px, seed=map_seed)[:n_maps])
+        if len(squares) < n_maps:
+            raise ValueError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}")
+    elif crops != "random":
+        raise ValueError(f"crops must be 'random' or 'grid', got {crops!r}")
+    envs = [study.study_map(s, size, crop_px, source, crop_at=squares[i] if squares else None)
+            for i, s in enumerate(seeds)]
     return MapSet(seeds=np.asarray(seeds, dtype=np.int64), heights=tuple(e.heights for e in envs),
                   building_fraction=np.array([e.building_fraction for e in envs], dtype=np.float64),
                   n_buildings=np.array([e.n_buildings for e in envs], dtype=np.int64), size=int(size),
-                  crop_px=int(crop_px), source=str(source), map_seed=int(map_seed))
+                  crop_px=int(crop_px), source=str(source), map_seed=int(map_seed), squares=squares)
 
 
 def _source_words(source: str) -> str:
@@ -129,7 +143,7 @@ def _source_words(source: str) -> str:
     if kind == "masks":
         return f"footprint masks from file ({what})"
     if kind == "osm":
-        return f"OpenStreetMap footprints from file ({what})"
+        return f"OpenStreetMap footprints ({what})"
     return source
 
 
@@ -139,9 +153,20 @@ def _seed_range(maps: MapSet) -> str:
     return f"seed {maps.seeds[0]}" if maps.n == 1 else f"seeds {maps.seeds[0]}-{maps.seeds[-1]}"
 
 
+def _squares_words(maps: MapSet) -> str:
+    from collections import Counter
+
+    per = Counter(sq[0] for sq in maps.squares)
+    return ", ".join(f"{n} of {item.removeprefix('bundled:')}" for item, n in per.items())
+
+
 def maps_line(maps: MapSet) -> str:
     """The line every report states about its maps: source, seeds, size and scale, empty maps."""
     empty = int((~maps.nonempty).sum())
+    if maps.squares:
+        return (f"{maps.n} non-overlapping {maps.crop_px} m squares of {_source_words(maps.source)} ("
+                f"{_squares_words(maps)}; order and heights from seed {maps.map_seed}), {maps.size} x {maps.size} "
+                f"cells ({maps.metres_per_cell:g} m per cell); {empty} of them without any building")
     return (f"{maps.n} maps from the {_source_words(maps.source)}, {_seed_range(maps)} (map i: seed "
             f"{maps.map_seed} + i), {maps.size} x {maps.size} cells from {maps.crop_px} px crops "
             f"({maps.metres_per_cell:g} m per cell); {empty} of them without any building")
@@ -149,6 +174,9 @@ def maps_line(maps: MapSet) -> str:
 
 def _maps_short(maps: MapSet) -> str:
     kind = maps.source.partition(":")[0]
+    if maps.squares:
+        return (f"real footprints, {maps.n} non-overlapping squares of {maps.source.partition(':')[2]} ("
+                f"{maps.size}^2 at {maps.metres_per_cell:g} m per cell)")
     return f"{kind}, {_seed_range(maps)} ({maps.n} maps, {maps.size}^2 at {maps.metres_per_cell:g} m per cell)"
 
 
@@ -161,12 +189,15 @@ def study_tables(summary_paths, traces_paths, maps: MapSet, *, max_sensors: int 
                  spread_seeds=(1, 2), where=("street", "anywhere")) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The study's (summary, traces) tables: read from the workflow's parquet files, or, when
     ``summary_paths`` is None, a tiny study run in place on ``maps`` (Algorithm 1, Algorithm 2 and
-    random on every placement rule of ``where``; Algorithm 1 and random also with ``spread_seeds``).
-    Checked against ``maps`` (:func:`check_maps`)."""
+    random on every placement rule of ``where``; Algorithm 1 and random also with ``spread_seeds``;
+    grid maps, :attr:`MapSet.squares`, as ``repro study batch --crops grid``). Checked against
+    ``maps`` (:func:`check_maps`)."""
     if summary_paths is None:
+        spread = ["lazy", "random"] if spread_seeds else []
         parts = [study.run_batch(range(maps.n), n_maps=maps.n, map_seed=maps.map_seed, size=maps.size,
-                                 crop_px=maps.crop_px, source=maps.source, spread_methods=["lazy", "random"],
-                                 spread_seeds=list(spread_seeds), where=w, max_sensors=max_sensors) for w in where]
+                                 crop_px=maps.crop_px, source=maps.source, spread_methods=spread,
+                                 spread_seeds=list(spread_seeds), where=w, max_sensors=max_sensors,
+                                 crops="grid" if maps.squares else "random") for w in where]
         summary = pd.concat([p[0] for p in parts], ignore_index=True)
         traces = pd.concat([p[1] for p in parts], ignore_index=True)
         summary = study.with_timings(summary, pd.concat([p[2] for p in parts], ignore_index=True))
@@ -199,6 +230,17 @@ def check_maps(summary: pd.DataFrame, maps: MapSet) -> None:
         if pd.notna(bf) and abs(float(bf) - maps.building_fraction[m]) > 1e-12:
             raise ValueError(f"map {m}: building fraction {float(bf):.4f} in the summary, "
                              f"{maps.building_fraction[m]:.4f} regenerated: map_size, crop_px or source differs")
+    if maps.squares:
+        if "crop_row" not in summary:
+            raise ValueError("the summary has random crops, the report grid squares: run it with --crops grid")
+        at = summary.groupby("map")[["extract", "crop_row", "crop_col"]].first()
+        for m, row in at.iterrows():
+            if (row["extract"], int(row["crop_row"]), int(row["crop_col"])) != tuple(maps.squares[m][:1]) + tuple(
+                    int(v) for v in maps.squares[m][1:]):
+                raise ValueError(f"map {m}: the summary's square {tuple(row)} is not the report's "
+                                 f"{maps.squares[m]}: map_seed or crop_px differs")
+    elif "crop_row" in summary and summary["crop_row"].notna().any():
+        raise ValueError("the summary has grid squares, the report random crops")
 
 
 def study_methods(summary: pd.DataFrame, where: str = "street") -> list[str]:
@@ -377,6 +419,39 @@ def spread_over_seeds(summary: pd.DataFrame, censor: int, methods=("lazy", "rand
     df = pd.DataFrame(rows, columns=["method", "map", "spread", "seeds"])
     many = df.groupby("method")["seeds"].transform("max") > 1 if len(df) else pd.Series([], dtype=bool)
     return df[many].reset_index(drop=True)
+
+
+def unreached_kind(stop_reason: str, final: float, ceiling: float, threshold: float = 0.9) -> str:
+    """Why a run stopped short of ``threshold`` (fractions in 0-1): 'ceiling below the target' when
+    every candidate a sensor would not reach it (the placement rule's limit, whatever the method);
+    'saturated at the ceiling' when no candidate gained any more (stop reason ``saturated``, or
+    Algorithm 2's sequences done); 'plateau at the cap' when the run was still gaining at
+    max_sensors (the paper's end stage: "continually add new sensors"); else the stop reason."""
+    if ceiling < threshold:
+        return "ceiling below the target"
+    if stop_reason in ("saturated", "sequences_done"):
+        return "saturated at the ceiling" if final >= ceiling - 1e-9 else "saturated below the ceiling"
+    if stop_reason == "max_sensors":
+        return "plateau at the cap"
+    return str(stop_reason)
+
+
+def unreached_table(summary: pd.DataFrame, max_sensors: int, threshold: float = 0.9) -> pd.DataFrame:
+    """Every run (placement seed 0, every method and placement rule) short of ``threshold``: one
+    row with its map, method, placement rule, stop reason, sensors placed, final and ceiling
+    order-3 coverage (%), the gap between them (points) and :func:`unreached_kind`."""
+    col = f"n{round(100 * threshold)}"
+    r = summary[(summary["method"] != "none") & (summary["seed"] == 0)]
+    r = r[r[col].isna()] if col in r else r.iloc[0:0]
+    rows = [{"map": int(x["map"]), "method": method_label(x["method"]), "where": x["where"],
+             "stop reason": x["stop_reason"], "sensors placed": int(x["n_sensors"]),
+             "final (%)": round(100 * float(x["final"]), 2), "ceiling (%)": round(100 * float(x["ceiling"]), 2),
+             "gap to ceiling (points)": round(100 * (float(x["ceiling"]) - float(x["final"])), 2),
+             "why": unreached_kind(x["stop_reason"], float(x["final"]), float(x["ceiling"]), threshold)}
+            for _, x in r.sort_values(["where", "method", "map"]).iterrows()]
+    cols = ["map", "method", "where", "stop reason", "sensors placed", "final (%)", "ceiling (%)",
+            "gap to ceiling (points)", "why"]
+    return pd.DataFrame(rows, columns=cols)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -625,9 +700,10 @@ def _claim_street(res: StudyResult, sub: str) -> dict:
     return dict(t, status=status_street(t["p"], res.alpha, t["untied"], res.anywhere and len(s) > 0))
 
 
-def claims(res: StudyResult) -> list[dict]:
+def claims(res: StudyResult, real: bool = False) -> list[dict]:
     """The claim rows of the study (registered in :mod:`repro.analyses`): each judged on all maps,
-    with the non-empty maps' result in its note; every statistical row names its test and alpha."""
+    with the non-empty maps' result in its note; every statistical row names its test and alpha.
+    ``real``: the rows of the real-footprint study (ids ending in ``-real``)."""
     a, scale, maps = res.alpha, _scale(res), _maps_short(res.maps)
     all_, ne = SUBSETS
     n_ne = res.n_maps(ne)
@@ -675,6 +751,10 @@ def claims(res: StudyResult) -> list[dict]:
     n_unreach = int((sat["ran"] & (sat["street ceiling"] < 0.9)).sum())
     stops = sat.loc[sat["saturated"], "street stop"].value_counts().to_dict()
     stop_words = ", ".join(f"{v} '{k}'" for k, v in sorted(stops.items())) or "none"
+    un = unreached_table(res.summary, res.max_sensors)
+    run_words = "; ".join(f"{r['method']} ({r['where']}) on map {r['map']}: stop '{r['stop reason']}' after "
+                          f"{r['sensors placed']}, {r['final (%)']:g}% of a {r['ceiling (%)']:g}% ceiling, "
+                          f"{r['why']}" for _, r in un.iterrows()) or "none"
     sat_ne = sat.loc[res.maps.subset(ne)]
     any_words = (f"; of these, sensors anywhere reach 90% on {n_lift}" if res.anywhere else
                  "; the study ran no 'anywhere' placement")
@@ -683,7 +763,7 @@ def claims(res: StudyResult) -> list[dict]:
         f"{n_sat} of {n_ran} maps{any_words}", status_saturation(n_sat, n_lift, res.anywhere),
         f"{scale}; stop reasons of the short runs: {stop_words}; maps whose street ceiling (every street cell a "
         f"sensor) is below 90%: {n_unreach}; non-empty maps ({n_ne}): {int(sat_ne['saturated'].sum())} short, "
-        f"{int(sat_ne['lifted'].sum())} lifted by sensors anywhere")
+        f"{int(sat_ne['lifted'].sum())} lifted by sensors anywhere; every run short of 90%, each method: {run_words}")
     # street-restriction
     if res.anywhere:
         t, t_ne = _claim_street(res, all_), _claim_street(res, ne)
@@ -693,18 +773,48 @@ def claims(res: StudyResult) -> list[dict]:
         out["street-restriction"] = ("the study ran no 'anywhere' placement", "not yet", scale)
     w = _CLAIM_WORDS
 
+    sx = REAL_SUFFIX if real else ""
+
     def rest(cid):  # reproduced, status, report, note
         reproduced, status, note = out[cid]
         return reproduced, status, _REPORT, note
 
     return [
-        claim("study-70", *w["study-70"], *rest("study-70"), maps=maps),
-        claim("study-90-random", *w["study-90-random"], *rest("study-90-random"), maps=maps),
-        claim("study-under-100", *w["study-under-100"], *rest("study-under-100"), maps=maps),
-        claim("study-alg2", *w["study-alg2"], *rest("study-alg2"), maps=maps),
-        claim("premature-saturation", *w["premature-saturation"], *rest("premature-saturation"), maps=maps),
-        claim("street-restriction", *w["street-restriction"], *rest("street-restriction"), maps=maps),
+        claim("study-70" + sx, *w["study-70"], *rest("study-70"), maps=maps),
+        claim("study-90-random" + sx, *w["study-90-random"], *rest("study-90-random"), maps=maps),
+        claim("study-under-100" + sx, *w["study-under-100"], *rest("study-under-100"), maps=maps),
+        claim("study-alg2" + sx, *w["study-alg2"], *rest("study-alg2"), maps=maps),
+        claim("premature-saturation" + sx, *w["premature-saturation"], *rest("premature-saturation"), maps=maps),
+        claim("street-restriction" + sx, *w["street-restriction"], *rest("street-restriction"), maps=maps),
     ]
+
+
+#: The height convention of every sampled map, in words (the index's banner).
+HEIGHTS_WORDS = ("each building's height drawn U(0, 1) in units of the map's side, as the paper does (on a 256 m "
+                 "map up to 256 m); the calibration report measures storey heights instead")
+
+
+def facts(maps: MapSet, real_maps: MapSet | None = None) -> dict:
+    """What the study's rows rest on, for the index's banner: its maps in words (both sources)
+    and the height convention."""
+    return {"synthetic": maps_line(maps), "real": maps_line(real_maps) if real_maps is not None else None,
+            "heights": HEIGHTS_WORDS}
+
+
+def side_by_side(rows: list[dict]) -> pd.DataFrame:
+    """The study's claims on both sources: one row per claim, its status and result on the
+    synthetic maps and on the real footprints (``rows``: :func:`claims` of both)."""
+    by = {r["id"]: r for r in rows}
+    out = {}
+    for cid in ("study-70", "study-90-random", "study-under-100", "study-alg2", "premature-saturation",
+                "street-restriction"):
+        syn, real = by.get(cid), by.get(cid + REAL_SUFFIX)
+        out[cid] = {"synthetic": syn["status"] if syn else "not run", "real footprints": real["status"] if real
+                    else "not run", "synthetic result": syn["reproduced"] if syn else "",
+                    "real result": real["reproduced"] if real else ""}
+    t = pd.DataFrame(out).T
+    t.index.name = "claim"
+    return t
 
 
 def _street_words(t: dict, alpha: float) -> str:

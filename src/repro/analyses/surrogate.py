@@ -40,7 +40,8 @@ from repro.analyses.claims import seed_ranges  # noqa: F401 - re-exported
 from repro.analyses.plots import new_figure as _figure
 from repro.engine import objective as cv
 from repro.analyses import method_label
-from repro.analyses.claims import EXAMPLE_RULE, claim, example_status
+from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, fmt, scale_verdict
+from repro.analyses.examples import percentile_table
 from repro.maps.environments import sample_environment, study_map
 from repro.base.errors import ReproError
 from repro.placement.problem import Placement, Problem, place
@@ -58,7 +59,7 @@ __all__ = ["REPORT", "DATASETS", "GREEDY_DATASETS", "COMPARED", "PAIRS", "PAPER_
            "validation", "Comparison", "compare", "pairs_table", "box_figure", "dplus_status", "dplus_claim",
            "EXAMPLE_METHODS", "Example", "run_example", "example_table", "example_figure", "combined_status",
            "example_claim", "other_weights_table", "label_gain_errors", "WeightsCheck", "check_label_weights",
-           "weights_status", "weights_claim", "Scale", "scale", "scale_claim", "Timing", "measure_timing",
+           "weights_status", "weights_claim", "weights_net_status", "weights_net_claim", "example_percentiles", "facts", "Scale", "scale", "scale_claim", "Timing", "measure_timing",
            "timing_status", "timing_claim", "claims"]
 
 REPORT = "surrogate.html"
@@ -142,6 +143,7 @@ class Inputs:
     maps_datasets: str
     maps_timing: str
     built_here: bool = False
+    traces: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     @property
     def maps(self) -> str:
@@ -200,13 +202,13 @@ def _study_text(summary: pd.DataFrame) -> str:
 
 def load(data_dirs=None, model_paths=None, summary_paths=None, map_path=None, *, map_size: int = 32,
          crop_px: int = 64, seed: int = 7, map_crop_px: int | None = None, n_maps: int = 4, map_seed: int = 1000,
-         eps: float = 0.01, max_sensors: int = 200, timing_size: int = 64, workdir=None) -> Inputs:
+         eps: float = 0.01, max_sensors: int = 200, timing_size: int = 64, workdir=None, traces_paths=None) -> Inputs:
     """The report's :class:`Inputs`.
 
     ``data_dirs``, ``model_paths``: dataset name -> folder and -> ``model.pt``; None (the
     notebook run by itself): toy datasets and networks are built in ``workdir`` (a new temporary
     folder by default; :func:`repro.learned.pipeline.tiny_pipeline`, ``map_size`` maps).
-    ``summary_paths``: the study's summary tables; None: greedy with each network, exact
+    ``summary_paths`` (``traces_paths``): the study's summary (and traces) tables; None: greedy with each network, exact
     Algorithm 1, Algorithm 2 and random placement are run here on the study's ``n_maps`` maps
     (seeds from ``map_seed``, ``map_size`` cells, crop ``crop_px``; ``eps``, ``max_sensors``).
     The example map: :func:`example_map`; the timing map: the example map when it has
@@ -224,12 +226,13 @@ def load(data_dirs=None, model_paths=None, summary_paths=None, map_path=None, *,
     nets = {k: load_model(model_paths[k], "cpu") for k in DATASETS}
     if summary_paths is None:
         methods = ["lazy", "parallel", "random"] + [f"surrogate:{k}" for k in DATASETS]
-        summary, _, timings = study.run_batch(range(n_maps), n_maps=n_maps, map_seed=map_seed, size=map_size,
-                                              crop_px=crop_px, methods=methods, models=model_paths, eps=eps,
-                                              max_sensors=max_sensors)
+        summary, traces, timings = study.run_batch(range(n_maps), n_maps=n_maps, map_seed=map_seed, size=map_size,
+                                                   crop_px=crop_px, methods=methods, models=model_paths, eps=eps,
+                                                   max_sensors=max_sensors)
         summary = study.with_timings(summary, timings)
     else:
         summary = study.load_summary(summary_paths)
+        traces = study.load_tables(list(traces_paths)) if traces_paths else pd.DataFrame()
     heights, ex_text = example_map(map_path, map_size, crop_px, seed, map_crop_px)
     if heights.shape[0] == timing_size:
         ht, t_text = heights, "the example map"
@@ -237,7 +240,7 @@ def load(data_dirs=None, model_paths=None, summary_paths=None, map_path=None, *,
         ht = sample_environment(timing_size, seed, crop_px=2 * timing_size).heights
         t_text = f"synthetic generator, seed {seed} ({timing_size}^2 cells, crop {2 * timing_size} px)"
     return Inputs(dict(data_dirs), dict(model_paths), manifests, nets, summary, heights, ht, ex_text,
-                  _study_text(summary), _datasets_text(manifests), t_text, built)
+                  _study_text(summary), _datasets_text(manifests), t_text, built, traces)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -456,13 +459,15 @@ def box_figure(comp: Comparison):
 
 def dplus_status(p: float, dplus_better_on: int, d0_better_on: int, alpha: float, data_ratio: float,
                  param_ratio: float) -> str:
-    """The verdict of ``surrogate-dplus``: 'reproduced' when D_+'s network needs significantly
-    fewer sensors for 90% than D_0's (two-sided Wilcoxon ``p`` < ``alpha`` and D_+ better on more
-    maps); otherwise 'inconclusive' when the data or the network is below half the paper's
-    (``data_ratio``, ``param_ratio``: ours / the paper's), else 'not reproduced'."""
-    if p < alpha and dplus_better_on > d0_better_on:
-        return "reproduced"
-    return "inconclusive" if min(data_ratio, param_ratio) < 0.5 else "not reproduced"
+    """The verdict of ``surrogate-dplus`` (:func:`repro.analyses.claims.scale_verdict`):
+    'reproduced' when D_+'s network needs significantly fewer sensors for 90% than D_0's
+    (two-sided Wilcoxon ``p`` < ``alpha`` and D_+ better on more maps); significantly more is
+    contrary ('not reproduced', or 'contrary at reduced scale' when the data or the network is
+    below half the paper's: ``data_ratio``, ``param_ratio``, ours / the paper's); no significant
+    difference is 'not reproduced' at the paper's scale, 'inconclusive' below half of it."""
+    favourable = p < alpha and dplus_better_on > d0_better_on
+    contrary = p < alpha and dplus_better_on < d0_better_on
+    return scale_verdict(favourable, contrary, min(data_ratio, param_ratio))
 
 
 def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) -> dict:
@@ -482,7 +487,7 @@ def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) ->
     note = f"{comp.n_maps} maps; scale: {sc.text}"
     if worse:
         note += f"; {z} was significantly better"
-    if status == "inconclusive":
+    if status in ("inconclusive", "contrary at reduced scale"):
         note += (f"; at {sc.data_ratio:.2g} of the paper's training data and {sc.param_ratio:.2g} of its parameters "
                  "this scale cannot refute the claim")
     return claim("surrogate-dplus", "the neural network trained on D_0 performs poorly compared to the one trained "
@@ -610,7 +615,21 @@ def combined_status(statuses) -> str:
     return "not reproduced" if "not reproduced" in statuses else "differs"
 
 
-def example_claim(ex: Example, method: str = "surrogate:dplus") -> dict:
+def example_percentiles(summary: pd.DataFrame, traces: pd.DataFrame, ex: Example, max_sensors: int,
+                        method: str = "surrogate:dplus") -> pd.DataFrame:
+    """The paper's Figure 6 numbers (57% at 20 sensors, 47 for 90%) among the study's maps, greedy
+    with the D_+ network: :func:`repro.analyses.examples.percentile_table` with this map's values."""
+    n90 = ex.needed(method)
+    numbers = {"coverage at 20": (method, "order-3 coverage (%) at 20 sensors", PAPER_EXAMPLE["coverage_early_pct"],
+                                  "coverage", PAPER_EXAMPLE["n_early"]),
+               "sensors for 90%": (method, "sensors for 90% order 3", float(PAPER_EXAMPLE["n_target"]), "count",
+                                   PAPER_EXAMPLE["n_early"])}
+    mine = {"coverage at 20": 100 * ex.coverage_early[method],
+            "sensors for 90%": float(n90 if n90 is not None else max_sensors + 1)}
+    return percentile_table(summary, traces, max_sensors, mine, numbers)
+
+
+def example_claim(ex: Example, method: str = "surrogate:dplus", percentiles=None) -> dict:
     """The claim row ``surrogate-example``: :func:`repro.analyses.claims.example_status` on the
     coverage at 20 sensors (10 points) and on the sensors for 90% (25%), combined
     (:func:`combined_status`)."""
@@ -622,9 +641,14 @@ def example_claim(ex: Example, method: str = "surrogate:dplus") -> dict:
     reproduced = (f"{c20:.0f}% at {ex.n_early[method]}; 90% at {n90 if n90 is not None else 'not reached'} "
                   f"(same map: {others})")
     h = ex.heights
+    extra = ""
+    if percentiles is not None and len(percentiles):
+        pp = [fmt(r["paper's percentile"], 0) + f" ({i})" for i, r in percentiles.iterrows()]
+        pm = [fmt(r["this map's percentile"], 0) for _, r in percentiles.iterrows()]
+        extra = f"; over the study's maps, the paper's values at percentiles {', '.join(pp)} (this map's: {', '.join(pm)})"
     return claim("surrogate-example", "Algorithm 1 using G_k^theta[D_+]. Left: 20 sensors placed, 57% order 3 "
                  "coverage. Right: 47 sensors placed, 90% order 3 coverage.", "57% at 20; 90% at 47", reproduced,
-                 status, REPORT, f"one {h.shape[0]} x {h.shape[1]} map (not the paper's); rule: {EXAMPLE_RULE}",
+                 status, REPORT, f"one {h.shape[0]} x {h.shape[1]} map (not the paper's); rule: {EXAMPLE_RULE}{extra}",
                  maps=ex.maps or None)
 
 
@@ -650,6 +674,43 @@ def other_weights_table(heights, net, weights=OTHER_WEIGHTS, eps: float = 0.01, 
     t = pd.DataFrame(rows).T
     t.index.names = ["weights", "gain"]
     return t
+
+
+def weights_net_status(counts, ratio: float) -> str:
+    """The verdict of ``surrogate-weights-net``: ``counts`` is a list of (network, exact) sensors
+    for 90% per other weight (None: not reached). 'reproduced' when every network count is within
+    25% of the exact one; contrary when one is more than twice the exact count or never reached
+    (:func:`repro.analyses.claims.scale_verdict` at ``ratio`` of the paper's scale: 'not
+    reproduced', or 'contrary at reduced scale' below half); 'differs' in between; 'inconclusive'
+    when an exact run itself never reached 90% (nothing to compare with) or none ran."""
+    counts = list(counts)
+    if not counts or any(e is None for _, e in counts):
+        return "inconclusive"
+    if all(n is not None and abs(n - e) <= 0.25 * e for n, e in counts):
+        return "reproduced"
+    if any(n is None or n > 2 * e for n, e in counts):
+        return scale_verdict(False, True, ratio)
+    return "differs"
+
+
+def weights_net_claim(table: pd.DataFrame, sc: "Scale", maps: str = "") -> dict:
+    """The claim row ``surrogate-weights-net`` from :func:`other_weights_table`."""
+    col = "sensors for 90% order 3"
+    counts, words = [], []
+    for w in dict.fromkeys(table.index.get_level_values("weights")):
+        n = table.loc[(w, "network, V channels recombined"), col]
+        e = table.loc[(w, "exact G_k (Algorithm 1)"), col]
+        n, e = (None if v == "not reached" else int(v) for v in (n, e))
+        counts.append((n, e))
+        words.append(f"w = {w}: network {n if n is not None else 'not reached'}, exact {e if e is not None else 'not reached'}")
+    ratio = min(sc.data_ratio, sc.param_ratio)
+    return claim("surrogate-weights-net", "Storing these in addition to the gain function allows for different "
+                 "weights w_1,...,w_3 without retraining the neural network.", "other weights without retraining",
+                 "sensors for 90% order 3 on the example map, greedy by the D_+ network's V channels recombined vs "
+                 "exact Algorithm 1 with the same weights: " + "; ".join(words),
+                 weights_net_status(counts, ratio), REPORT,
+                 f"one map; rule: within 25% of the exact count for every weight, contrary beyond twice it; scale: data "
+                 f"{sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f} of the paper's", maps=maps or None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -834,13 +895,28 @@ def scale(inputs: Inputs, surrogate: dict | None = None) -> Scale:
     return Scale(t, float(data_ratio), n_par / PAPER_PARAMETERS, epochs / PAPER_EPOCHS, text)
 
 
+def facts(inputs: Inputs, sc: Scale) -> dict:
+    """What the network rows rest on, for the index's banner: the samples each network trained on
+    against the paper's D_0, the data, parameter and epoch ratios, and the instruction set the
+    networks' kernels were pinned to (from their model files)."""
+    trained = max(int(inputs.nets[k].meta["setup"]["n_train"]) for k in DATASETS)
+    env = inputs.nets["dplus"].meta.get("environment", {})
+    pin = (env.get("cpu_isa") or {}).get("REPRO_CPU_ISA")
+    return {"samples_trained": trained, "paper_samples": int(PAPER_SIZES["d0"]),
+            "trained_ratio": trained / PAPER_SIZES["d0"], "data_ratio": sc.data_ratio,
+            "parameters": int(inputs.nets["dplus"].meta["n_parameters"]), "param_ratio": sc.param_ratio,
+            "epochs": int(inputs.nets["dplus"].meta["setup"]["epochs"]), "epoch_ratio": sc.epoch_ratio,
+            "cpu_isa": f"{pin} (dispatched: {env.get('cpu_capability')})" if pin else None}
+
+
 def scale_claim(sc: Scale, maps: str = "") -> dict:
     """The claim row ``surrogate-scale`` (status 'assumption': measured, not judged)."""
     return claim("surrogate-scale", "# Data Points ~25,202 / ~11,924 / ~24,697 (D_0 / D_eps / D_+); the TiraFL "
                  "architecture with the appendix's hyperparameters", "25,202 / 11,924 / 24,697 samples; 12,702,628 "
                  "parameters; epochs not stated (30 in params/paper.yaml)", sc.text, "assumption", REPORT,
                  f"ratios: data {sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f}, epochs {sc.epoch_ratio:.2f}; "
-                 "every network row is judged at this scale (below 0.5: inconclusive, not refuted)",
+                 "every network row is judged at this scale (below 0.5: a contrary result is 'contrary at reduced "
+                 "scale', an undecided one 'inconclusive'; neither refutes)",
                  maps=maps or None)
 
 
@@ -925,15 +1001,29 @@ def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: in
     return Timing(mid.exact, fw, size, machine, gpu, maps, [tuple(map(float, r)) for r in ratios])
 
 
+#: The timing claim's bands, on the speed-up of the forward pass over the best exact path here
+#: (``r_best``): at least half the paper's 18x is the claim; 2x or more a real but smaller one.
+TIMING_REPRODUCED, TIMING_FASTER = 9.0, 2.0
+
+
+def _timing_band(r_best: float) -> str:
+    return "reproduced" if r_best >= TIMING_REPRODUCED else "differs" if r_best >= TIMING_FASTER else "not reproduced"
+
+
 def timing_status(r_stream: float, r_best: float, rounds=None) -> str:
-    """The verdict of ``timing``: 'reproduced' when the network beats the best exact path here
-    (``r_best`` = best exact / network > 1), 'differs' when it beats only the streamed brute force,
-    'not reproduced' when it beats neither. With ``rounds`` (each round's (r_stream, r_best)), the
-    verdict of every round must agree, else 'inconclusive': the machine's load changed the answer."""
+    """The verdict of ``timing``, judged against the claim it quotes (the network's forward pass
+    18x faster than the exact G_k): 'reproduced' when the speed-up over the best exact path here
+    (``r_best`` = best exact / network) is at least half of that, 9x; 'differs' when it is at
+    least 2x but less; 'not reproduced' below 2x (about as fast, or slower: not the paper's
+    speed-up). ``r_stream`` (over the streamed brute force) is reported, not judged. With
+    ``rounds`` (each round's (r_stream, r_best)), the median round's band, unless the rounds reach
+    both 'reproduced' and 'not reproduced': then the load of the machine decided, 'inconclusive'."""
     if rounds:
-        verdicts = {timing_status(a, b) for a, b in rounds}
-        return verdicts.pop() if len(verdicts) == 1 else "inconclusive"
-    return "reproduced" if r_best > 1 else "differs" if r_stream > 1 else "not reproduced"
+        bands = {_timing_band(b) for _, b in rounds}
+        if {"reproduced", "not reproduced"} <= bands:
+            return "inconclusive"
+        return _timing_band(float(np.median([b for _, b in rounds])))
+    return _timing_band(r_best)
 
 
 def timing_claim(t: Timing) -> dict:
@@ -951,8 +1041,9 @@ def timing_claim(t: Timing) -> dict:
     if t.rounds:
         note += (f"; {len(t.rounds)} rounds, speed-up over the best exact path "
                  + ", ".join(f"{b:.2g}x" for _, b in t.rounds)
-                 + ("" if len({timing_status(a, b) for a, b in t.rounds}) == 1 else
-                    ": the rounds disagree (the machine's load varied), so the verdict is inconclusive"))
+                 + ("" if timing_status(0, 0, t.rounds) != "inconclusive" else
+                    ": the rounds reach both sides of the bands (the machine's load varied), so the verdict is "
+                    "inconclusive"))
     return claim("timing", "a brute force computation of G_k by optimized C++ code took (representatively) 1.44 s "
                  "... the feedforward evaluation of the network took 0.08 s on a Nvidia V100 GPU.",
                  f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, timing_status(r_stream, r_best, t.rounds), REPORT,
@@ -960,7 +1051,11 @@ def timing_claim(t: Timing) -> dict:
 
 
 def claims(comp: Comparison, val: Validation, ex: Example, sc: Scale, wc: WeightsCheck, t: Timing,
-           alpha: float) -> list[dict]:
-    """The report's five claim rows, in the registry's order."""
-    return [dplus_claim(comp, val, sc, alpha), example_claim(ex), scale_claim(sc, wc.maps), weights_claim(wc),
-            timing_claim(t)]
+           alpha: float, other_weights: pd.DataFrame | None = None, percentiles=None) -> list[dict]:
+    """The report's claim rows, in the registry's order (``other_weights``: :func:`other_weights_table`
+    on the example map, for ``surrogate-weights-net``; ``percentiles``: :func:`example_percentiles`)."""
+    rows = [dplus_claim(comp, val, sc, alpha), example_claim(ex, percentiles=percentiles), scale_claim(sc, wc.maps),
+            weights_claim(wc)]
+    if other_weights is not None:
+        rows.append(weights_net_claim(other_weights, sc, ex.maps))
+    return rows + [timing_claim(t)]

@@ -15,8 +15,8 @@ import numpy as np
 
 from repro.analyses.batches import batches, run_batch, timings_path, write_tables
 from repro.analyses.plots import city_figure
-from repro.analyses.reporting import (checked_claims, render_index, results_digest, stale_reports, stamp,
-                                      write_plotly_js)
+from repro.analyses.reporting import (banner, checked_claims, machine_words, read_facts, render_index, results_digest,
+                                      stale_reports, stamp, write_plotly_js)
 from repro.base.checks import is_int
 from repro.base.errors import ReproError
 from repro.base.files import check_output, input_file, load_json, made_dirs
@@ -340,8 +340,9 @@ def _report(a) -> int:
         raise ReproError(f"--results-dir {a.results_dir!r} does not exist")
     digest = results_digest(a.results_dir) if a.results_dir else None
     page_stamp = stamp(a.profile, a.commit)
+    lines = banner(read_facts(list(a.claims) + present), machine_words())
     render_index(rows, a.out, page_stamp, [Path(r).name for r in reports],
-                 notes=a.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]))
+                 notes=a.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]), banner_lines=lines)
     return 0
 
 
