@@ -138,6 +138,7 @@ resources:                    # what each rule's job asks a cluster for (profile
                               # params/paper.yaml scales them.
   default: {mem_mb: 2000, runtime: 20, gpu: 0}    # every rule not named below (reports, index, small steps)
   study_batch: {mem_mb: 3000, runtime: 30}
+  real_study_batch: {mem_mb: 3000, runtime: 30}
   calib_batch: {mem_mb: 3000, runtime: 30}
   surrogate_data: {mem_mb: 3000, runtime: 30}
   surrogate_train: {mem_mb: 6000, runtime: 90}

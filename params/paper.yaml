@@ -7,6 +7,7 @@ threads: 16
 study:
   spread_seeds: [1, 2, 3, 4]
   n_batches: 50               # one map per job (a cluster runs them side by side; the profile groups them)
+  real: {n_batches: 50}
 calibration: {real_n_maps: null, n_batches: 50, sensitivity_maps: 20}
 surrogate:                    # the paper's sizes: D_0 25,202, D_eps 11,924, D_+ 24,697 samples (a GPU)
   val_fraction: 0.1
@@ -23,6 +24,7 @@ notebooks:
 resources:                    # per job on a cluster (profiles/slurm); the study and the calibration run one map per
                               # job (n_batches = n_maps), grouped ten to a SLURM job by the profile
   study_batch: {runtime: 20}
+  real_study_batch: {runtime: 20}
   calib_batch: {runtime: 20}
   surrogate_data: {mem_mb: 4000, runtime: 240}
   surrogate_train: {mem_mb: 32000, runtime: 720, gpu: 1}   # the paper's network, 30 epochs, on one GPU

@@ -63,7 +63,7 @@ rule real_study_batch:
     log:
         f"{RES}/logs/real_study_{{where}}_{{batch}}.log",
     resources:
-        **rule_resources("study_batch"),
+        **rule_resources("real_study_batch"),
     shell:
         "{params.env} repro study batch --batch {wildcards.batch} --n-batches {params.r[n_batches]} "
         "--n-maps {params.r[n_maps]} --map-seed {params.r[map_seed]} --size {params.s[map_size]} "

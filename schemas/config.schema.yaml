@@ -86,7 +86,7 @@ properties:
     properties:
       default: {$ref: "#/definitions/job", required: [mem_mb, runtime, gpu]}
     patternProperties:
-      "^(calibration|study_batch|calib_batch|surrogate_data|surrogate_train|surrogate_study|analysis|city_example|city_tile|city_merge|city_coverage|city_import|city_plan|surrogate_plus|example_map|render|plotly_js|index)$":
+      "^(calibration|study_batch|real_study_batch|calib_batch|surrogate_data|surrogate_train|surrogate_study|analysis|city_example|city_tile|city_merge|city_coverage|city_import|city_plan|surrogate_plus|example_map|render|plotly_js|index)$":
         {$ref: "#/definitions/job"}
   study:
     type: object

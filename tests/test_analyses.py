@@ -119,7 +119,7 @@ def test_the_registry_class_wins_over_an_older_row_and_the_banner_states_the_sca
              "bounds": {"map": "32 x 32"}}
     lines = report.banner(facts, "Some CPU, 2 cores")
     text = " ".join(lines)
-    for words in ("50 maps from the generator", "50 squares of Kotka", "1200 samples each (0.048", "0.062",
+    for words in ("50 maps from the generator", "50 squares of Kotka", "1,200 samples each (0.048", "0.062",
                   "32 x 32", "U(0, 1)", "Some CPU, 2 cores", "avx2"):
         assert words in text, words
     assert report.banner({}, None) == []  # no facts, no sentence

@@ -150,7 +150,7 @@ def test_claims_statuses_follow_the_evidence():
     ok = {r["id"]: r for r in A.claims(runs, sc, _cmp(True), None)}
     assert list(ok) == ["map-scale", "map-scale-real", "synthetic-vs-real"]
     assert "best at crop_px 32 (1 m per cell), D = 0.00" in ok["map-scale-real"]["reproduced"]
-    assert ok["synthetic-vs-real"]["status"] == "assumption"
+    assert ok["synthetic-vs-real"]["status"] == "reproduced"
     assert ok["synthetic-vs-real"]["maps"] == ("synthetic generator, map seeds 2000-2007; real OpenStreetMap extracts "
                                                "helsinki, kotka, map seeds 2000-2007")
     assert ok["map-scale-real"]["maps"] == "real OpenStreetMap extracts helsinki, kotka, map seeds 2000-2007"

@@ -311,7 +311,8 @@ def test_claims_flip_when_the_evidence_flips():
 def test_why_a_run_stops_short_each_kind():
     assert A.unreached_kind("max_sensors", 0.85, 0.88) == "ceiling below the target"
     assert A.unreached_kind("saturated", 0.95, 0.95) == "saturated at the ceiling"
-    assert A.unreached_kind("sequences_done", 0.80, 0.95) == "saturated below the ceiling"
+    assert A.unreached_kind("saturated", 0.80, 0.95) == "saturated below the ceiling"
+    assert A.unreached_kind("sequences_done", 0.80, 0.95).startswith("Algorithm 2's sequences ended")
     assert A.unreached_kind("max_sensors", 0.89, 0.97) == "plateau at the cap"
     assert A.unreached_kind("budget", 0.5, 0.97) == "budget"
 

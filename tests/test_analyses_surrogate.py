@@ -373,9 +373,17 @@ def test_the_module_writes_exactly_the_registered_claims(dataset):
     wc = A.check_label_weights({"d0": dataset}, n_samples=1, n_cells=4, datasets=("d0",))
     ex = {"exact_streamed_s": 2.0, "exact_table_s": 0.4, "table_build_s": 3.0, "candidates": 10}
     tm = A.Timing(ex, {("cpu", "paper network"): {"fp32_s": 1.0, "cl_bf16_s": 1.0}}, 16, "stub", None)
-    rows = A.claims(A.compare(_summary(-5), 200), _val(), _example(0.57, 47), _scale(1.0), wc, tm, 0.05)
+    rows = A.claims(A.compare(_summary(-5), 200), _val(), _example(0.57, 47), _scale(1.0), wc, tm, 0.05,
+                    other_weights=_other_weights(40, 37))
     assert [r["id"] for r in rows] == [c.id for c in REGISTRY["surrogate"].claims]
     assert all(r["report"] == A.REPORT for r in rows)
+
+
+def _other_weights(net, exact):
+    return pd.DataFrame({"sensors for 90% order 3": [net, exact], "order-3 coverage at 20 sensors (%)": [1.0, 2.0]},
+                        index=pd.MultiIndex.from_tuples([("(1.0, 0.0, 0.0)", "network, V channels recombined"),
+                                                         ("(1.0, 0.0, 0.0)", "exact G_k (Algorithm 1)")],
+                                                        names=["weights", "gain"]))
 
 
 def test_other_weights_on_the_network_reach_every_status():

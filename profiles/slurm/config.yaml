@@ -30,6 +30,7 @@ cores: 16                     # for the local rules only (cluster jobs get their
 # cores it asks for), the city's tiles four at a time
 groups:
   study_batch: per_map
+  real_study_batch: per_map
   calib_batch: per_map
   surrogate_study: per_map
   city_tile: city_tiles

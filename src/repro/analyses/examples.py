@@ -42,7 +42,8 @@ __all__ = ["PaperExample", "PAPER", "PAPER_TARGET", "METHODS", "REPORT", "Exampl
            "compute", "coverage_at_count", "slice_row", "hidden_depth", "hidden_fraction", "summary_table",
            "summary_text", "rooftop_text", "snapshot_figure", "snapshots", "coverage_figure", "rooftop_figure",
            "view_3d", "order_of_points", "RunNumbers", "coverage_verdict", "count_verdict", "rooftop_verdict",
-           "claim_rows", "claims", "run_view_3d", "rooftop"]
+           "claim_rows", "claims", "run_view_3d", "rooftop", "percentile_of", "study_values", "PAPER_NUMBERS",
+           "percentile_table", "scale_conflict_text", "facts", "my_numbers"]
 
 REPORT = "examples.html"
 
@@ -745,10 +746,10 @@ def percentile_table(summary, traces, max_sensors: int, mine: dict | None = None
         v = cov if kind == "coverage" else counts
         m = (mine or {}).get(cid)
         rows[cid] = {"number": what, "method": method_label(method), "paper": paper,
-                     "this map": m if m is not None else np.nan, "study maps": int(v.size),
-                     "study median": float(np.median(v)) if v.size else np.nan,
-                     "study 25%": float(np.percentile(v, 25)) if v.size else np.nan,
-                     "study 75%": float(np.percentile(v, 75)) if v.size else np.nan,
+                     "this map": round(float(m), 1) if m is not None else np.nan, "study maps": int(v.size),
+                     "study median": round(float(np.median(v)), 1) if v.size else np.nan,
+                     "study 25%": round(float(np.percentile(v, 25)), 1) if v.size else np.nan,
+                     "study 75%": round(float(np.percentile(v, 75)), 1) if v.size else np.nan,
                      "paper's percentile": round(percentile_of(paper, v), 1),
                      "this map's percentile": round(percentile_of(m, v), 1) if m is not None else np.nan}
     t = pd.DataFrame(rows).T
@@ -771,13 +772,21 @@ def scale_conflict_text(table) -> str:
                      f"gap {abs(100 - pc - pn):g} points)")
     if not parts:
         return "no study maps to compare with"
-    return ("; ".join(parts) + ". Coverage and count cannot both be typical at one map scale when the gap is large: "
-            "the calibration report measures every scale against these four numbers, and none fits all four.")
+    return ("; ".join(parts) + ". When the gap is large, the paper's coverage and its count cannot both be typical of "
+            "one of our maps at this scale: a map scale that matches the one misplaces the other (the calibration "
+            "report measures every scale against these four numbers).")
 
 
 def _numbers(r: RunAt) -> RunNumbers:
     fin = 100 * float(r.run.coverage[-1][-1]) if r.run.n_sensors else 0.0
     return RunNumbers(r.n_early, 100 * r.coverage_early, r.needed(PAPER_TARGET), fin, r.run.n_sensors)
+
+
+def facts(ex_map: ExampleMap) -> dict:
+    """What the example rows rest on, for the index's banner: the one map, in a few words."""
+    m, n = ex_map.shape
+    scale = f" at {ex_map.crop_px / m:g} m per cell" if ex_map.crop_px else ""
+    return {"map": f"{ex_map.short()}, {m} x {n} cells{scale}"}
 
 
 def my_numbers(ex: Examples) -> dict:

@@ -137,6 +137,7 @@ def read_claims(paths) -> list[dict]:
 VARYING = (
     "notebooks/*",          # executed notebooks: outputs with dates, timings, the commit
     "logs/*",               # rule logs: progress bars, timings
+    "benchmarks/*",         # Snakemake's benchmark records of each job: seconds, memory
     "reports/*",            # rendered HTML (the ci profile's reports_dir): stamps with dates
     "*timings*.parquet",    # seconds per map and method (study, calibration, network study)
     "*/timings.json",       # seconds per training epoch, and the machine
@@ -274,8 +275,8 @@ def banner(facts: dict, machine: str | None = None) -> list[str]:
     if any(maps):
         out.append("Maps: " + "; ".join(m for m in maps if m) + ".")
     if sg:
-        out.append(f"Networks: trained on {sg['samples_trained']} samples each ({sg['trained_ratio']:.3f} of the "
-                   f"paper's {sg['paper_samples']}), training splits at least {sg['data_ratio']:.3f} of the paper's "
+        out.append(f"Networks: trained on {sg['samples_trained']:,} samples each ({sg['trained_ratio']:.3f} of the "
+                   f"paper's {sg['paper_samples']:,}), training splits at least {sg['data_ratio']:.3f} of the paper's "
                    f"datasets, {sg['parameters']:,} parameters ({sg['param_ratio']:.3f} of the paper's), "
                    f"{sg['epochs']} epochs ({sg['epoch_ratio']:.3f} of the 30 assumed); every network row is "
                    "judged at this scale.")

@@ -164,7 +164,9 @@ def maps_line(maps: MapSet) -> str:
     """The line every report states about its maps: source, seeds, size and scale, empty maps."""
     empty = int((~maps.nonempty).sum())
     if maps.squares:
-        return (f"{maps.n} non-overlapping {maps.crop_px} m squares of {_source_words(maps.source)} ("
+        kind, _, what = maps.source.partition(":")
+        where = f"the OpenStreetMap extracts {what}" if kind == "osm" else f"the footprint masks {what}"
+        return (f"{maps.n} non-overlapping {maps.crop_px} m squares of {where} ("
                 f"{_squares_words(maps)}; order and heights from seed {maps.map_seed}), {maps.size} x {maps.size} "
                 f"cells ({maps.metres_per_cell:g} m per cell); {empty} of them without any building")
     return (f"{maps.n} maps from the {_source_words(maps.source)}, {_seed_range(maps)} (map i: seed "
@@ -424,12 +426,14 @@ def spread_over_seeds(summary: pd.DataFrame, censor: int, methods=("lazy", "rand
 def unreached_kind(stop_reason: str, final: float, ceiling: float, threshold: float = 0.9) -> str:
     """Why a run stopped short of ``threshold`` (fractions in 0-1): 'ceiling below the target' when
     every candidate a sensor would not reach it (the placement rule's limit, whatever the method);
-    'saturated at the ceiling' when no candidate gained any more (stop reason ``saturated``, or
-    Algorithm 2's sequences done); 'plateau at the cap' when the run was still gaining at
+    'saturated at the ceiling' when no candidate gained any more (stop reason ``saturated``);
+    Algorithm 2's sequences ended (``sequences_done``); 'plateau at the cap' when the run was still gaining at
     max_sensors (the paper's end stage: "continually add new sensors"); else the stop reason."""
     if ceiling < threshold:
         return "ceiling below the target"
-    if stop_reason in ("saturated", "sequences_done"):
+    if stop_reason == "sequences_done":
+        return "Algorithm 2's sequences ended (each met its G_1 goal or saturated) short of the target"
+    if stop_reason == "saturated":
         return "saturated at the ceiling" if final >= ceiling - 1e-9 else "saturated below the ceiling"
     if stop_reason == "max_sensors":
         return "plateau at the cap"
@@ -774,6 +778,8 @@ def claims(res: StudyResult, real: bool = False) -> list[dict]:
     w = _CLAIM_WORDS
 
     sx = REAL_SUFFIX if real else ""
+    if real:  # the same claim, marked as judged on the real footprints
+        w = {cid: (f"{words} [judged on real footprints]", paper) for cid, (words, paper) in w.items()}
 
     def rest(cid):  # reproduced, status, report, note
         reproduced, status, note = out[cid]
@@ -802,16 +808,15 @@ def facts(maps: MapSet, real_maps: MapSet | None = None) -> dict:
 
 
 def side_by_side(rows: list[dict]) -> pd.DataFrame:
-    """The study's claims on both sources: one row per claim, its status and result on the
-    synthetic maps and on the real footprints (``rows``: :func:`claims` of both)."""
+    """The study's claims on both sources: one row per claim, its status on the synthetic maps and
+    on the real footprints (``rows``: :func:`claims` of both; the results are in the claims table)."""
     by = {r["id"]: r for r in rows}
     out = {}
     for cid in ("study-70", "study-90-random", "study-under-100", "study-alg2", "premature-saturation",
                 "street-restriction"):
         syn, real = by.get(cid), by.get(cid + REAL_SUFFIX)
-        out[cid] = {"synthetic": syn["status"] if syn else "not run", "real footprints": real["status"] if real
-                    else "not run", "synthetic result": syn["reproduced"] if syn else "",
-                    "real result": real["reproduced"] if real else ""}
+        out[cid] = {"synthetic": syn["status"] if syn else "not run",
+                    "real footprints": real["status"] if real else "not run"}
     t = pd.DataFrame(out).T
     t.index.name = "claim"
     return t

@@ -292,7 +292,19 @@ def network_text(inputs: Inputs) -> str:
             f"({s.get('norm', 'sample')}); training samples used (evenly spaced over the split): {used}. "
             f"The weights depend on their seed ({s['seed']}) and setup and on: torch {env.get('torch')}, "
             f"{env.get('torch_threads')} torch threads, CPU capability {env.get('cpu_capability')}, device "
-            f"{env.get('device')}")
+            f"{env.get('device')}" + _pin_words(env))
+
+
+def _pin_words(env: dict) -> str:
+    pin = (env.get("cpu_isa") or {})
+    level = pin.get("REPRO_CPU_ISA")
+    if not level or level == "native":
+        return (". The kernels' instruction set was not pinned: another CPU (AVX-512 against AVX2) may train other "
+                "weights")
+    return (f". The kernels' instruction set was pinned to {level} (ATEN_CPU_CAPABILITY {pin.get('ATEN_CPU_CAPABILITY')}, "
+            f"ONEDNN_MAX_CPU_ISA {pin.get('ONEDNN_MAX_CPU_ISA')}, MKL_CBWR {pin.get('MKL_CBWR')}; repro.base.isa): "
+            "tests/test_isa.py trains the ci network under every level this machine offers and finds the same bytes, "
+            f"so any x86 machine with {level} trains these weights")
 
 
 def history_table(inputs: Inputs) -> pd.DataFrame:
@@ -1051,11 +1063,8 @@ def timing_claim(t: Timing) -> dict:
 
 
 def claims(comp: Comparison, val: Validation, ex: Example, sc: Scale, wc: WeightsCheck, t: Timing,
-           alpha: float, other_weights: pd.DataFrame | None = None, percentiles=None) -> list[dict]:
+           alpha: float, other_weights: pd.DataFrame, percentiles=None) -> list[dict]:
     """The report's claim rows, in the registry's order (``other_weights``: :func:`other_weights_table`
     on the example map, for ``surrogate-weights-net``; ``percentiles``: :func:`example_percentiles`)."""
-    rows = [dplus_claim(comp, val, sc, alpha), example_claim(ex, percentiles=percentiles), scale_claim(sc, wc.maps),
-            weights_claim(wc)]
-    if other_weights is not None:
-        rows.append(weights_net_claim(other_weights, sc, ex.maps))
-    return rows + [timing_claim(t)]
+    return [dplus_claim(comp, val, sc, alpha), example_claim(ex, percentiles=percentiles), scale_claim(sc, wc.maps),
+            weights_claim(wc), weights_net_claim(other_weights, sc, ex.maps), timing_claim(t)]
