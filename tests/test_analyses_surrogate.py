@@ -160,6 +160,7 @@ def test_dplus_verdict_flips_with_the_evidence_and_the_scale():
     assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced",
                                                                     "contrary at reduced scale")
     assert "Wilcoxon" in better["reproduced"] and "alpha = 0.05" in better["reproduced"]
+    assert "median 18.5 (" in better["reproduced"] and " vs 23.5 (" in better["reproduced"]  # not "18 vs 24"
     assert "significantly better" in worse["note"] and "cannot refute" in small["note"]
 
 

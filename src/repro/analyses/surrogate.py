@@ -490,8 +490,8 @@ def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) ->
     worse = d90["p"] < alpha and d90["a better on"] < d90["b better on"]
     vt = val.table
     p, z = dataset_label("dplus"), dataset_label("d0")
-    reproduced = (f"sensors for 90%: median {comp.median('surrogate:dplus'):.0f} ({p}) vs "
-                  f"{comp.median('surrogate:d0'):.0f} ({z}); {p} fewer on {d90['a better on']} maps, more on "
+    reproduced = (f"sensors for 90%: median {comp.median('surrogate:dplus'):g} ({p}) vs "
+                  f"{comp.median('surrogate:d0'):g} ({z}); {p} fewer on {d90['a better on']} maps, more on "
                   f"{d90['b better on']}; two-sided Wilcoxon signed-rank test on {d90['maps']} paired maps (not "
                   f"reached = {comp.censor}), alpha = {alpha:g}: p = {d90['p']:.2g} (70%: p = {d70['p']:.2g}); "
                   f"validation argmax in the choice set {vt.loc[p, 'argmax_in_set_G']:.2f} vs "
