@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import base64
+import json
 import os
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -50,3 +53,21 @@ def rss_gib() -> float:
 
 
 __all__ = ["timeit", "machine", "dense_map", "rss_gib", "np"]
+
+
+def snakemake_jobs(root, results: str) -> list[dict]:
+    """Snakemake's records of the last run of every output under ``results`` (and the reports) in
+    the checkout ``root`` (``.snakemake/metadata``): one dict per job, ``rule``, ``start``, ``end``
+    (epoch seconds) and ``log`` (its first log file, else the output), by start time."""
+    seen = {}
+    for f in (Path(root) / ".snakemake" / "metadata").iterdir():
+        try:
+            name = base64.b64decode(f.name.replace("@", "/") + "==").decode()
+            m = json.loads(f.read_text())
+        except (ValueError, UnicodeDecodeError):
+            continue
+        if not m.get("starttime") or not (name.startswith(results) or name.startswith("reports/")):
+            continue
+        key = (m["rule"], (m.get("log") or [name])[0])
+        seen[key] = {"rule": m["rule"], "start": float(m["starttime"]), "end": float(m["endtime"]), "log": key[1]}
+    return sorted(seen.values(), key=lambda j: j["start"])

@@ -16,12 +16,12 @@ given (no GPU was lent to measure one).
 from __future__ import annotations
 
 import argparse
-import base64
 import json
 from collections import defaultdict
 from pathlib import Path
 
 import yaml
+from _common import snakemake_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_SAMPLES = {"d0": 25202, "deps": 11924, "dplus": 24697}  # the paper's dataset sizes
@@ -38,18 +38,10 @@ def _config(profile):
 
 def measured_jobs(results: str) -> dict[str, list[tuple[str, float]]]:
     """rule -> [(the job's log, wall seconds)] of the last run of each job under ``results``."""
-    jobs = defaultdict(dict)
-    for f in (ROOT / ".snakemake" / "metadata").iterdir():
-        try:
-            name = base64.b64decode(f.name.replace("@", "/") + "==").decode()
-            m = json.loads(f.read_text())
-        except (ValueError, UnicodeDecodeError):
-            continue
-        if not m.get("starttime") or not (name.startswith(results) or name.startswith("reports/")):
-            continue
-        key = (m.get("log") or [name])[0]
-        jobs[m["rule"]][key] = m["endtime"] - m["starttime"]
-    return {rule: list(v.items()) for rule, v in jobs.items()}
+    jobs = defaultdict(list)
+    for j in snakemake_jobs(ROOT, results):
+        jobs[j["rule"]].append((j["log"], j["end"] - j["start"]))
+    return dict(jobs)
 
 
 def factors(d, p, step_paper, step_reduced):

@@ -13,10 +13,8 @@ jobs, their summed and longest wall time, CPU time and peak memory.
 from __future__ import annotations
 
 import argparse
-import base64
 import csv
 import datetime as dt
-import json
 import subprocess
 import sys
 from collections import defaultdict
@@ -25,22 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-
-def jobs(root: Path, results: str) -> list[dict]:
-    """One dict per job of the last run of each output under ``results`` (and the reports):
-    rule, start, end (epoch seconds), log."""
-    seen = {}
-    for f in (root / ".snakemake" / "metadata").iterdir():
-        try:
-            name = base64.b64decode(f.name.replace("@", "/") + "==").decode()
-            m = json.loads(f.read_text())
-        except (ValueError, UnicodeDecodeError):
-            continue
-        if not m.get("starttime") or not (name.startswith(results) or name.startswith("reports/")):
-            continue
-        key = (m["rule"], (m.get("log") or [name])[0])
-        seen[key] = {"rule": m["rule"], "start": float(m["starttime"]), "end": float(m["endtime"]), "log": key[1]}
-    return sorted(seen.values(), key=lambda j: j["start"])
+from _common import snakemake_jobs  # noqa: E402
 
 
 def benchmark_rows(root: Path, results: str) -> dict[str, dict]:
@@ -56,7 +39,7 @@ def benchmark_rows(root: Path, results: str) -> dict[str, dict]:
 def summary(root: Path, results: str) -> str:
     from repro.analyses.reporting import machine_words
 
-    js = jobs(root, results)
+    js = snakemake_jobs(root, results)
     if not js:
         raise SystemExit(f"no records of a run under {root}/.snakemake/metadata for {results}")
     bench = benchmark_rows(root, results)

@@ -512,6 +512,8 @@ def _study(tmp_path, *extra):
         (["--thresholds=1.5"], "--thresholds"), (["--k=0"], "--k"), (["--eps=nan"], "--eps"),
         (["--target=2"], "--target"), (["--models=x"], "NAME=PATH"), (["--models=nn=/no/such.pt"], "does not exist"),
         (["--source=osm"], "unknown environment source"),
+        (["--crops=grid"], "masks:DIR or osm:SPEC"), (["--crops=tiles"], "--crops"),
+        (["--crops=grid", "--source=osm:helsinki", "--n-maps=100000"], "non-overlapping squares"),
     ],
 )
 def test_study_batch_bad_input(tmp_path, capsys, extra, match):
