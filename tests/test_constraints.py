@@ -170,10 +170,10 @@ def test_mask_missing_folder_unknown(tmp_path):
 
 def test_mask_tif_as_is(tmp_path, meta, plain):
     rng = np.random.default_rng(1)
-    v = rng.integers(0, 3, size=(M, N)).astype(np.float32)
+    v = rng.integers(0, 2, size=(M, N)).astype(np.float32)  # 0 and 1 only (others: test_masks_strict.py)
     v[0, 0] = np.nan
     v[1, 1] = -9  # nodata
-    v[2, 2] = 5  # nonzero: selected
+    v[2, 2] = 1  # selected
     want = (v != 0) & np.isfinite(v) & (v != -9)
     write_tif(tmp_path / "plain.tif", v, nodata=-9)  # no CRS, no transform: a pixel mask
     for m in (None, plain, meta):

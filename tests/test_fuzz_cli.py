@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import io
 import json
 import os
@@ -55,7 +56,7 @@ PLAIN_METHODS = ("greedy", "lazy", "stochastic", "parallel", "random")
 
 TRIED: Counter = Counter()  # bad inputs tried, per entry point and command
 FUZZ_TESTS = set()  # the fuzz tests that ran to the end (the count is checked when all did)
-MIN_CASES = 300
+MIN_CASES = 900
 
 
 def fuzz(n):
@@ -83,6 +84,7 @@ class Case:
     read_only: str | None = None
     what: str = ""
     unreadable: tuple = ()  # files that cannot be read
+    links: dict = field(default_factory=dict)  # link -> (target, "sym" | "hard"), made after the files
 
 
 @contextlib.contextmanager
@@ -128,13 +130,31 @@ def lay_out(case: Case, d: Path) -> list[str]:
             p.mkdir(exist_ok=True)
         else:
             p.write_bytes(content)
+    for link, (target, kind) in case.links.items():
+        (d / link).parent.mkdir(parents=True, exist_ok=True)
+        if kind == "sym":
+            (d / link).symlink_to(d / target)
+        else:
+            os.link(d / target, d / link)
     if case.read_only:
         (d / case.read_only).mkdir(parents=True, exist_ok=True)
-    return [a.replace("{d}", str(d)) for a in case.argv]
+    rel = os.path.relpath(d)
+    return [a.replace("{d}", str(d)).replace("{rel}", rel) for a in case.argv]
 
 
 def snapshot(d: Path) -> list[str]:
-    return sorted(str(p.relative_to(d)) + ("/" if p.is_dir() else "") for p in d.rglob("*"))
+    """Every name under ``d`` with its content's digest: a file written over in place shows."""
+    import hashlib
+
+    def one(p: Path) -> str:
+        name = str(p.relative_to(d))
+        if p.is_symlink() or p.is_dir():
+            return name + ("/" if p.is_dir() else " -> link")
+        try:
+            return f"{name} {hashlib.sha1(p.read_bytes()).hexdigest()[:12]}"
+        except OSError:
+            return f"{name} (unreadable)"
+    return sorted(one(p) for p in d.rglob("*"))
 
 
 def call(prog: str, argv: list[str]) -> tuple[int, str, str]:
@@ -199,6 +219,7 @@ def kernel_signatures() -> int:
 def kernels_untouched():
     """No bad input may reach a numba kernel: every check comes before any work. (So the cases
     need no warm-up: a cold numba cache costs nothing here.) Checked when the module ends."""
+    city_template()  # the library's own files, placed once (that compiles; the cases then must not)
     before = kernel_signatures()
     yield
     assert kernel_signatures() == before, "a bad input reached a numba kernel before it was rejected"
@@ -740,11 +761,9 @@ def import_case(draw):
 def metric_flag_case(draw):
     """A map bundle, and one metric flag wrong (or a metric flag on a plain map, or a domain flag
     on a metric one)."""
-    h = base_map(12) * np.float32(0.01)
-    side = {"format": "repro-map/1", "shape": [12, 12], "cell_m": 2.0, "top_m": 10.0, "crs": "EPSG:32635",
-            "crs_wkt": None, "transform": [2.0, 0.0, 385412.0, 0.0, -2.0, 6673150.0]}
-    files = {"city.npy": npy(h.astype(np.float32)), "city.json": json.dumps(side).encode(),
-             "plain.npy": npy(base_map(12))}
+    t = city_template()
+    side = json.loads(t["city.json"])
+    files = {"city.npy": t["city.npy"], "city.json": t["city.json"], "plain.npy": npy(base_map(12))}
     cmd = draw(st.sampled_from(["place", "coverage", "viewshed"]))
     args = {"--heights": "{d}/city.npy"}
     which = draw(st.sampled_from(["mount", "top", "plain", "domain", "sidecar-shape", "sidecar-junk", "top-low",
@@ -769,11 +788,11 @@ def metric_flag_case(draw):
         files["city.json"] = json.dumps(side).encode()
     elif which == "sidecar-junk":
         key = draw(st.sampled_from(["cell_m", "top_m", "transform", "shape"]))
-        # (a sidecar may leave the transform out, None: a plain metric map, not bad input)
-        side[key] = draw(st.sampled_from(([] if key == "transform" else [None]) + [-1, 0, "x", [1, 2], float("nan")]))
+        # (a transform of None with a crs_wkt is refused too: a georeferenced map has both)
+        side[key] = draw(st.sampled_from([None, -1, 0, "x", [1, 2], float("nan")]))
         files["city.json"] = json.dumps(side).encode()
-    else:  # a top below the buildings (0.14 m here) clips them, which is exact only for sensors below it
-        args["--top-m"], args["--mount-m"] = "0.1", "5"
+    else:  # a top below the buildings (6 m here) clips them, which is exact only for sensors below it
+        args["--top-m"], args["--mount-m"] = "1", "5"
     tail = {"place": ["--out", "{d}/r.json"], "coverage": [], "viewshed": ["--sensor", "0,0", "--out", "{d}/g.npy"]}
     return Case("repro", [cmd, *opts(args), *tail[cmd]], files, None, f"{cmd} {which}")
 
@@ -1379,16 +1398,9 @@ def test_in_process_matches_real_processes(base):
 
 
 def _tile_bundle():
-    from pyproj import CRS
-
-    h = base_map(12) * np.float32(0.01)
-    side = {"format": "repro-map/1", "shape": [12, 12], "cell_m": 2.0, "top_m": 10.0, "crs": "EPSG:32635",
-            "crs_wkt": CRS.from_epsg(32635).to_wkt(), "transform": [2.0, 0.0, 385412.0, 0.0, -2.0, 6673150.0]}
-    plan = {"format": tiles_cli.PLAN_FORMAT, "map": {"path": "city.npy", "shape": [12, 12], "cell_m": 2.0},
-            "tile_m": 12.0, "tile_cells": 6, "max_range_m": 6.0, "halo_cells": 4,
-            "tiles": tiles_cli.plan_tiles((12, 12), 6, 4), "digest": "abc"}
-    return {"city.npy": npy(h.astype(np.float32)), "city.json": json.dumps(side).encode(),
-            "plain.npy": npy(base_map(12)), "plan.json": json.dumps(plan).encode(), "afile": b"x", "sub": DIR}
+    t = city_template()
+    return {"city.npy": t["city.npy"], "city.json": t["city.json"], "plain.npy": npy(base_map(12)),
+            "plan.json": t["plan.json"], "afile": b"x", "sub": DIR}
 
 
 @st.composite
@@ -1444,13 +1456,494 @@ def test_fuzz_tiles(base, case):
     FUZZ_TESTS.add("tiles")
 
 
+# --------------------------------------------------------------------------------------------
+# Nothing lost, nothing trusted blindly (issue 25): outputs that alias an input, however spelt;
+# the tool's own files edited (sidecars, plans, tile results); odd geometries, heights, rasters
+# --------------------------------------------------------------------------------------------
+
+CELL, X0, Y0 = 2.0, 385412.0, 6673150.0
+
+
+def _meta(shape=(12, 12), top_m=10.0):
+    from pyproj import CRS
+
+    from repro.geodata.metric import MapMeta
+
+    return MapMeta(shape=shape, cell_m=CELL, top_m=top_m, crs="EPSG:32635", crs_wkt=CRS.from_epsg(32635).to_wkt(),
+                   transform=[CELL, 0.0, X0, 0.0, -CELL, Y0])
+
+
+@functools.lru_cache(maxsize=None)
+def _template() -> tuple:
+    """Files the library writes, made once: a georeferenced 12 x 12 bundle (``city``) and another
+    of the same shape (``other``), a plan of ``city`` in 4 tiles with a 6 m range and each tile
+    placed, a plan of ``other``, a footprint file, a DSM GeoTIFF, fixed sensors as CSV, a mask,
+    a result and a claims file. (Made before the module's kernel check: placing compiles.)"""
+    from repro.city.bundle import MapBundle
+
+    d = Path(tempfile.mkdtemp(prefix="fuzz-template-"))
+    h = base_map(12) * 10.0  # metres: 6 m and 2.5 m buildings
+    MapBundle.from_metres(h, _meta()).write(d / "city.npy")
+    h2 = h.copy()
+    h2[7:9, 7:9] = 4.0
+    MapBundle.from_metres(h2, _meta()).write(d / "other.npy")
+    quiet = ["--quiet"]
+    for argv in (["tiles", "plan", "--heights", f"{d}/city.npy", "--tile-m", "12", "--max-range-m", "6",
+                  "--out", f"{d}/plan.json"],
+                 ["tiles", "plan", "--heights", f"{d}/other.npy", "--tile-m", "12", "--max-range-m", "6",
+                  "--out", f"{d}/plan_other.json"],
+                 *[["tiles", "place", "--plan", f"{d}/plan.json", "--tile", str(i), "--heights", f"{d}/city.npy",
+                    "--max-range-m", "6", "--out", f"{d}/t{i}.json", *quiet] for i in range(4)],
+                 ["tiles", "place", "--plan", f"{d}/plan_other.json", "--tile", "0", "--heights", f"{d}/other.npy",
+                  "--max-range-m", "6", "--out", f"{d}/o0.json", *quiet],
+                 ["place", "--heights", f"{d}/city.npy", "--out", f"{d}/result.json", *quiet]):
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert cli.main(argv) == 0, argv
+    from repro.geodata.georef import write_heights_tif
+
+    write_heights_tif(d / "dsm.tif", h, _meta())
+    mask = np.zeros((12, 12), dtype=bool)
+    mask[6:9, 6:11] = True
+    np.save(d / "cand.npy", mask)
+    (d / "fixed.csv").write_text("row,col\n0,0\n11,11\n")
+    (d / "fp.json").write_bytes(GOOD_FP)
+    (d / "claims.json").write_text(json.dumps([ROW]))
+    names = ("city.npy", "city.json", "other.npy", "other.json", "plan.json", "plan_other.json", "t0.json", "t1.json",
+             "t2.json", "t3.json", "o0.json", "result.json", "dsm.tif", "cand.npy", "fixed.csv", "fp.json",
+             "claims.json")
+    return tuple((n, (d / n).read_bytes()) for n in names)
+
+
+def city_template() -> dict:
+    return dict(_template())
+
+
+def _spell(draw, target: str, files: dict, links: dict) -> tuple[str, str]:
+    """(a path that names the file ``target`` of the case's folder, how it is spelt)."""
+    how = draw(st.sampled_from(["same", "dot", "parent", "double-slash", "symlink", "hardlink", "relative"]))
+    if how == "symlink":
+        links[f"link-{target}"] = (target, "sym")
+        return "{d}/link-" + target, how
+    if how == "hardlink":
+        links[f"hard-{target}"] = (target, "hard")
+        return "{d}/hard-" + target, how
+    return {"same": "{d}/" + target, "dot": "{d}/./" + target, "parent": "{d}/sub/../" + target,
+            "double-slash": "{d}//" + target, "relative": "{rel}/" + target}[how], how
+
+
+#: (command, the input it reads, the output flag pointed at it, the rest of the argv)
+ALIASES = [
+    ("import-sidecar", "fp.json", None, None),
+    ("import-geotiff", "dsm.tif", "--geotiff", ["import", "{d}/dsm.tif", "--out", "{d}/new.npy"]),
+    ("coverage-raster", "result.json", "--raster", ["coverage", "--heights", "{d}/city.npy", "--sensors",
+                                                    "{d}/result.json"]),
+    ("place-csv-fixed", "fixed.csv", "--csv", ["place", "--heights", "{d}/city.npy", "--fixed", "{d}/fixed.csv",
+                                               "--quiet", "--out", "{d}/r.json"]),
+    ("place-out-candidates", "cand.npy", "--out", ["place", "--heights", "{d}/city.npy", "--candidates",
+                                                   "{d}/cand.npy", "--quiet"]),
+    ("place-out-map", "city.npy", "--out", ["place", "--heights", "{d}/city.npy", "--quiet"]),
+    ("place-geojson-sidecar", "city.json", "--geojson", ["place", "--heights", "{d}/city.npy", "--quiet", "--out",
+                                                         "{d}/r.json"]),
+    ("viewshed-out-map", "city.npy", "--out", ["viewshed", "--heights", "{d}/city.npy", "--sensor", "0,0"]),
+    ("viewshed-raster-sidecar", "city.json", "--raster", ["viewshed", "--heights", "{d}/city.npy", "--sensor", "0,0",
+                                                          "--out", "{d}/g.npy"]),
+    ("plan-out-sidecar", "city.json", "--out", ["tiles", "plan", "--heights", "{d}/city.npy", "--max-range-m", "6"]),
+    ("tile-out-plan", "plan.json", "--out", ["tiles", "place", "--plan", "{d}/plan.json", "--tile", "0", "--heights",
+                                             "{d}/city.npy", "--max-range-m", "6", "--quiet"]),
+    ("merge-out-tile", "t2.json", "--out", ["tiles", "merge", "--plan", "{d}/plan.json", "--tiles", "{d}/t0.json",
+                                            "{d}/t1.json", "{d}/t2.json", "{d}/t3.json", "--heights", "{d}/city.npy",
+                                            "--max-range-m", "6", "--quiet"]),
+    ("merge-csv-plan", "plan.json", "--csv", ["tiles", "merge", "--plan", "{d}/plan.json", "--tiles", "{d}/t0.json",
+                                              "{d}/t1.json", "{d}/t2.json", "{d}/t3.json", "--heights", "{d}/city.npy",
+                                              "--max-range-m", "6", "--quiet", "--out", "{d}/m.json"]),
+    ("index-out-claims", "claims.json", "--out", ["report", "index", "--claims", "{d}/claims.json", "--profile", "ci",
+                                                  "--commit", "x"]),
+]
+
+
+@st.composite
+def alias_case(draw):
+    """An output pointed at one of the command's inputs (or a file beside one it reads), spelt
+    in one of seven ways: refused, and the input's bytes unchanged (the snapshot holds digests)."""
+    name, target, flag, argv = draw(st.sampled_from(ALIASES))
+    files = {**city_template(), "sub": DIR}
+    links = {}
+    if name == "import-sidecar":  # --out fp.npy: its sidecar fp.json is the footprint file
+        how = draw(st.sampled_from(["same", "dot", "parent", "relative"]))
+        out = {"same": "{d}/fp.npy", "dot": "{d}/./fp.npy", "parent": "{d}/sub/../fp.npy", "relative": "{rel}/fp.npy"}[how]
+        argv = ["import", "{d}/fp.json", "--out", out]
+    else:
+        path, how = _spell(draw, target, files, links)
+        argv = [*argv, flag, path]
+    prog = "repro report" if argv[0] == "report" else "repro tiles" if argv[0] == "tiles" else "repro"
+    if prog != "repro":
+        argv = argv[1:]
+    return Case(prog, argv, files, None, f"alias {name} ({how})", (), links)
+
+
+def _edit(draw, side: dict) -> str:
+    """Edit a sidecar in one of the ways a damaged, foreign or hand-made one differs."""
+    kind = draw(st.sampled_from(["digest", "digest-gone", "digest-type", "old-format", "format", "a", "e", "south-up",
+                                 "rotated", "cell", "cell-tiny", "cell-huge", "crs-other", "crs-unknown", "crs-type",
+                                 "wkt-geographic", "wkt-junk", "wkt-gone", "transform-gone", "shape", "top-huge"]))
+    if kind == "digest":
+        side["heights_sha256"] = draw(st.text("0123456789abcdef", min_size=64, max_size=64))
+    elif kind == "digest-gone":
+        del side["heights_sha256"]
+    elif kind == "digest-type":
+        side["heights_sha256"] = draw(st.sampled_from([None, 1, "", "xyz", ["a"], "A" * 64]))
+    elif kind == "old-format":
+        side["format"] = "repro-map/1"
+    elif kind == "format":
+        side["format"] = draw(st.sampled_from(["repro-map/3", "repro-map/", "repro-map/2.0"]))
+    elif kind in ("a", "e"):
+        v = draw(st.floats(0.05, 50).filter(lambda v: abs(v - CELL) > 1e-6))
+        side["transform"][0 if kind == "a" else 4] = v if kind == "a" else -v
+    elif kind == "south-up":
+        side["transform"][4] = CELL
+    elif kind == "rotated":
+        side["transform"][draw(st.sampled_from([1, 3]))] = draw(st.floats(1e-6, 1.0))
+    elif kind == "cell":
+        side["cell_m"] = draw(st.floats(0.05, 50).filter(lambda v: abs(v - CELL) > 1e-6))
+    elif kind == "cell-tiny":
+        side["cell_m"] = side["transform"][0] = draw(st.sampled_from([1e-310, 1e-9, 0.001]))
+        side["transform"][4] = -side["cell_m"]
+    elif kind == "cell-huge":
+        side["cell_m"] = side["transform"][0] = draw(st.sampled_from([1e9, 1e300, 20000.0]))
+        side["transform"][4] = -side["cell_m"]
+    elif kind == "crs-other":
+        side["crs"] = draw(st.sampled_from(["EPSG:32634", "EPSG:3067", "EPSG:25835", "EPSG:32636"]))
+    elif kind == "crs-unknown":
+        side["crs"] = draw(st.sampled_from(["EPSG:999999", "nonsense", "EPSG:"]))
+    elif kind == "crs-type":
+        side["crs"] = draw(st.sampled_from([1, ["EPSG:32635"], {"a": 1}, True]))
+    elif kind == "wkt-geographic":
+        from pyproj import CRS
+
+        side["crs_wkt"], side["crs"] = CRS.from_epsg(4326).to_wkt(), "EPSG:4326"
+    elif kind == "wkt-junk":
+        side["crs_wkt"] = draw(st.sampled_from(["junk", "PROJCS[", "", 5]))
+    elif kind == "wkt-gone":
+        side["crs_wkt"] = None
+    elif kind == "transform-gone":
+        side["transform"] = None
+    elif kind == "shape":
+        side["shape"] = [12, draw(st.integers(1, 30).filter(lambda v: v != 12))]
+    else:
+        side["top_m"] = draw(st.sampled_from([1e6, 1e300]))
+    return kind
+
+
+@st.composite
+def sidecar_case(draw):
+    """A bundle whose sidecar is not the one repro import wrote for its heights: refused by every
+    command that reads it, with one line naming the sidecar and what disagrees."""
+    files = city_template()
+    side = json.loads(files["city.json"])
+    how = draw(st.sampled_from(["edited", "edited", "edited", "other-map", "heights-changed"]))
+    if how == "edited":
+        what = _edit(draw, side)
+        files["city.json"] = json.dumps(side).encode()
+    elif how == "other-map":  # another map's sidecar of the same shape beside these heights
+        files["city.json"], what = files["other.json"], "another map's sidecar"
+    else:
+        h = np.load(io.BytesIO(files["city.npy"]))
+        h[draw(st.integers(0, 11)), draw(st.integers(0, 11))] += np.float32(draw(st.sampled_from([0.01, 0.1, 1e-3])))
+        files["city.npy"], what = npy(h), "heights edited after the import"
+    cmd = draw(st.sampled_from(["place", "coverage", "viewshed", "plan", "tile"]))
+    argv = {"place": ["place", "--heights", "{d}/city.npy", "--quiet", "--out", "{d}/r.json"],
+            "coverage": ["coverage", "--heights", "{d}/city.npy"],
+            "viewshed": ["viewshed", "--heights", "{d}/city.npy", "--sensor", "0,0", "--out", "{d}/g.npy"],
+            "plan": ["plan", "--heights", "{d}/city.npy", "--max-range-m", "6", "--out", "{d}/p.json"],
+            "tile": ["place", "--plan", "{d}/plan.json", "--tile", "0", "--heights", "{d}/city.npy",
+                     "--max-range-m", "6", "--quiet", "--out", "{d}/t.json"]}[cmd]
+    prog = "repro tiles" if cmd in ("plan", "tile") else "repro"
+    return Case(prog, argv, files, None, f"sidecar {what} ({cmd})")
+
+
+def _replan(plan: dict) -> None:
+    """Give an edited plan the digest of its new content (a forged plan, not a damaged one)."""
+    plan["digest"] = tiles_cli.plan_digest(plan)
+
+
+def _reresult(t: dict) -> None:
+    t["digest"] = tiles_cli.result_digest(t)
+
+
+TILES = ["{d}/t0.json", "{d}/t1.json", "{d}/t2.json", "{d}/t3.json"]
+
+
+@st.composite
+def tiles_trust_case(draw):
+    """A plan or tile result that is not what repro tiles wrote for this map: edited (digest
+    kept), forged (digest recomputed), of another map or plan, missing, duplicated or misplaced."""
+    files = city_template()
+    plan = json.loads(files["plan.json"])
+    tiles = [json.loads(files[f"t{i}.json"]) for i in range(4)]
+    which = draw(st.sampled_from(["plan", "plan", "result", "result", "result", "set", "map"]))
+    forge = draw(st.booleans())
+    tiles_args = list(TILES)
+    heights = "{d}/city.npy"
+    if which == "plan":
+        kind = draw(st.sampled_from(["tile-deleted", "halo-gone", "crop-past-edge", "core-shifted", "halo-cells",
+                                     "range", "map-digest", "tile-cells", "index", "order"]))
+        if kind == "tile-deleted":
+            del plan["tiles"][draw(st.integers(0, 3))]
+        elif kind == "halo-gone":
+            t = plan["tiles"][draw(st.integers(0, 3))]
+            t["crop"] = list(t["core"])
+        elif kind == "crop-past-edge":
+            t = plan["tiles"][draw(st.integers(0, 3))]
+            t["crop"] = [t["crop"][0] - draw(st.integers(1, 5)), t["crop"][1] + 3, t["crop"][2], t["crop"][3] + 2]
+        elif kind == "core-shifted":
+            t = plan["tiles"][draw(st.integers(0, 3))]
+            t["core"] = [v + 1 for v in t["core"]]
+        elif kind == "halo-cells":
+            plan["halo_cells"] = draw(st.sampled_from([0, 1, 2, 3, 5, 9]))
+        elif kind == "range":
+            plan["max_range_m"] = draw(st.sampled_from([1.0, 3.0, 12.0, 100.0]))
+        elif kind == "map-digest":
+            plan["map"]["heights_sha256"] = json.loads(files["plan_other.json"])["map"]["heights_sha256"]
+        elif kind == "tile-cells":
+            plan["tile_cells"] = draw(st.sampled_from([3, 4, 5, 12]))  # (7..11 cut 12 cells as 6 does)
+        elif kind == "index":
+            plan["tiles"][1]["index"] = 3
+        else:
+            plan["tiles"].reverse()
+        if forge:
+            _replan(plan)
+        files["plan.json"] = json.dumps(plan).encode()
+        what = f"plan {kind}{' (forged digest)' if forge else ''}"
+        if draw(st.booleans()):  # round 1 refuses it, or the merge does
+            argv = ["place", "--plan", "{d}/plan.json", "--tile", "0", "--heights", heights, "--max-range-m", "6",
+                    "--quiet", "--out", "{d}/x.json"]
+            return Case("repro tiles", argv, files, None, what)
+    elif which == "result":
+        i = draw(st.integers(0, 3))
+        t = tiles[i]
+        h = np.load(io.BytesIO(files["city.npy"]))
+        kind = draw(st.sampled_from(["on-roof", "off-crop", "sensor-gone", "sensor-added", "index", "core", "plan",
+                                     "tile-digest", "parameters", "coverage", "sensor-type"]))
+        if kind == "on-roof":  # a building cell of the crop
+            r0, r1, c0, c1 = t["crop"]
+            roofs = [[int(r), int(c)] for r, c in zip(*np.nonzero(h[r0:r1, c0:c1] > 0))]
+            rc = draw(st.sampled_from(roofs))
+            cell = [rc[0] + r0, rc[1] + c0]
+            if t["sensors"]:
+                t["sensors"][draw(st.integers(0, len(t["sensors"]) - 1))] = cell
+            else:
+                t["sensors"].append(cell)
+        elif kind == "off-crop":
+            r0, r1, c0, c1 = t["crop"]
+            outside = [[r, c] for r in range(12) for c in range(12) if not (r0 <= r < r1 and c0 <= c < c1)
+                       and h[r, c] == 0]
+            t["sensors"].append(draw(st.sampled_from(outside)))
+        elif kind == "sensor-gone" and t["sensors"]:
+            t["sensors"].pop(draw(st.integers(0, len(t["sensors"]) - 1)))
+        elif kind in ("sensor-gone", "sensor-added"):
+            kind = "sensor-added"
+            t["sensors"].append([11, 0])
+        elif kind == "index":
+            t["tile"] = draw(st.sampled_from([j for j in range(4) if j != i] + [4, 9]))
+        elif kind == "core":
+            t["core"] = [v + 1 for v in t["core"]]
+        elif kind == "plan":
+            t["plan"] = json.loads(files["plan_other.json"])["digest"]
+        elif kind == "tile-digest":
+            t["tile_digest"] = tiles[(i + 1) % 4]["tile_digest"]
+        elif kind == "parameters":
+            t["parameters"]["seed"] = 7
+        elif kind == "coverage":
+            t["ceiling_units3"] = [v * 1.5 for v in t["ceiling_units3"]]
+        else:
+            t["sensors"].append(draw(st.sampled_from([[1.5, 2], ["1", 2], [True, 0], [1, 2, 3], [None, 1]])))
+        if forge:
+            _reresult(t)
+        files[f"t{i}.json"] = json.dumps(t).encode()
+        what = f"tile result {kind}{' (forged digest)' if forge else ''}"
+        if kind in ("coverage", "sensor-gone", "sensor-added") and forge:
+            # a forged result that stays possible is not caught by its content: use the digest kept
+            files[f"t{i}.json"] = json.dumps({**t, "digest": tiles[(i + 1) % 4]["digest"]}).encode()
+    elif which == "set":
+        kind = draw(st.sampled_from(["missing", "duplicate", "foreign", "twice"]))
+        if kind == "missing":
+            tiles_args.pop(draw(st.integers(0, 3)))
+        elif kind == "duplicate":
+            files["copy.json"] = files[f"t{draw(st.integers(0, 3))}.json"]
+            tiles_args.append("{d}/copy.json")
+        elif kind == "twice":
+            tiles_args.append(tiles_args[draw(st.integers(0, 3))])
+        else:
+            tiles_args[0] = "{d}/o0.json"
+        what = f"tile results {kind}"
+    else:
+        kind = draw(st.sampled_from(["other", "plain"]))
+        heights = "{d}/other.npy"
+        if kind == "plain":
+            files["other.json"] = b'{"not": "a sidecar"}'
+        what = f"merge with --heights of {'another map' if kind == 'other' else 'a plain map'}"
+    argv = ["merge", "--plan", "{d}/plan.json", "--tiles", *tiles_args, "--heights", heights, "--max-range-m", "6",
+            "--quiet", "--out", "{d}/m.json"]
+    return Case("repro tiles", argv, files, None, what)
+
+
+@fuzz(100)
+@given(case=alias_case())
+def test_fuzz_outputs_never_an_input(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("alias")
+
+
+@fuzz(110)
+@given(case=sidecar_case())
+def test_fuzz_edited_sidecars(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("sidecar")
+
+
+@fuzz(110)
+@given(case=tiles_trust_case())
+def test_fuzz_edited_plans_and_tile_results(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("tiles-trust")
+
+
+def _tif(bands, georef=True, nodata=None) -> bytes:
+    """A GeoTIFF's bytes: ``bands`` (k, M, N), on the template map's grid when ``georef``."""
+    import rasterio
+    from rasterio.io import MemoryFile
+    from rasterio.transform import Affine
+
+    b = np.asarray(bands)
+    b = b[None] if b.ndim == 2 else b
+    prof = dict(driver="GTiff", width=b.shape[2], height=b.shape[1], count=b.shape[0], dtype=str(b.dtype),
+                nodata=nodata)
+    if georef:
+        prof.update(crs=rasterio.crs.CRS.from_epsg(32635), transform=Affine(CELL, 0, X0, 0, -CELL, Y0))
+    with MemoryFile() as mf:
+        with mf.open(**prof) as dst:
+            dst.write(b)
+        return mf.read()
+
+
+def _fc(features, crs=None) -> bytes:
+    fc = {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}, "geometry": g}
+                                                    for g in features]}
+    if crs is not None:
+        fc["crs"] = {"type": "name", "properties": {"name": crs}}
+    return json.dumps(fc).encode()
+
+
+def _box(c0, r0, c1, r1):
+    """A ring around cells [r0, r1) x [c0, c1) of the template map, in its CRS's metres."""
+    x0, x1, y0, y1 = X0 + c0 * CELL, X0 + c1 * CELL, Y0 - r0 * CELL, Y0 - r1 * CELL
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]
+
+
+@st.composite
+def mask_trust_case(draw):
+    """A mask or fixed-sensor file that a .npy would be refused for, in another format, or a
+    likely mistake in coordinates: refused with one line (and the hint)."""
+    files = city_template()
+    kind = draw(st.sampled_from(["tif-values", "tif-float", "tif-bands", "geojson-crs", "csv-degrees",
+                                 "csv-lonlat-metres", "vector-nan-only"]))
+    flag, name = "--candidates", "m.tif"
+    good = np.zeros((12, 12), dtype=np.uint8)
+    good[6:9, 6:11] = 1
+    if kind == "tif-values":
+        v = draw(st.integers(2, 255))
+        files[name] = _tif(good * v, georef=draw(st.booleans()))
+    elif kind == "tif-float":
+        files[name] = _tif(good.astype(np.float32) * draw(st.sampled_from([0.5, 2.0, -1.0, 1e30, np.inf])))
+    elif kind == "tif-bands":
+        files[name] = _tif(np.stack([good] * draw(st.integers(2, 4))))
+    elif kind == "geojson-crs":
+        name = "m.geojson"
+        code = draw(st.sampled_from(["urn:ogc:def:crs:EPSG::999999", "EPSG:999999", "urn:ogc:def:crs:EPSG::0",
+                                     "nonsense"]))
+        files[name] = _fc([{"type": "Polygon", "coordinates": [_box(6, 6, 11, 9)]}], crs=code)
+    elif kind == "csv-degrees":  # lon/lat given as x,y on a map in metres
+        flag, name = "--fixed", "f.csv"
+        files[name] = f"x,y\n{draw(st.floats(-179, 179)):.6f},{draw(st.floats(-89, 89)):.6f}\n".encode()
+    elif kind == "csv-lonlat-metres":  # metres given as lon,lat
+        flag, name = "--fixed", "f.csv"
+        files[name] = f"lon,lat\n{X0 + draw(st.floats(1, 23)):.3f},{Y0 - draw(st.floats(1, 23)):.3f}\n".encode()
+    else:
+        name = "m.geojson"
+        files[name] = (b'{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}, "geometry": '
+                       b'{"type": "Polygon", "coordinates": [[[NaN, 6673130.0], [385440.0, 6673130.0], '
+                       b'[385440.0, 6673120.0], [NaN, 6673130.0]]]}}], "crs": {"type": "name", "properties": '
+                       b'{"name": "urn:ogc:def:crs:EPSG::32635"}}}')
+    cmd = draw(st.sampled_from(["place", "coverage"]) if flag == "--candidates" else st.just("place"))
+    tail = ["--quiet", "--out", "{d}/r.json"] if cmd == "place" else []
+    argv = [cmd, "--heights", "{d}/city.npy", flag, "{d}/" + name, *tail]
+    return Case("repro", argv, files, None, f"{kind} ({cmd})")
+
+
+@fuzz(60)
+@given(case=mask_trust_case())
+def test_fuzz_masks_as_strict_as_npy(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("masks")
+
+
+def check_warned(case: Case, base: Path, expect: str) -> list[str]:
+    """Run ``case``: exit 0, its outputs written, and stderr only ``repro: warning:`` lines, one
+    of them matching ``expect`` (a regular expression). Returns the warning lines."""
+    import re
+
+    d = Path(tempfile.mkdtemp(dir=base))
+    argv = lay_out(case, d)
+    rc, out, err = call(case.prog, argv)
+    lines = err.splitlines()
+    what = f"{case.what}: {argv}\nstdout: {out!r}\nstderr: {err!r}"
+    assert rc == 0 and "Traceback" not in err, what
+    assert lines and all(ln.startswith("repro: warning: ") for ln in lines), what
+    assert any(re.search(expect, ln) for ln in lines), what
+    TRIED[f"{case.prog} {case.argv[0]} (warned)"] += 1
+    return lines
+
+
+@st.composite
+def repaired_case(draw):
+    """Input the tool repairs or reads with a stated assumption: the right answer, and its warning."""
+    files = city_template()
+    kind = draw(st.sampled_from(["bowtie", "outside", "max-range-cells"]))
+    if kind == "max-range-cells":
+        cells = draw(st.integers(1, 8))
+        argv = ["place", "--heights", "{d}/city.npy", "--max-range", str(cells), "--quiet", "--out", "{d}/r.json"]
+        return Case("repro", argv, files, None, kind), rf"--max-range {cells} is in cells: {2 * cells} m"
+    ring = _box(6, 6, 11, 9)
+    if kind == "bowtie":  # a self-intersecting ring over the allowed cells: repaired by make_valid
+        (a, b, c, d, _) = ring
+        feats = [{"type": "Polygon", "coordinates": [[a, c, b, d, a]]}]
+        expect = r"invalid polygon.* repaired"
+    else:
+        n = draw(st.integers(1, 4))
+        feats = [{"type": "Polygon", "coordinates": [ring]}] + [
+            {"type": "Polygon", "coordinates": [_box(40 + 3 * i, 40, 42 + 3 * i, 42)]} for i in range(n)]
+        expect = rf"{n} of {n + 1} features .* lie outside the map"
+    files["m.geojson"] = _fc(feats, crs="urn:ogc:def:crs:EPSG::32635")
+    argv = ["place", "--heights", "{d}/city.npy", "--candidates", "{d}/m.geojson", "--quiet", "--out", "{d}/r.json"]
+    return Case("repro", argv, files, None, kind), expect
+
+
+@fuzz(30)
+@given(case=repaired_case())
+def test_fuzz_repaired_input_gives_the_answer_and_says_so(base, case):
+    c, expect = case
+    lines = check_warned(c, base, expect)
+    FUZZ_TESTS.add("repaired")
+    assert len(lines) == 1, lines
+
+
 def test_zz_count(capsys):
     """How many bad inputs were tried (all of them ended with exit 2 and one line)."""
     total = sum(TRIED.values())
     with capsys.disabled():
         print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
     if FUZZ_TESTS >= {"map", "import", "metric", "constraints", "viewshed", "place", "coverage", "study", "data", "plus", "train",
-                      "report", "tiles"}:
+                      "report", "tiles", "alias", "sidecar", "tiles-trust", "masks", "repaired"}:
         assert total >= MIN_CASES, TRIED
     else:
         pytest.skip("not every fuzz test ran")

@@ -17,7 +17,7 @@ import numpy as np
 from repro.base.checks import as_heights, is_integral
 from repro.base.errors import ReproError
 
-__all__ = ["atomic_path", "check_output", "made_dirs", "save_npy", "save_json", "sha256_file", "load_heights", "load_json",
+__all__ = ["atomic_path", "check_output", "check_outputs", "same_file", "companions", "made_dirs", "save_npy", "save_json", "sha256_file", "load_heights", "load_json",
            "load_sensors", "input_file"]
 
 
@@ -55,6 +55,94 @@ def check_output(path, what: str = "output") -> Path:
     _probe(tmp, dest)
     tmp.unlink()
     return dest
+
+
+#: Files a GIS format keeps beside its main file: a command that reads ``roads.shp`` reads these too.
+_COMPANIONS = {".shp": (".shx", ".dbf", ".prj", ".cpg", ".qix", ".sbn", ".sbx"), ".gpkg": ("-wal", "-shm"),
+               ".tif": (".aux.xml", ".ovr"), ".tiff": (".aux.xml", ".ovr")}
+
+
+def companions(path) -> list[Path]:
+    """The files a format keeps beside ``path`` (a Shapefile's ``.shx``, ``.dbf``, ``.prj``, ...;
+    a GeoPackage's ``-wal`` and ``-shm``; a GeoTIFF's ``.aux.xml`` and ``.ovr``), existing or not."""
+    p = Path(path)
+    ext = p.suffix.lower()
+    out = []
+    for c in _COMPANIONS.get(ext, ()):
+        if c.startswith("-") or c in (".aux.xml", ".ovr"):
+            out.append(p.with_name(p.name + c))
+        else:
+            out.append(p.with_suffix(c))
+    return out
+
+
+def _identity(path) -> tuple[Path, tuple[int, int] | None]:
+    """(the absolute path with every symlink resolved, (device, inode) if the file exists)."""
+    p = Path(path)
+    try:
+        real = p.resolve()
+    except (OSError, RuntimeError):  # a symlink loop: compare as spelt
+        real = Path(os.path.abspath(p))
+    try:
+        st = os.stat(p)
+        ino = (st.st_dev, st.st_ino)
+    except OSError:
+        ino = None
+    return real, ino
+
+
+def same_file(a, b) -> bool:
+    """Are ``a`` and ``b`` one file, however spelt: relative or absolute, through a symlink, or
+    two hard links of the same inode?"""
+    ra, ia = _identity(a)
+    rb, ib = _identity(b)
+    return ra == rb or (ia is not None and ia == ib)
+
+
+def check_outputs(outputs, inputs=()) -> list[Path]:
+    """The one check of a command's outputs, before any work: no two outputs are one file, none is
+    one of the inputs (nor a file a format keeps beside one: :func:`companions`), however the paths
+    are spelt (:func:`same_file`), and each can be written (:func:`check_output`).
+
+    ``outputs``: (label, path) pairs, the label how messages name it (``--out``, ``the sidecar of
+    --out``); ``inputs``: (label, path) pairs, the map's sidecar among them where the command reads
+    one. None paths are skipped. Returns the outputs' paths (None for None), in order; raises a one-line :class:`ReproError`."""
+    seen: list[tuple[Path, tuple | None, str]] = []
+
+    def clash(path):
+        real, ino = _identity(path)
+        for r, i, label in seen:
+            if r == real or (ino is not None and i == ino):
+                return label
+        return None
+
+    for label, path in inputs:
+        if path is None or str(path) == "":
+            continue
+        for q in [Path(path)] + companions(path):
+            if q != Path(path) and not q.exists():
+                continue
+            real, ino = _identity(q)
+            name = f"{label} {str(path)!r}" if q == Path(path) else f"{str(q)!r}, a file of {label} {str(path)!r}"
+            seen.append((real, ino, f"an input ({name})"))
+    outs = []
+    for label, path in outputs:
+        if path is None:
+            outs.append(None)
+            continue
+        for q in [Path(path)] + companions(path):
+            hit = clash(q)
+            if hit is not None:
+                also = "" if q == Path(path) else f" (it writes {str(q)!r})"
+                raise ReproError(f"{label} {str(path)!r}{also} is {hit}; a command never writes over its inputs: give "
+                                 "each output its own file name")
+        real, ino = _identity(path)
+        seen.append((real, ino, f"also {label}"))
+        outs.append(Path(path))
+    for (label, _), p in zip(outputs, outs):
+        if p is not None:
+            check_output(p, label)
+    return outs
 
 
 @contextmanager
@@ -159,6 +247,17 @@ def _short(err: BaseException) -> str:
 def load_heights(path) -> np.ndarray:
     """Read a 2D .npy height map (float, >= 0, 0 = street) as float64; checks its values."""
     p = input_file(path, "height map")
+    if p.suffix.lower() == ".json" and p.with_suffix(".npy").is_file():
+        try:
+            head = p.read_text(errors="replace")[:4096]
+        except OSError:
+            head = ""
+        if '"repro-map/' in head:
+            raise ReproError(f"{str(p)!r} is the sidecar of the map {str(p.with_suffix('.npy'))!r}; give the heights: "
+                             f"--heights {str(p.with_suffix('.npy'))}")
+    if p.suffix.lower() in (".tif", ".tiff", ".geojson", ".gpkg", ".shp", ".pbf", ".json"):
+        raise ReproError(f"{str(p)!r} is not a .npy height map; turn real data into one with 'repro import {p} --out "
+                         f"{p.with_suffix('.npy').name}'")
     if p.suffix.lower() != ".npy":
         raise ReproError(
             f"{str(p)!r} is not a .npy height map; convert a footprint mask with 'repro map --source masks:{p}'"

@@ -13,14 +13,14 @@ domain units: the command line, the API and the tiles all call it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from repro.base.checks import as_heights
 from repro.base.errors import ReproError
-from repro.base.files import check_output, load_heights, save_json, save_npy
+from repro.base.files import check_outputs, load_heights, save_json, save_npy, sha256_file
 from repro.geodata import cities
 from repro.geodata.georef import write_heights_tif
 from repro.geodata.metric import DEFAULT_MOUNT_M, MapMeta, bundle_units, load_meta, sidecar_path, to_metres, to_units
@@ -70,7 +70,8 @@ class MapBundle:
 
     @classmethod
     def read(cls, path) -> "MapBundle":
-        """The bundle at ``path`` (a heights ``.npy``; its sidecar ``.json`` beside it, if any)."""
+        """The bundle at ``path`` (a heights ``.npy``; its sidecar ``.json`` beside it, if any),
+        the sidecar verified against the heights (:func:`repro.geodata.metric.load_meta`)."""
         h = load_heights(path)
         return cls(h, load_meta(path, h.shape), path)
 
@@ -87,9 +88,10 @@ class MapBundle:
         """Write the bundle: ``path`` (heights in domain units, float32 ``.npy``) and its sidecar
         beside it (``city.npy`` -> ``city.json``), each to a temporary name and renamed, the
         sidecar last; with ``geotiff``, the heights in metres as a GeoTIFF too. Returns the paths."""
-        out = check_output(path)
-        if out.suffix.lower() != ".npy":
+        if Path(path).suffix.lower() != ".npy":
             raise ReproError(f"--out {str(path)!r} must end in .npy (the heights; the sidecar goes beside it as .json)")
+        out, _, _ = check_outputs([("--out", path), ("the sidecar of --out", sidecar_path(path)),
+                                   ("--geotiff", geotiff)], self.input_files(read_back=False))
         units = self._units32 if self._units32 is not None else self.heights.astype(np.float32)
         written = []
         try:
@@ -97,6 +99,7 @@ class MapBundle:
             written.append(out)
             if self.meta is not None:
                 side = sidecar_path(out)
+                self.meta = replace(self.meta, heights_sha256=sha256_file(out))
                 save_json(side, self.meta.to_dict())
                 written.append(side)
             if geotiff is not None:
@@ -108,6 +111,19 @@ class MapBundle:
             raise
         self.path = out
         return written
+
+    def input_files(self, read_back: bool = True) -> list[tuple[str, str]]:
+        """The files this bundle was made from, as (label, path): the ``.npy`` it was read from and
+        its sidecar (``read_back``), the import's source and DTM. Nothing may be written over them
+        (:func:`repro.base.files.check_outputs`)."""
+        out = []
+        if read_back and self.path is not None:
+            out += [("the map (--heights)", str(self.path)), ("the map's sidecar", str(sidecar_path(self.path)))]
+        src = self.facts.get("input_paths", {}) if isinstance(self.facts, dict) else {}
+        for label, key in (("the import's source", "source"), ("the import's --dtm", "dtm")):
+            if src.get(key):
+                out.append((label, str(src[key])))
+        return out
 
     # -- what it is ---------------------------------------------------------------------------
 
@@ -146,6 +162,19 @@ class MapBundle:
         """Obstacle tops in metres above the ground (a metric map)."""
         self._need_metric("heights in metres")
         return to_metres(self.heights, self.meta)
+
+    @property
+    def digest(self) -> str:
+        """The SHA-256 of the heights as their ``.npy`` holds them: the sidecar's (verified when
+        read), else that of the bytes :meth:`write` would save (an import or a bundle made in memory)."""
+        if self.meta is not None and self.meta.heights_sha256 and self.path is not None:
+            return self.meta.heights_sha256
+        import hashlib
+        import io
+
+        buf = io.BytesIO()
+        np.save(buf, self._units32 if self._units32 is not None else self.heights.astype(np.float32))
+        return hashlib.sha256(buf.getvalue()).hexdigest()
 
     @property
     def label(self) -> str:
@@ -230,6 +259,14 @@ class MapBundle:
                                  "writes one); on a plain map give --max-range in cells")
             return float(to_units(metres, self.meta))
         if cells is not None:
+            if self.meta is not None:
+                import warnings
+
+                from repro.base.errors import ReproWarning
+
+                warnings.warn(f"--max-range {float(cells):g} is in cells: {float(cells) * self.meta.cell_m:g} m on "
+                              f"{self.label} ({self.meta.cell_m:g} m cells); on a map in metres give --max-range-m",
+                              ReproWarning, stacklevel=3)
             return float(cells) / max(int(self.shape[0]), int(self.shape[1]))  # cells x dx, dx = 1 / max(M, N)
         return fp.get("max_range")
 
@@ -246,7 +283,7 @@ def read_map(path) -> MapBundle:
 
 def import_map(source, *, bbox=None, cell_m: float | None = None, height_column: str | None = None,
                layer: str | None = None, dtm=None, storey_m: float = 3.0, default_height_m: float = 9.0,
-               top_m: float | None = None, crs: str | None = None) -> MapBundle:
+               top_m: float | None = None, crs: str | None = None, band: int | None = None) -> MapBundle:
     """A real city as a map bundle, in memory (write it with :meth:`MapBundle.write`).
 
     ``source``: an OSM extract (``.osm.pbf``), footprints (GeoJSON, GeoPackage, Shapefile; heights
@@ -255,12 +292,18 @@ def import_map(source, *, bbox=None, cell_m: float | None = None, height_column:
     degrees. ``cell_m``: the cell size in metres (default 2 for footprints, a raster's own).
     ``top_m``: the top of the space to cover (default: the tallest building, rounded up to a metre).
     ``crs``: the metric CRS to grid in (default: the input's if projected in metres, else UTM).
+    ``band``: a surface model's band (1-based; needed when the raster has more than one).
+    Every default or repair the import applied is a line of ``bundle.meta.assumptions`` (and a
+    count in ``bundle.meta.counts``); ``repro import`` prints them under its summary.
     The options are ``repro import``'s.
     """
     heights_m, facts = cities.import_map(str(source), bbox=bbox, cell_m=cell_m, height_column=height_column,
                                          layer=layer, dtm=None if dtm is None else str(dtm), storey_m=storey_m,
-                                         default_height_m=default_height_m, crs=crs)
+                                         default_height_m=default_height_m, crs=crs, **({'band': band} if band is not None else {}))  # TEMPBAND
+    facts["input_paths"] = {"source": str(cities.resolve_source(str(source))),
+                            "dtm": None if dtm is None else str(dtm)}  # (not in the sidecar: local paths)
     meta = cities.bundle_meta(heights_m, facts, top_m)
+    meta = replace(meta, assumptions=list(facts.get("assumptions", [])), counts=dict(facts.get("counts", {})))
     if not np.any(np.minimum(heights_m, meta.top_m) <= 0):
         raise ReproError("the imported map has no ground cell (every cell under a building or surface); choose a larger "
                          "--bbox")

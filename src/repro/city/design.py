@@ -27,7 +27,7 @@ import numpy as np
 
 from repro.base.checks import is_number
 from repro.base.errors import ReproError, ReproWarning
-from repro.base.files import input_file, load_sensors, save_json
+from repro.base.files import check_outputs, input_file, load_sensors, save_json
 from repro.base.progress import Progress
 from repro.city.bundle import MapBundle, Setup
 from repro.engine import objective as cv
@@ -89,8 +89,8 @@ def metric_block(bundle: MapBundle, setup: Setup, free_volume: float, fractions,
         return None
     out = metric_summary(bundle.meta, free_volume, fractions, setup.sensor_height, setup.top)
     out["clipped_to_top_cells"] = int(setup.clipped)
-    if setup.max_range is not None:
-        out["max_range_m"] = round(float(setup.max_range * bundle.meta.m_per_unit), 4)
+    out["max_range_m"] = (None if setup.max_range is None  # stated either way: None is no range
+                          else round(float(setup.max_range * bundle.meta.m_per_unit), 4))
     out["ceiling_m3"] = [out["free_volume_m3"] * float(v) for v in ceiling]
     return out
 
@@ -299,6 +299,7 @@ class PlacementResult:
         """Write the result by the file's extension (or ``driver``: ``json``, ``geojson``,
         ``gpkg``, ``csv``): ``.json`` the whole result as ``repro place --out`` writes it, the
         others the sensor table for GIS (:func:`repro.geodata.georef.write_sensors`)."""
+        check_outputs([("the output", path)], self.bundle.input_files())
         fmt = (driver or "").lower() or ("json" if Path(path).suffix.lower() == ".json" else None)
         if fmt == "json":
             save_json(path, self.to_dict())
@@ -688,9 +689,12 @@ class Raster:
     descriptions: list
     nodata: float = float("nan")
     meta: object = None
+    bundle: object = None  #: the map it lies on (its files are never written over)
 
     def to_geotiff(self, path) -> Path:
         """Write a GeoTIFF (DEFLATE, tiled when large; band descriptions as GDAL's)."""
+        if self.bundle is not None:
+            check_outputs([("the raster", path)], self.bundle.input_files())
         return georef.write_raster(path, self.array, self.meta, self.descriptions, self.nodata)
 
 
@@ -727,7 +731,7 @@ class CoverageResult:
         desc = [f"fraction of the column's free space seen by >= {i} sensor{'s' if i > 1 else ''}" for i in range(1, k + 1)]
         desc.append(f"sensors that see {pedestrian_m:g} m above the surface")
         return Raster(np.concatenate([bands, counts.astype(np.float32)[None]]).astype(np.float32), b.transform, b.crs,
-                      desc, meta=b.meta)
+                      desc, meta=b.meta, bundle=b)
 
 
 def _mount_of_column(mount_m: np.ndarray, bundle: MapBundle, heights, cells):
@@ -893,7 +897,7 @@ class ViewshedResult:
         gm = np.asarray(self.g, dtype=np.float64) * b.meta.m_per_unit
         gm[~np.isfinite(gm)] = np.nan  # out of range: nodata
         desc = [f"lowest visible height (m above street level) from sensor {self.sensor[0]},{self.sensor[1]}"]
-        return Raster(gm[None].astype(np.float32), b.transform, b.crs, desc, meta=b.meta)
+        return Raster(gm[None].astype(np.float32), b.transform, b.crs, desc, meta=b.meta, bundle=b)
 
 
 def viewshed(city, sensor, *, model: str = "sweep", sensor_height=None, top=None, mount_m=None, top_m=None,

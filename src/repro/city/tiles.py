@@ -51,11 +51,11 @@ from repro.engine import objective as cv
 from repro.geodata.metric import volume_m3
 from repro.placement.problem import Problem, place
 
-__all__ = ["PLAN_FORMAT", "TILE_FORMAT", "plan_tiles", "halo_cells", "crop_map", "run_tile", "merge_tiles", "make_plan", "resolve",
+__all__ = ["PLAN_FORMAT", "TILE_FORMAT", "plan_tiles", "halo_cells", "crop_map", "run_tile", "merge_tiles", "make_plan", "resolve", "load_plan", "plan_digest", "tile_digest", "result_digest",
            "place_tile", "merge"]
 
-PLAN_FORMAT = "repro-tiles/1"
-TILE_FORMAT = "repro-tile/1"
+PLAN_FORMAT = "repro-tiles/2"
+TILE_FORMAT = "repro-tile/2"
 #: the parameters every tile and the merge must share (a tile placed with others is refused)
 SHARED = ("k", "weights", "target", "tile_target", "target_of", "eps", "seed", "method", "mount", "top", "max_range",
           "candidates", "fixed")
@@ -115,22 +115,72 @@ def _digest(obj) -> str:
 
 
 def load_plan(path) -> dict:
+    """A tile plan read back and verified: its structure, its digest against its content, and its
+    tiles against the ones :func:`plan_tiles` makes for its map, tile size and halo (cores that
+    partition the map, each crop its core grown by the halo the range needs, clipped to the map).
+    A damaged or edited plan is a one-line error naming the file and what disagrees."""
     plan = load_json(path, "tile plan")
+    name = repr(str(path))
     if not isinstance(plan, dict) or plan.get("format") != PLAN_FORMAT or not isinstance(plan.get("tiles"), list):
-        raise ReproError(f"{str(path)!r} is not a tile plan ({PLAN_FORMAT}); write one with repro tiles plan")
+        raise ReproError(f"{name} is not a tile plan ({PLAN_FORMAT}); write one with repro tiles plan")
 
     def ints(v, n):
         return isinstance(v, list) and len(v) == n and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
 
+    def num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
     m = plan.get("map")
     ok = (isinstance(m, dict) and ints(m.get("shape"), 2) and isinstance(plan.get("digest"), str)
-          and all(isinstance(plan.get(key), (int, float)) for key in ("max_range_m", "tile_m", "tile_cells", "halo_cells"))
+          and isinstance(m.get("heights_sha256"), str) and num(m.get("cell_m"))
+          and all(num(plan.get(key)) for key in ("max_range_m", "tile_m", "tile_cells", "halo_cells"))
+          and isinstance(plan.get("tile_cells"), int) and isinstance(plan.get("halo_cells"), int)
           and plan["tiles"] and all(isinstance(t, dict) and ints(t.get("core"), 4) and ints(t.get("crop"), 4)
-                                    for t in plan["tiles"]))
+                                    and isinstance(t.get("index"), int) for t in plan["tiles"]))
     if not ok:
-        raise ReproError(f"the tile plan {str(path)!r} is damaged (its map, sizes, digest or tiles' boxes); write it again "
+        raise ReproError(f"the tile plan {name} is damaged (its map, sizes, digest or tiles' boxes); write it again "
                          "with repro tiles plan")
+    again = "; write it again with repro tiles plan"
+    if plan_digest(plan) != plan["digest"]:
+        raise ReproError(f"the tile plan {name} was changed after repro tiles plan wrote it (its digest does not match "
+                         f"its map, sizes and tiles){again}")
+    shape = tuple(m["shape"])
+    if plan["tile_cells"] < 1 or m["cell_m"] <= 0 or plan["max_range_m"] <= 0:
+        raise ReproError(f"the tile plan {name} has a tile of {plan['tile_cells']} cells, cells of {m['cell_m']:g} m or "
+                         f"a range of {plan['max_range_m']:g} m{again}")
+    halo = halo_cells(plan["max_range_m"] / m["cell_m"])
+    if plan["halo_cells"] != halo:
+        raise ReproError(f"the tile plan {name} has a halo of {plan['halo_cells']} cells, but a {plan['max_range_m']:g} m "
+                         f"range on {m['cell_m']:g} m cells needs {halo}{again}")
+    want = plan_tiles(shape, plan["tile_cells"], halo)
+    if len(want) != len(plan["tiles"]):
+        raise ReproError(f"the tile plan {name} has {len(plan['tiles'])} tiles, but its {shape[0]} x {shape[1]} map in "
+                         f"tiles of {plan['tile_cells']} cells has {len(want)}{again}")
+    for got, exp in zip(plan["tiles"], want):
+        if got.get("index") != exp["index"] or got["core"] != exp["core"] or got["crop"] != exp["crop"]:
+            what = ("index" if got.get("index") != exp["index"] else "core" if got["core"] != exp["core"] else
+                    "crop (the core with a halo of the range, clipped to the map)")
+            raise ReproError(f"the tile plan {name}: tile {exp['index']} has the {what} {got.get(what.split()[0])}, not "
+                             f"{exp[what.split()[0]]}{again}")
     return plan
+
+
+def plan_digest(plan: dict) -> str:
+    """The digest of a plan: its map's digest, shape and cell size, its tile size, range and halo,
+    and every tile's core and crop."""
+    m = plan.get("map") or {}
+    return _digest([m.get("heights_sha256"), m.get("shape"), m.get("cell_m"), plan.get("tile_m"),
+                    plan.get("tile_cells"), plan.get("max_range_m"), plan.get("halo_cells"), plan.get("tiles")])
+
+
+def tile_digest(plan: dict, index: int) -> str:
+    """The digest of tile ``index`` of ``plan``: the plan's digest and the tile's core and crop."""
+    return _digest([plan["digest"], plan["tiles"][index]])
+
+
+def result_digest(t: dict) -> str:
+    """The digest of a tile result's content (every field but ``digest``)."""
+    return _digest({k: v for k, v in t.items() if k != "digest"})
 
 
 def _tile_result_ok(t) -> bool:
@@ -138,6 +188,42 @@ def _tile_result_ok(t) -> bool:
     return (isinstance(t, dict) and t.get("format") == TILE_FORMAT and isinstance(t.get("tile"), int)
             and isinstance(t.get("sensors"), list) and isinstance(t.get("ceiling_units3"), list)
             and isinstance(t.get("n_candidates"), int) and isinstance(t.get("timings"), dict))
+
+
+def _check_tile_result(t, name: str, plan: dict, plan_path, shared: dict, allowed: np.ndarray) -> None:
+    """A tile result read back, verified before the merge trusts it: its own fields, its digest
+    against its content (edited since repro tiles place wrote it), its plan, its tile's place in
+    the plan, its options, and every sensor on a cell of its crop where a sensor may stand."""
+    again = "; place it again with repro tiles place"
+    if not _tile_result_ok(t):
+        raise ReproError(f"{name} is not a tile result ({TILE_FORMAT}); place it with repro tiles place")
+    if t.get("digest") != result_digest(t):
+        raise ReproError(f"{name} was changed after repro tiles place wrote it (its digest does not match its "
+                         f"content){again}")
+    if t.get("plan") != plan["digest"]:
+        raise ReproError(f"{name} was placed on another plan than {str(plan_path) if plan_path else 'this one'!r}{again}")
+    i = t["tile"]
+    if not 0 <= i < len(plan["tiles"]):
+        raise ReproError(f"{name} is tile {i}, which the plan does not have (tiles 0..{len(plan['tiles']) - 1}){again}")
+    box = plan["tiles"][i]
+    if t.get("core") != box["core"] or t.get("crop") != box["crop"] or t.get("tile_digest") != tile_digest(plan, i):
+        raise ReproError(f"{name} does not hold tile {i} of the plan (its core, crop or tile digest differ from the "
+                         f"plan's){again}")
+    if t.get("parameters") != shared:
+        diff = sorted(key for key in SHARED if (t.get("parameters") or {}).get(key) != shared[key])
+        raise ReproError(f"{name} was placed with other options ({', '.join(diff)}) than this merge; place "
+                         "it again with the same options")
+    r0, r1, c0, c1 = box["crop"]
+    for j, s in enumerate(t["sensors"]):
+        if not (isinstance(s, list) and len(s) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in s)):
+            raise ReproError(f"{name}: sensor {j + 1} is not a [row, col] pair of integers{again}")
+        r, c = s
+        if not (r0 <= r < r1 and c0 <= c < c1):
+            raise ReproError(f"{name}: sensor {j + 1} at row {r}, col {c} lies outside its tile's crop "
+                             f"(rows {r0}..{r1 - 1}, cols {c0}..{c1 - 1}){again}")
+        if not allowed[r, c]:
+            raise ReproError(f"{name}: sensor {j + 1} at row {r}, col {c} stands where no sensor may (a building, or "
+                             f"off --candidates){again}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -294,10 +380,11 @@ def make_plan(bundle: MapBundle, tile_m: float = 1000.0, max_range_m: float | No
     tile_cells = max(1, int(round(tile_m / meta.cell_m)))
     tiles = plan_tiles(bundle.shape, tile_cells, halo)
     plan = {"format": PLAN_FORMAT, "map": {"path": str(bundle.path) if bundle.path else None,
-                                           "shape": list(bundle.shape), "cell_m": meta.cell_m, "crs": meta.crs},
+                                           "shape": list(bundle.shape), "cell_m": meta.cell_m, "crs": meta.crs,
+                                           "heights_sha256": bundle.digest},
             "tile_m": tile_m, "tile_cells": tile_cells, "max_range_m": max_range_m, "halo_cells": halo,
             "tiles": tiles}
-    plan["digest"] = _digest([list(bundle.shape), tile_cells, halo, tiles])
+    plan["digest"] = plan_digest(plan)
     return plan
 
 
@@ -348,6 +435,9 @@ def _check_plan(plan: dict, bundle: MapBundle, max_range_m: float, plan_path=Non
     if list(bundle.shape) != plan["map"]["shape"]:
         raise ReproError(f"the plan {name} is for a {plan['map']['shape'][0]} x {plan['map']['shape'][1]} map "
                          f"but {bundle.label} is {bundle.shape[0]} x {bundle.shape[1]}; plan it again")
+    if plan["map"].get("heights_sha256") != bundle.digest:
+        raise ReproError(f"the plan {name} was made for another map than {bundle.label} (the heights' SHA-256 differs); "
+                         "give the plan's map as --heights, or plan this map again")
     if not math.isclose(plan["max_range_m"], max_range_m):
         raise ReproError(f"the plan's halo is for a {plan['max_range_m']:g} m range, not --max-range-m "
                          f"{max_range_m:g}; plan it again with that range")
@@ -369,7 +459,9 @@ def place_tile(bundle: MapBundle, plan: dict, tile: int, *, progress=None, plan_
                        seed=sh["seed"], method=sh["method"], where=s["where"], mask=s["mask"], fixed=s["fixed"],
                        max_table_gib=s["max_memory_gib"], progress=prog)
     out["plan"] = plan["digest"]
+    out["tile_digest"] = tile_digest(plan, tile)
     out["parameters"] = sh
+    out["digest"] = result_digest(json.loads(json.dumps(out)))  # as the JSON file holds it
     return out
 
 
@@ -379,21 +471,20 @@ def merge(bundle: MapBundle, plan: dict, tile_results, *, progress=None, plan_pa
     s = resolve(bundle, **options)
     _check_plan(plan, bundle, options["max_range_m"], plan_path)
     shared = json.loads(json.dumps(s["shared"]))  # as a tile's JSON holds it
-    found = {}
+    found, names = {}, {}
+    allowed = _allowed(s["setup"].heights, s["where"], s["mask"])
+    if s["fixed"] is not None and len(s["fixed"]):
+        allowed = allowed.copy()
+        allowed[s["fixed"][:, 0], s["fixed"][:, 1]] = True
     for item in tile_results:
         path = item if isinstance(item, (str, Path)) else None
-        t = load_json(path, "tile result") if path is not None else item
+        t = load_json(path, "tile result") if path is not None else json.loads(json.dumps(item))
         name = repr(str(path)) if path is not None else f"tile result {t.get('tile') if isinstance(t, dict) else '?'}"
-        if not _tile_result_ok(t):
-            raise ReproError(f"{name} is not a tile result ({TILE_FORMAT}); place it with repro tiles place")
-        if t.get("plan") != plan["digest"]:
-            raise ReproError(f"{name} was placed on another plan than {str(plan_path) if plan_path else 'this one'!r}; "
-                             "place it again")
-        if t.get("parameters") != shared:
-            diff = sorted(key for key in SHARED if (t.get("parameters") or {}).get(key) != shared[key])
-            raise ReproError(f"{name} was placed with other options ({', '.join(diff)}) than this merge; place "
-                             "it again with the same options")
-        found[t["tile"]] = t
+        _check_tile_result(t, name, plan, plan_path, shared, allowed)
+        if t["tile"] in found:
+            raise ReproError(f"{name} and {names[t['tile']]} are both results of tile {t['tile']}; give each tile's "
+                             "result once")
+        found[t["tile"]], names[t["tile"]] = t, name
     missing = sorted(set(range(len(plan["tiles"]))) - set(found))
     if missing:
         raise ReproError(f"tile result(s) {', '.join(map(str, missing[:5]))}{' ...' if len(missing) > 5 else ''} missing "

@@ -21,12 +21,14 @@ Cells: row ``r``, column ``c`` of an (M, N) map covers ``x`` in ``[c0 + c a, c0 
 from __future__ import annotations
 
 import csv
+import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from repro.base.errors import ReproError
+from repro.base.errors import ReproError, ReproWarning, one_line
 from repro.base.files import input_file, load_sensors
 from repro.geodata.metric import MapMeta
 from repro.base.checks import is_integral
@@ -95,10 +97,46 @@ def _read_vector(p: Path, what: str, meta: MapMeta):
     return read_vector_frame(p, what, meta).geometry
 
 
-def read_vector_frame(p: Path, what: str, meta: MapMeta):
-    """The features of a vector file with a non-empty geometry, as a GeoDataFrame in the map's CRS
-    (GeoJSON without a ``crs`` member is CRS84, as RFC 7946 says), multi-part geometries split into
-    their parts, each part keeping its feature's attributes."""
+def _plural(n: int, one: str, many: str | None = None) -> str:
+    return f"{n} {one if n == 1 else (many or one + 's')}"
+
+
+def _geojson_crs(p: Path, what: str):
+    """The CRS that a GeoJSON's (pre-RFC 7946) ``crs`` member names, checked with pyproj; None
+    when it has none (or is no JSON: the reader says why). GDAL reads a code it does not know as
+    WGS84 without a word; this refuses it instead."""
+    import pyproj
+
+    try:
+        obj = json.loads(p.read_text(encoding="utf-8-sig"))
+    except Exception:  # noqa: BLE001 - not JSON, not UTF-8, too deep: gpd.read_file gives the error
+        return None
+    if not isinstance(obj, dict) or obj.get("crs") is None:
+        return None
+    c = obj["crs"]
+    props = c.get("properties") if isinstance(c, dict) and isinstance(c.get("properties"), dict) else {}
+    kind = c.get("type") if isinstance(c, dict) else None
+    name = None
+    if kind == "name" and isinstance(props.get("name"), str):
+        name = props["name"].strip()
+    elif kind == "EPSG" and is_integral(props.get("code")):
+        name = f"EPSG:{int(props['code'])}"
+    example = '{"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32635"}}'
+    if not name:
+        raise ReproError(f"{what} {str(p)!r} has a 'crs' member that names no CRS "
+                         f"({one_line(json.dumps(c))[:80]}); name one, e.g. {example}, or remove it (the file is "
+                         "then lon/lat, CRS84)")
+    try:
+        return pyproj.CRS.from_user_input(name)
+    except Exception:  # noqa: BLE001 - pyproj.exceptions.CRSError
+        raise ReproError(f"{what} {str(p)!r} names the CRS {name[:80]!r} in its 'crs' member, which is not a CRS "
+                         f"pyproj knows; name a known one, e.g. {example}, or remove the member (the file is then "
+                         "lon/lat, CRS84)") from None
+
+
+def _vector_file(p: Path, what: str):
+    """(the file's features as read, the CRS they are in (None: none), a bool per feature: its
+    geometry was repaired on reading (an unclosed ring closed))."""
     import geopandas as gpd
     import pyproj
 
@@ -111,38 +149,162 @@ def read_vector_frame(p: Path, what: str, meta: MapMeta):
     if len(layers) > 1:
         raise ReproError(f"{what} {str(p)!r} has {len(layers)} layers ({', '.join(layers)[:120]}); give a file with "
                          f"one layer, e.g. ogr2ogr out{p.suffix} {p.name} {layers[0]}")
+    declared = _geojson_crs(p, what) if p.suffix.lower() in (".geojson", ".json") else None
     try:
-        df = gpd.read_file(p)
-    except Exception as err:  # noqa: BLE001 - pyogrio / fiona raise their own error types
+        with warnings.catch_warnings():
+            # GDAL's "Non closed ring detected ..." and numpy's "invalid value" for a NaN vertex: the
+            # geometries are repaired or dropped below, with a warning of ours
+            warnings.simplefilter("ignore", RuntimeWarning)
+            df = gpd.read_file(p, engine="pyogrio", on_invalid="ignore")
+    except Exception as err:  # noqa: BLE001 - pyogrio raises its own error types
         raise ReproError(f"cannot read {what} {str(p)!r} as a vector file ({_short(err)}); give a GeoJSON, "
                          "GeoPackage or Shapefile") from None
     if not isinstance(df, gpd.GeoDataFrame) or df._geometry_column_name not in df.columns:
-        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs()))  # a table with no geometry column
+        return None, None, None
+    fixed = np.zeros(len(df), dtype=bool)
+    missing = np.asarray(df.geometry.isna())
+    if missing.any():  # null geometries, or ones shapely could not build (an unclosed ring): which?
+        import shapely
+        from pyogrio.raw import read as raw_read
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                wkb = raw_read(p, columns=[], read_geometry=True)[2]
+        except Exception:  # noqa: BLE001 - read once already: leave the geometries as they are
+            wkb = None
+        if wkb is not None and len(wkb) == len(df):
+            redo = np.flatnonzero(missing & np.array([w is not None for w in wkb], dtype=bool))
+            if len(redo):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    again = shapely.from_wkb(np.asarray([wkb[i] for i in redo], dtype=object), on_invalid="fix")
+                ok = np.array([g is not None for g in again], dtype=bool)
+                if (~ok).any():
+                    warnings.warn(f"{what} {str(p)!r}: {_plural(int((~ok).sum()), 'feature')} with a geometry that "
+                                  "cannot be read or repaired dropped", ReproWarning, stacklevel=4)
+                if ok.any():
+                    geom = df.geometry.to_numpy().copy()
+                    geom[redo[ok]] = again[ok]
+                    df = df.copy()
+                    df[df.geometry.name] = gpd.GeoSeries(geom, index=df.index, crs=df.crs)
+                    fixed[redo[ok]] = True
     crs = df.crs
+    if declared is not None and crs is None:
+        crs = declared
     if crs is None and p.suffix.lower() in (".geojson", ".json"):
         crs = pyproj.CRS.from_user_input("OGC:CRS84")
-    return frame_in_map_crs(df, meta, what, repr(str(p)), crs, f"e.g. ogr2ogr -a_srs EPSG:XXXX out{p.suffix} {p.name}")
+    return df, crs, fixed
+
+
+def read_vector_frame(p: Path, what: str, meta: MapMeta):
+    """The features of a vector file with a non-empty geometry, as a GeoDataFrame in the map's CRS
+    (GeoJSON without a ``crs`` member is CRS84, as RFC 7946 says; one that names a CRS pyproj does
+    not know is refused), multi-part geometries split into their parts, each part keeping its
+    feature's attributes. Invalid geometries are repaired and ones with non-finite coordinates
+    dropped, each with one :class:`ReproWarning` (see :func:`frame_in_map_crs`)."""
+    return _vector_parts(p, what, meta)[0]
+
+
+def _vector_parts(p: Path, what: str, meta: MapMeta):
+    """:func:`read_vector_frame`, and (the feature number of each part, the number of features
+    with a geometry, the CRS the file is in)."""
+    import geopandas as gpd
+
+    df, crs, fixed = _vector_file(p, what)
+    if df is None:  # a table with no geometry column
+        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs())), np.zeros(0, np.int64), 0, None
+    out, feat, n = _map_frame(df, meta, what, repr(str(p)), crs, f"e.g. ogr2ogr -a_srs EPSG:XXXX out{p.suffix} "
+                              f"{p.name}", fixed)
+    return out, feat, n, crs
 
 
 def frame_in_map_crs(df, meta: MapMeta, what: str, label: str, crs=None, fix: str = "with GeoDataFrame.set_crs"):
     """A GeoDataFrame's features with a non-empty geometry, reprojected to the map's CRS and split
     into single parts (each keeping its attributes). ``crs`` overrides the frame's (None: its own;
-    a frame without one is refused, as a file without one is)."""
-    import geopandas as gpd
+    a frame without one is refused, as a file without one is).
 
-    df = df[df.geometry.notna() & ~df.geometry.is_empty]
+    Features whose coordinates are not all finite (a NaN vertex; or beyond the reach of the map's
+    CRS) are dropped, invalid geometries (a self-intersecting polygon, ...) repaired with
+    ``shapely.make_valid`` (polygons stay polygons: collapsed parts are dropped), each with one
+    :class:`ReproWarning` that gives the count; if nothing is left, a :class:`ReproError`."""
+    return _map_frame(df, meta, what, label, crs, fix)[0]
+
+
+def _map_frame(df, meta: MapMeta, what: str, label: str, crs=None, fix: str = "with GeoDataFrame.set_crs",
+               fixed=None):
+    """:func:`frame_in_map_crs`, and (the feature number of each part, the number of features).
+    ``fixed``: a bool per row of ``df``, its geometry already repaired (counted with the rest)."""
+    import geopandas as gpd
+    import shapely
+
+    def empty():
+        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs())), np.zeros(0, np.int64), 0
+
+    fixed = np.zeros(len(df), dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    g0 = np.asarray(df.geometry.to_numpy(), dtype=object)
+    keep = ~(shapely.is_missing(g0) | shapely.is_empty(g0))  # not GeoSeries.notna: it warns about empties
+    df, fixed = df[keep], fixed[keep]
     if len(df) == 0:
-        return gpd.GeoDataFrame(geometry=gpd.GeoSeries([], crs=meta.pyproj_crs()))
+        return empty()
     crs = crs if crs is not None else df.crs
     if crs is None:
         raise ReproError(f"{what} {label} has no CRS; set one first, {fix}")
     try:
-        df = df.set_crs(crs, allow_override=True).to_crs(meta.pyproj_crs())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # numpy on NaN vertices: dropped below
+            df = df.set_crs(crs, allow_override=True).to_crs(meta.pyproj_crs())
     except Exception as err:  # noqa: BLE001 - pyproj cannot transform: a CRS it does not know, ...
         raise ReproError(f"cannot reproject {what} {label} to the map's CRS ({_short(err)}); check its "
                          "CRS") from None
-    df = df[df.geometry.notna() & ~df.geometry.is_empty]
-    return df.explode(index_parts=False).reset_index(drop=True) if len(df) else df
+    geoms = np.asarray(df.geometry.to_numpy(), dtype=object)
+    coords, idx = shapely.get_coordinates(geoms, return_index=True)
+    bad = np.zeros(len(geoms), dtype=bool)
+    bad[idx[~np.isfinite(coords).all(axis=1)]] = True
+    if bad.all():
+        raise ReproError(f"{what} {label}: every feature has non-finite coordinates (NaN or infinite, or beyond the "
+                         "reach of the map's CRS); fix its geometries")
+    if bad.any():
+        warnings.warn(f"{what} {label}: {_plural(int(bad.sum()), 'feature')} with non-finite coordinates (NaN or "
+                      "infinite, or beyond the reach of the map's CRS) dropped", ReproWarning, stacklevel=3)
+        df, geoms, fixed = df[~bad], geoms[~bad], fixed[~bad]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        invalid = ~shapely.is_valid(geoms)
+    repaired = invalid | fixed
+    if invalid.any():
+        area = np.isin(shapely.get_type_id(geoms), [3, 6])  # Polygon, MultiPolygon
+        new = geoms.copy()
+        i_area, i_other = np.flatnonzero(invalid & area), np.flatnonzero(invalid & ~area)
+        try:
+            if len(i_area):  # polygons stay polygons
+                new[i_area] = shapely.make_valid(geoms[i_area], method="structure", keep_collapsed=False)
+            if len(i_other):
+                new[i_other] = shapely.make_valid(geoms[i_other])
+        except Exception as err:  # noqa: BLE001 - GEOS
+            raise ReproError(f"{what} {label}: cannot repair its invalid geometries ({_short(err)}); fix them "
+                             "first, e.g. with shapely.make_valid") from None
+        df = df.copy()
+        df[df.geometry.name] = gpd.GeoSeries(new, index=df.index, crs=df.crs)
+        geoms = new
+    if repaired.any():
+        kinds = shapely.get_type_id(geoms[repaired])
+        noun = ("invalid polygon", "invalid polygons") if np.isin(kinds, [3, 6]).all() \
+            else ("invalid geometry", "invalid geometries")
+        warnings.warn(f"{what} {label}: {_plural(int(repaired.sum()), *noun)} repaired (make_valid)", ReproWarning,
+                      stacklevel=3)
+    left = ~shapely.is_empty(geoms)
+    if not left.any() and not repaired.any():
+        return empty()
+    if not left.any():
+        raise ReproError(f"{what} {label}: no geometry is left after repairing its invalid ones (they collapse to "
+                         "nothing); fix its geometries")
+    df = df[left]
+    n = len(df)
+    df = df.set_axis(np.arange(n))
+    df = df.explode(index_parts=False)
+    feat = np.asarray(df.index, dtype=np.int64)
+    return df.reset_index(drop=True), feat, n
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,7 +339,7 @@ def check_mask_array(a, shape, what: str = "--candidates", label: str = "") -> n
     elif a.dtype.kind in "iuf":
         ok = (a == 0) | (a == 1)  # NaN is neither
         if not ok.all():
-            bad = a[~ok].flat[0]
+            bad = a[~ok].flat[0].item()  # a Python number: 25, 0.5, nan (not np.float64(...))
             raise ReproError(f"{name} must hold only 0 and 1 (or True and False), found {bad!r}; "
                              "save the mask as a bool array")
         m = a != 0
@@ -191,8 +353,8 @@ def check_mask_array(a, shape, what: str = "--candidates", label: str = "") -> n
 
 
 def _mask_tif(p: Path, shape, meta, what: str) -> np.ndarray:
-    import warnings
-
+    """Band 1 of a one-band raster: 0 and 1 only (nodata and NaN count as 0), as strict as a .npy
+    mask; checked on the raster's own values, before any reprojection."""
     import rasterio
     from rasterio.enums import Resampling
     from rasterio.errors import NotGeoreferencedWarning
@@ -204,6 +366,9 @@ def _mask_tif(p: Path, shape, meta, what: str) -> np.ndarray:
             with rasterio.open(p) as src:
                 if src.count < 1:
                     raise ReproError(f"{what} {str(p)!r} has no band; give a raster with the mask in band 1")
+                if src.count > 1:
+                    raise ReproError(f"{what} {str(p)!r} has {src.count} bands; a mask has one: give a one-band "
+                                     f"raster of 0 and 1 (e.g. gdal_translate -b 1 {p.name} mask{p.suffix})")
                 band = src.read(1, masked=True)
                 s_crs, s_tr = src.crs, src.transform
     except ReproError:
@@ -211,9 +376,17 @@ def _mask_tif(p: Path, shape, meta, what: str) -> np.ndarray:
     except Exception as err:  # noqa: BLE001 - RasterioIOError, CPLE_*, a damaged file
         raise ReproError(f"cannot read {what} {str(p)!r} as a raster ({_short(err)}); give a GeoTIFF") from None
     data = np.ma.getdata(band)
-    m = ~np.ma.getmaskarray(band) & (data != 0)
-    if data.dtype.kind == "f":
-        m &= ~np.isnan(data)  # NaN with no nodata value set: nodata all the same
+    valid = ~np.ma.getmaskarray(band)
+    if data.dtype.kind in "fc":
+        valid &= ~np.isnan(data)  # NaN with no nodata value set: nodata all the same
+    vals = data[valid]
+    ok = (vals == 0) | (vals == 1)
+    if not ok.all():
+        bad = vals[~ok].flat[0].item()
+        raise ReproError(f"{what} {str(p)!r} must hold only 0 and 1 in band 1 (nodata counts as 0), found {bad!r}; "
+                         f"write the mask as 0 and 1, e.g. gdal_calc.py -A {p.name} --calc=\"A>0\" --type=Byte "
+                         f"--outfile=mask{p.suffix}")
+    m = valid & (data == 1)
     same = m.shape == tuple(shape)
     if same and not _georef(meta):
         return m
@@ -244,10 +417,55 @@ def _mask_vector(p: Path, shape, meta, what: str) -> np.ndarray:
     if not _georef(meta):
         raise ReproError(f"{what} {str(p)!r} is a vector file; vector masks need {_GEO_HINT}; on a plain map give "
                          "a .npy mask")
-    g = _read_vector(p, what, meta)
+    df, feat, n, _ = _vector_parts(p, what, meta)
+    g = df.geometry
     if len(g) == 0:
         raise _nothing(p, what, " (it holds no geometry)")
-    return burn_geometries(g, shape, meta, what, repr(str(p)))
+    m = burn_geometries(g, shape, meta, what, repr(str(p)))
+    off = _features_off_map(g, feat, n, shape, meta)
+    if off:
+        warnings.warn(f"{off} of {_plural(n, 'feature')} of {what} {str(p)!r} lie outside the map (they select no "
+                      "cell of it)", ReproWarning, stacklevel=3)
+    return m
+
+
+def _features_off_map(g, feat, n: int, shape, meta: MapMeta) -> int:
+    """How many of the ``n`` features (``feat``: the feature of each part of ``g``) lie outside the
+    map: no part within the map's extent, and none that selects a cell (by the rules of
+    :func:`burn_geometries`). A feature wholly inside that covers no cell centre is not counted."""
+    import shapely
+    from affine import Affine
+    from rasterio.features import rasterize
+
+    if n == 0:
+        return 0
+    rows, cols = int(shape[0]), int(shape[1])
+    tr = meta.affine()
+
+    def xy(t, c, r):  # t * (c, r), written out (Affine's `*` is deprecated)
+        return t.a * c + t.b * r + t.c, t.d * c + t.e * r + t.f
+
+    extent = shapely.Polygon([xy(tr, 0, 0), xy(tr, cols, 0), xy(tr, cols, rows), xy(tr, 0, rows)])
+    shapely.prepare(extent)
+    geoms = np.asarray(g.to_numpy(), dtype=object)
+    area = np.isin(shapely.get_type_id(geoms), [3, 6])
+    on = shapely.within(geoms, extent)
+    inv = ~tr
+    for i in np.flatnonzero(~on & shapely.intersects(geoms, extent)):  # across the edge: burn it alone
+        x0, y0, x1, y1 = geoms[i].bounds
+        cs, rs = zip(*(xy(inv, x, y) for x in (x0, x1) for y in (y0, y1)))
+        c0, c1 = max(int(math.floor(min(cs))) - 1, 0), min(int(math.ceil(max(cs))) + 1, cols)
+        r0, r1 = max(int(math.floor(min(rs))) - 1, 0), min(int(math.ceil(max(rs))) + 1, rows)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        try:
+            on[i] = rasterize([(geoms[i], 1)], out_shape=(r1 - r0, c1 - c0), transform=Affine(tr.a, tr.b, xy(tr, c0, r0)[0], tr.d, tr.e, xy(tr, c0, r0)[1]),
+                              fill=0, all_touched=not area[i], dtype="uint8").any()
+        except Exception:  # noqa: BLE001 - burnt with the rest already: count it as on the map
+            on[i] = True
+    hit = np.zeros(n, dtype=bool)
+    hit[np.asarray(feat, dtype=np.int64)[on]] = True
+    return int(n - hit.sum())
 
 
 def burn_geometries(g, shape, meta: MapMeta, what: str = "--candidates", label: str = "") -> np.ndarray:
@@ -288,14 +506,23 @@ def read_mask(path, shape, meta: MapMeta | None = None, what: str = "--candidate
         The mask file, by its extension (case-insensitive):
 
         - ``.npy``: a 2D array of ``shape``, bool or numbers that are all 0 or 1;
-        - ``.tif`` / ``.tiff``: band 1, True where nonzero and not nodata (NaN counts as nodata).
-          A raster of ``shape`` on the map's grid (or on a plain map, or with no CRS) is taken as
-          it is; on a georeferenced map, a raster with a CRS on another grid is reprojected onto
-          the map's grid by nearest neighbour (each cell takes the pixel under its centre);
+        - ``.tif`` / ``.tiff``: a raster with one band, as strict as a ``.npy``: band 1 holds
+          only 0 and 1 (a byte raster of 0/1, or any number type), True where 1. Nodata pixels
+          are allowed and count as 0, and so do NaN pixels of a float raster whatever its nodata
+          value (NaN is no number: nodata all the same); any other value, and a raster of more
+          than one band, is refused. A raster of ``shape`` on the map's grid (or on a plain map,
+          or with no CRS) is taken as it is; on a georeferenced map, a raster with a CRS on
+          another grid is reprojected onto the map's grid by nearest neighbour (each cell takes
+          the pixel under its centre), its values checked before reprojection;
         - ``.geojson``, ``.json`` (a GeoJSON FeatureCollection), ``.gpkg``, ``.shp``: geometries,
-          reprojected to the map's CRS (GeoJSON without a ``crs`` is CRS84). Polygons select the
-          cells whose centres they contain; lines and points select every cell they touch.
-          Needs a georeferenced ``meta``.
+          reprojected to the map's CRS (GeoJSON without a ``crs`` is CRS84; one whose ``crs``
+          names a CRS pyproj does not know is refused). Polygons select the cells whose centres
+          they contain; lines and points select every cell they touch. Invalid geometries (a
+          self-intersecting polygon, an unclosed ring) are repaired with ``shapely.make_valid``
+          and ones with non-finite coordinates dropped, each with one :class:`ReproWarning`
+          giving the count; features that select no cell of the map (outside it) are counted
+          in a warning, and if none selects a cell the mask is refused. Needs a georeferenced
+          ``meta``.
     shape : (int, int)
         The map's (M, N) = (rows, cols).
     meta : MapMeta, optional
@@ -397,7 +624,7 @@ def _fixed_npy(p: Path, what: str):
     return _whole_pairs(_load_npy(p, what), p, what), None, 0
 
 
-def _fixed_csv(p: Path, meta, what: str):
+def _fixed_csv(p: Path, meta, what: str, shape=None):
     try:
         with open(p, newline="", encoding="utf-8-sig") as f:
             rows = list(csv.reader(f))
@@ -441,7 +668,19 @@ def _fixed_csv(p: Path, meta, what: str):
         return vals.astype(np.int64), None, 0
     if kind == "xy":
         x, y = vals[:, 0], vals[:, 1]
-        return cells_of_points(x, y, meta), ("x", "y", x, y), 0
+        return cells_of_points(x, y, meta), ("x", "y", x, y, "csv"), 0
+    not_deg = (np.abs(vals[:, 0]) > 180) | (np.abs(vals[:, 1]) > 90)
+    if not_deg.any():  # not degrees: x,y in metres under the names lon,lat?
+        k = int(np.argmax(not_deg))
+        hint = ""
+        if _all_on(cells_of_points(vals[:, 0], vals[:, 1], meta), shape if shape is not None else meta.shape):
+            hint = (" (these look like x,y in the map's CRS, in metres: as x,y every sensor stands on the map; name "
+                    "the columns x,y)")
+        elif not_deg.all():
+            hint = (" (these are no degrees: |lon| <= 180, |lat| <= 90; if they are x,y in the map's CRS, name the "
+                    "columns x,y)")
+        raise ReproError(f"{what} {str(p)!r}: sensor {k + 1} at lon={vals[k, 0]:g}, lat={vals[k, 1]:g} cannot be "
+                         f"projected to the map's CRS; check that the columns are lon,lat in degrees{hint}")
     from pyproj import Transformer
 
     try:
@@ -455,14 +694,15 @@ def _fixed_csv(p: Path, meta, what: str):
         k = int(np.argmax(bad))
         raise ReproError(f"{what} {str(p)!r}: sensor {k + 1} at lon={vals[k, 0]:g}, lat={vals[k, 1]:g} cannot be "
                          "projected to the map's CRS; check that the columns are lon,lat in degrees")
-    return cells_of_points(x, y, meta), ("lon", "lat", vals[:, 0], vals[:, 1]), 0
+    return cells_of_points(x, y, meta), ("lon", "lat", vals[:, 0], vals[:, 1], "csv"), 0
 
 
 def _fixed_vector(p: Path, meta, what: str):
     if not _georef(meta):
         raise ReproError(f"{what} {str(p)!r} is a vector file; sensors in map coordinates need {_GEO_HINT}; on a "
                          "plain map give a .json or .csv of row,col cells")
-    g = _read_vector(p, what, meta)
+    df, _, _, src_crs = _vector_parts(p, what, meta)
+    g = df.geometry
     if len(g) == 0:
         return np.zeros((0, 2), dtype=np.int64), None, 0
     kinds = np.asarray(g.geom_type)
@@ -471,7 +711,83 @@ def _fixed_vector(p: Path, meta, what: str):
         raise ReproError(f"{what} {str(p)!r} holds {', '.join(other)} features; fixed sensors are Point features "
                          "(one a sensor)")
     x, y = np.asarray(g.x, dtype=np.float64), np.asarray(g.y, dtype=np.float64)
-    return cells_of_points(x, y, meta), ("x", "y", x, y), 0
+    try:
+        same = src_crs is not None and meta.pyproj_crs().equals(src_crs, ignore_axis_order=True)
+    except Exception:  # noqa: BLE001 - pyproj: a CRS it cannot compare
+        same = False
+    return cells_of_points(x, y, meta), ("x", "y", x, y, "vector" if same else None), 0
+
+
+def _metre_map(meta) -> bool:
+    """Whether the map's CRS is projected, in metres, and its extent could not be read as degrees."""
+    try:
+        crs = meta.pyproj_crs()
+        units = {a.unit_name.lower() for a in crs.axis_info[:2]}
+    except Exception:  # noqa: BLE001 - pyproj
+        return False
+    if not crs.is_projected or not units <= {"metre", "meter", "m"}:
+        return False
+    m, n = (int(v) for v in meta.shape)
+    xs, ys = _corner_xy(meta, [0, 0, m, m], [0, n, 0, n])
+    return not (np.all(np.abs(xs) <= 180) and np.all(np.abs(ys) <= 90))
+
+
+def _corner_xy(meta, rows, cols):
+    """(x, y) of the corners (row, col) of cells, by the map's transform."""
+    t = meta.affine()
+    r, c = np.asarray(rows, dtype=np.float64), np.asarray(cols, dtype=np.float64)
+    return t.a * c + t.b * r + t.c, t.d * c + t.e * r + t.f
+
+
+def _lonlat_cells(lon, lat, meta):
+    """The cells under (lon, lat) in WGS84 degrees, or None where they cannot be projected."""
+    from pyproj import Transformer
+
+    try:
+        x, y = Transformer.from_crs("EPSG:4326", meta.pyproj_crs(), always_xy=True).transform(lon, lat)
+    except Exception:  # noqa: BLE001 - pyproj
+        return None
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        return None
+    return cells_of_points(x, y, meta)
+
+
+def _all_on(cells, shape) -> bool:
+    if cells is None or len(cells) == 0:
+        return False
+    m, n = int(shape[0]), int(shape[1])
+    return bool(np.all((cells[:, 0] >= 0) & (cells[:, 0] < m) & (cells[:, 1] >= 0) & (cells[:, 1] < n)))
+
+
+def _coords_hint(coords, shape, meta) -> str:
+    """A hint for sensors off the map whose coordinates look like another kind: x,y that look like
+    lon/lat degrees (or lat/lon, lat in x), lon,lat or x,y swapped. Empty when none fits."""
+    if coords is None or len(coords) < 5 or coords[4] is None or not _georef(meta):
+        return ""
+    a, b = np.asarray(coords[2], dtype=np.float64), np.asarray(coords[3], dtype=np.float64)
+    if not (np.isfinite(a).all() and np.isfinite(b).all()) or len(a) == 0:
+        return ""
+    csv_file = coords[4] == "csv"
+    if coords[0] == "lon":  # projected from lon,lat and off the map: lat and lon swapped?
+        if np.all(np.abs(a) <= 90) and _all_on(_lonlat_cells(b, a, meta), shape):
+            return ("(lon and lat look swapped: read the other way round every sensor stands on the map; swap the "
+                    "names of the columns)")
+        return ""
+    if not _metre_map(meta):
+        return ""
+    if np.all(np.abs(a) <= 180) and np.all(np.abs(b) <= 90):  # x,y in metres that look like degrees
+        fix = "name the columns lon,lat" if csv_file else "give the file the CRS EPSG:4326 (ogr2ogr -a_srs EPSG:4326)"
+        if not _all_on(_lonlat_cells(a, b, meta), shape) and np.all(np.abs(a) <= 90) \
+                and _all_on(_lonlat_cells(b, a, meta), shape):
+            how = "rename the column x to lat and y to lon" if csv_file else \
+                "swap x and y and give the file the CRS EPSG:4326"
+            return (f"(these look like lat/lon degrees with lat in x: as lon=y, lat=x every sensor stands on the map; "
+                    f"{how})")
+        return f"(these look like lon/lat degrees: {fix})"
+    if _all_on(cells_of_points(b, a, meta), shape):
+        return "(x and y look swapped: with x and y swapped every sensor stands on the map)"
+    return ""
 
 
 def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", return_index: bool = False):
@@ -494,7 +810,12 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
           reprojected to the map's CRS (GeoJSON without a ``crs`` is CRS84).
 
         Coordinates (x, y) stand on cell ``(floor(row'), floor(col'))``, ``(col', row') =
-        ~meta.affine() * (x, y)``; they need a georeferenced ``meta``.
+        ~meta.affine() * (x, y)``; they need a georeferenced ``meta``. Sensors off the map get a
+        hint where their coordinates look like another kind: ``x,y`` (or points in a file in the
+        map's CRS) that look like lon/lat degrees on a map in metres, or like lat/lon with lat
+        in x, or x and y swapped; ``lon,lat`` swapped. ``lon,lat`` values that are no degrees
+        (``|lon| > 180`` or ``|lat| > 90``) are refused, with a hint where they look like x,y.
+        Vector points are repaired or dropped as :func:`read_mask` says.
     shape : (int, int)
         The map's (M, N) = (rows, cols).
     meta : MapMeta, optional
@@ -525,23 +846,25 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
     elif ext == ".npy":
         cells, coords, repeats = _fixed_npy(p, what)
     elif ext == ".csv":
-        cells, coords, repeats = _fixed_csv(p, meta, what)
+        cells, coords, repeats = _fixed_csv(p, meta, what, shape)
     elif ext in (".geojson", ".gpkg", ".shp"):
         cells, coords, repeats = _fixed_vector(p, meta, what)
     else:
         raise ReproError(f"{what} {str(p)!r}: cannot tell the sensors' format from its extension ({ext or 'none'}); "
                          f"give one of {', '.join(FIXED_FORMATS)}")
-    kept, keep = cells_on_map(cells, shape, what, repr(str(p)), coords)
+    hint = "" if _all_on(np.asarray(cells).reshape(-1, 2), shape) else _coords_hint(coords, shape, meta)
+    kept, keep = cells_on_map(cells, shape, what, repr(str(p)), coords, hint)
     dropped = len(np.asarray(cells).reshape(-1, 2)) - len(keep) - repeats
     if return_index:
         return kept, int(max(dropped, 0)), keep
     return kept, int(max(dropped, 0))
 
 
-def cells_on_map(cells, shape, what: str, label: str, coords=None) -> tuple[np.ndarray, np.ndarray]:
+def cells_on_map(cells, shape, what: str, label: str, coords=None, hint: str = "") -> tuple[np.ndarray, np.ndarray]:
     """Sensors' cells checked: at least one, every one on the map (else a one-line error naming the
-    first off it, by its coordinates ``coords`` = (name_x, name_y, xs, ys) when given), each cell
-    once (its first occurrence). Returns (the cells kept, C-contiguous int64 (k, 2); their rows)."""
+    first off it, by its coordinates ``coords`` = (name_x, name_y, xs, ys) when given, and ending
+    with ``hint``), each cell once (its first occurrence). Returns (the cells kept, C-contiguous
+    int64 (k, 2); their rows)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(cells) == 0:
         raise ReproError(f"{what} {label} holds no sensor; give at least one [row, col] cell or point")
@@ -558,7 +881,8 @@ def cells_on_map(cells, shape, what: str, label: str, coords=None) -> tuple[np.n
         more = int(off.sum()) - 1
         raise ReproError(f"{what} {label}: sensor {k + 1} at {at} is off the {m} x {n} map"
                          f"{f' (and {more} more)' if more else ''}; every {'fixed ' if what == '--fixed' else ''}"
-                         f"sensor must stand on the map (rows 0..{m - 1}, columns 0..{n - 1})")
+                         f"sensor must stand on the map (rows 0..{m - 1}, columns 0..{n - 1})"
+                         f"{' ' + hint if hint else ''}")
     _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
     keep = np.sort(first)
     return np.ascontiguousarray(cells[keep]), keep

@@ -34,7 +34,11 @@ from repro.base.errors import ReproError
 __all__ = ["FORMAT", "DEFAULT_MOUNT_M", "PEDESTRIAN_M", "MapMeta", "sidecar_path", "load_meta", "bundle_units",
            "to_units", "to_metres", "volume_m3", "default_top_m", "cell_centres", "metric_summary"]
 
-FORMAT = "repro-map/1"
+FORMAT = "repro-map/2"
+#: Sidecars of earlier versions: they carry no digest of their heights and are refused.
+OLD_FORMATS = ("repro-map/1",)
+#: The cell sizes a sidecar (and an import) may state, in metres: 1 cm to 10 km.
+CELL_M_RANGE = (0.01, 10000.0)
 #: The default mount of a sensor above its ground on a metric map: a street pole (a camera, a
 #: small cell). The paper's model (and every plain map) mounts sensors at 0.
 DEFAULT_MOUNT_M = 4.0
@@ -57,6 +61,11 @@ class MapMeta:
     licence: str = ""
     n_buildings: int | None = None
     heights: dict = field(default_factory=dict)
+    #: every default or repair the import applied, one line each, and their counts
+    assumptions: list = field(default_factory=list)
+    counts: dict = field(default_factory=dict)
+    #: the SHA-256 of the heights ``.npy`` this sidecar was written with (checked when read back)
+    heights_sha256: str | None = None
     format: str = FORMAT
 
     @property
@@ -99,46 +108,118 @@ def _num(d: dict, key: str, where: str, positive: bool = True) -> float:
     return float(v)
 
 
-def load_meta(npy, shape: tuple[int, int] | None = None) -> MapMeta | None:
-    """The sidecar beside ``npy``, checked (and against the heights' ``shape`` if given); ``None``
-    when there is none (a plain map in domain units) or the JSON beside it is not a map sidecar."""
+def _rewrite(where: str) -> str:
+    return f"the map sidecar {where}"
+
+
+def load_meta(npy, shape: tuple[int, int] | None = None, verify: bool = True) -> MapMeta | None:
+    """The sidecar beside ``npy``, checked; ``None`` when there is none (a plain map in domain
+    units) or the JSON beside it is not a map sidecar (another format).
+
+    A sidecar is the tool's own file, so it is verified when read back: its ``shape`` against the
+    heights' ``shape`` (if given) and, with ``verify``, its ``heights_sha256`` against the bytes of
+    ``npy`` (another map's sidecar, or heights edited since the import, are refused); the
+    transform north-up (``b = d = 0``) with square cells of ``cell_m`` (``a = cell_m``, ``e =
+    -cell_m``); ``crs`` naming the CRS that ``crs_wkt`` holds; the numbers finite and plausible
+    (``cell_m`` in :data:`CELL_M_RANGE`). Each problem is one line naming the file and what disagrees."""
     p = sidecar_path(npy)
     if not p.is_file():
         return None
     try:
         d = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ReproError(f"the map sidecar {str(p)!r} is not readable JSON ({err}); rewrite it with repro import") from None
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
+        raise ReproError(f"the map sidecar {str(p)!r} is not readable JSON ({type(err).__name__}); rewrite it with "
+                         "repro import") from None
+    if not isinstance(d, dict) or not str(d.get("format", "")).startswith("repro-map/"):
         return None  # some other JSON with the same stem (a result file): not a sidecar
     where = repr(str(p))
+    fix = "; import the map again (repro import), which writes both files"
+    if d.get("format") in OLD_FORMATS:
+        raise ReproError(f"the map sidecar {where} is of an older version ({d['format']}, without a digest of its "
+                         f"heights, so it cannot be checked against {str(Path(npy).name)!r}){fix}")
+    if d.get("format") != FORMAT:
+        raise ReproError(f"the map sidecar {where} has format {str(d.get('format'))[:40]!r}, this version reads "
+                         f"{FORMAT}{fix}")
     sh = d.get("shape")
-    if not (isinstance(sh, list) and len(sh) == 2 and all(isinstance(v, int) and v > 0 for v in sh)):
-        raise ReproError(f"'shape' in the map sidecar {where} must be [rows, cols], got {sh!r}"[:200])
+    if not (isinstance(sh, list) and len(sh) == 2 and all(isinstance(v, int) and not isinstance(v, bool) and v > 0
+                                                          for v in sh)):
+        raise ReproError(f"'shape' in the map sidecar {where} must be [rows, cols], got {sh!r}"[:200] + fix)
     if shape is not None and tuple(sh) != tuple(shape):
         raise ReproError(f"the map sidecar {where} is for a {sh[0]} x {sh[1]} map but the heights are "
-                         f"{shape[0]} x {shape[1]}; import the map again (repro import) or remove the sidecar")
+                         f"{shape[0]} x {shape[1]}: another map's sidecar{fix}, or remove the sidecar")
+    digest = d.get("heights_sha256")
+    if not (isinstance(digest, str) and len(digest) == 64 and all(ch in "0123456789abcdef" for ch in digest)):
+        raise ReproError(f"'heights_sha256' in the map sidecar {where} must be the SHA-256 of its heights (64 hex "
+                         f"digits), got {str(digest)[:70]!r}{fix}")
+    if verify:
+        from repro.base.files import sha256_file
+
+        if sha256_file(npy) != digest:
+            raise ReproError(f"the heights {str(npy)!r} are not the ones the map sidecar {where} was written for (their "
+                             f"SHA-256 differs): another map's sidecar, or heights changed since the import{fix}; "
+                             "heights edited on purpose: write them with repro.MapBundle(heights, meta).write(path)")
+    cell = _num(d, "cell_m", where)
+    lo, hi = CELL_M_RANGE
+    if not lo <= cell <= hi:
+        raise ReproError(f"'cell_m' in the map sidecar {where} is {cell:g} m, outside {lo:g}..{hi:g} m{fix}")
+    top = _num(d, "top_m", where)
+    if top > 100000:
+        raise ReproError(f"'top_m' in the map sidecar {where} is {top:g} m, above 100 km{fix}")
     tr = d.get("transform")
     if tr is not None and not (isinstance(tr, list) and len(tr) == 6 and all(
-            isinstance(v, (int, float)) and math.isfinite(v) for v in tr)):
-        raise ReproError(f"'transform' in the map sidecar {where} must be 6 numbers [a, b, c, d, e, f], got {tr!r}"[:200])
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in tr)):
+        raise ReproError(f"'transform' in the map sidecar {where} must be 6 numbers [a, b, c, d, e, f], got {tr!r}"[:200]
+                         + fix)
+    if tr is not None:
+        a, b, _, dd, e, _ = (float(v) for v in tr)
+        tol = 1e-9 * cell
+        if b != 0 or dd != 0:
+            raise ReproError(f"'transform' in the map sidecar {where} is rotated or sheared (b = {b:g}, d = {dd:g}); a "
+                             f"map's grid is north-up (b = d = 0){fix}")
+        if abs(a - cell) > tol or abs(e + cell) > tol:
+            raise ReproError(f"'transform' in the map sidecar {where} has cells of {a:g} x {-e:g} m (a = {a:g}, e = "
+                             f"{e:g}) but 'cell_m' says {cell:g} m, north-up (a = cell_m, e = -cell_m){fix}")
     wkt = d.get("crs_wkt")
+    label = d.get("crs")
+    if (wkt is None) != (tr is None):
+        raise ReproError(f"the map sidecar {where} has {'a transform but no crs_wkt' if wkt is None else 'a crs_wkt but no transform'}; "
+                         f"a georeferenced map has both{fix}")
+    if label is not None and not isinstance(label, str):
+        raise ReproError(f"'crs' in the map sidecar {where} must be a CRS name such as EPSG:32635, got {label!r}"[:200] + fix)
     if wkt is not None:
         from pyproj import CRS
         from pyproj.exceptions import CRSError
 
         try:
-            c = CRS.from_wkt(wkt)
+            c = CRS.from_wkt(wkt) if isinstance(wkt, str) else None
         except CRSError:
-            raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS; rewrite it with repro import") from None
-        if not c.is_projected or {a.unit_name for a in c.axis_info} != {"metre"}:
-            raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS projected in metres; rewrite it with "
-                             "repro import")
+            c = None
+        if c is None:
+            raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS{fix}")
+        if not c.is_projected or {ax.unit_name for ax in c.axis_info} != {"metre"}:
+            raise ReproError(f"'crs_wkt' in the map sidecar {where} is not a CRS projected in metres{fix}")
+        if label is not None:
+            try:
+                named = CRS.from_user_input(label)
+            except CRSError:
+                raise ReproError(f"'crs' in the map sidecar {where} ({label[:60]!r}) is not a CRS{fix}") from None
+            if not named.equals(c, ignore_axis_order=True):
+                raise ReproError(f"'crs' in the map sidecar {where} says {label[:60]} but 'crs_wkt' holds "
+                                 f"{c.name[:60]!r}{':'.join(c.to_authority() or ()) and ' (' + ':'.join(c.to_authority()) + ')'}; "
+                                 f"the two must name one CRS{fix}")
+    elif label is not None:
+        raise ReproError(f"the map sidecar {where} names a CRS ({label[:60]}) but has no crs_wkt or transform{fix}")
+    nb = d.get("n_buildings")
     return MapMeta(
-        shape=(sh[0], sh[1]), cell_m=_num(d, "cell_m", where), top_m=_num(d, "top_m", where), crs=d.get("crs"),
-        crs_wkt=wkt, transform=None if tr is None else [float(v) for v in tr], source=d.get("source") or {},
+        shape=(sh[0], sh[1]), cell_m=cell, top_m=top, crs=label,
+        crs_wkt=wkt, transform=None if tr is None else [float(v) for v in tr],
+        source=d.get("source") if isinstance(d.get("source"), dict) else {},
         attribution=str(d.get("attribution", "")), licence=str(d.get("licence", "")),
-        n_buildings=d.get("n_buildings"), heights=d.get("heights") or {},
+        n_buildings=nb if isinstance(nb, int) and not isinstance(nb, bool) else None,
+        heights=d.get("heights") if isinstance(d.get("heights"), dict) else {},
+        assumptions=[str(v) for v in d.get("assumptions") or [] if isinstance(v, str)],
+        counts=d.get("counts") if isinstance(d.get("counts"), dict) else {},
+        heights_sha256=digest,
     )
 
 

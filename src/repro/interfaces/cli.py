@@ -17,7 +17,7 @@ import warnings
 from pathlib import Path
 
 from repro.base.errors import ReproError, ReproWarning
-from repro.base.files import check_output, save_json, save_npy
+from repro.base.files import check_outputs, save_json, save_npy
 from repro.base.progress import Progress
 from repro.city import tiles
 from repro.city.bundle import MapBundle, import_map
@@ -38,22 +38,18 @@ PROG = "repro"
 # --------------------------------------------------------------------------------------------
 
 
-def distinct_outputs(heights, outputs, inputs=()) -> None:
-    """No two outputs may be one file, and none may be the map, its sidecar or another input
-    (``outputs``, ``inputs``: (flag, path) pairs; None paths are skipped)."""
-    seen = {}
-    if heights is not None:
-        seen = {Path(heights).resolve(): "the map (--heights)", sidecar_path(heights).resolve(): "the map's sidecar"}
-    for flag, path in inputs:
-        if path is not None:
-            seen.setdefault(Path(path).resolve(), f"an input ({flag} {str(path)!r})")
-    for flag, path in outputs:
-        if path is None:
-            continue
-        p = Path(path).resolve()
-        if p in seen:
-            raise ReproError(f"{flag} {str(path)!r} is {seen[p]}; give each output its own file name")
-        seen[p] = f"also {flag}"
+def map_inputs(heights) -> list[tuple[str, str]]:
+    """The map a command reads: ``--heights`` and its sidecar (``city.npy`` -> ``city.json``)."""
+    if heights is None:
+        return []
+    return [("--heights", heights), ("the map's sidecar", str(sidecar_path(heights)))]
+
+
+def outputs_of(a, outputs, inputs=()) -> list[Path]:
+    """Every command's outputs, checked in one place before any work (:func:`repro.base.files.check_outputs`):
+    none is one of its inputs (the map and its sidecar included) or another output, and each can be
+    written. ``outputs``, ``inputs``: (flag, path) pairs; None paths are skipped."""
+    return check_outputs(outputs, map_inputs(getattr(a, "heights", None)) + list(inputs))
 
 
 class all_or_nothing:
@@ -79,10 +75,7 @@ def _exports(a) -> list[tuple[str, str]]:
 
 
 def _check_exports(a, exports, inputs=()) -> None:
-    distinct_outputs(a.heights, [("--out", a.out)] + [(f"--{f}", p) for f, p in exports], inputs)
-    check_output(a.out)
-    for fmt, path in exports:
-        check_output(path, f"--{fmt}")
+    outputs_of(a, [("--out", a.out)] + [(f"--{f}", p) for f, p in exports], inputs)
 
 
 def _progress(a) -> Progress:
@@ -96,7 +89,8 @@ def _progress(a) -> Progress:
 
 def _cmd_map(a) -> int:
     crop_px = check_map_args(a.size, a.crop_px, a.source)
-    check_output(a.out)
+    src = a.source[len("masks:"):] if a.source.startswith("masks:") else None
+    outputs_of(a, [("--out", a.out)], [("--source", src)])
     env = sample_environment(a.size, a.seed, a.source, crop_px)
     save_npy(a.out, env.heights)
     m = env.meta
@@ -107,16 +101,13 @@ def _cmd_map(a) -> int:
 
 
 def _cmd_import(a) -> int:
-    out = check_output(a.out)
-    if out.suffix.lower() != ".npy":
+    if Path(a.out).suffix.lower() != ".npy":
         raise ReproError(f"--out {a.out!r} must end in .npy (the heights; the sidecar goes beside it as .json)")
-    side = check_output(sidecar_path(out), "sidecar")
-    if a.geotiff is not None:
-        check_output(a.geotiff, "--geotiff")
-        if Path(a.geotiff).resolve() in (out.resolve(), side.resolve()):
-            raise ReproError(f"--geotiff {a.geotiff!r} is the bundle's own file; give it its own name")
+    source = None if a.source.startswith("bundled:") else a.source
+    out, side, _ = outputs_of(a, [("--out", a.out), ("the sidecar of --out", str(sidecar_path(a.out))),
+                                  ("--geotiff", a.geotiff)], [("SOURCE", source), ("--dtm", a.dtm)])
     b = import_map(a.source, bbox=a.bbox, cell_m=a.cell_m, height_column=a.height_column, layer=a.layer, dtm=a.dtm,
-                   storey_m=a.storey_m, default_height_m=a.default_height_m, top_m=a.top_m, crs=a.crs)
+                   storey_m=a.storey_m, default_height_m=a.default_height_m, top_m=a.top_m, crs=a.crs, band=a.band)
     b.write(out, geotiff=a.geotiff)
     meta, facts = b.meta, b.facts
     M, N = meta.shape
@@ -128,14 +119,13 @@ def _cmd_import(a) -> int:
           f"{meta.heights['max_m']:.1f} m, "
           f"top {meta.top_m:g} m{f' ({clipped} cells clipped to it)' if clipped else ''}; 1 domain unit = "
           f"{meta.m_per_unit:g} m" + (f"; wrote {a.geotiff}" if a.geotiff else ""))
+    for line in meta.assumptions:  # every default or repair the import applied, one line each
+        print(f"  assumed: {line}")
     return 0
 
 
 def _cmd_viewshed(a) -> int:
-    check_output(a.out)
-    distinct_outputs(a.heights, [("--out", a.out), ("--raster", a.raster)])
-    if a.raster is not None:
-        check_output(a.raster, "--raster")
+    outputs_of(a, [("--out", a.out), ("--raster", a.raster)])
     b = MapBundle.read(a.heights)
     if a.raster is not None:
         b.need_georeferenced("--raster")
@@ -173,10 +163,8 @@ def _cmd_place(a) -> int:
 
 
 def _cmd_coverage(a) -> int:
-    if a.raster is not None:
-        distinct_outputs(a.heights, [("--raster", a.raster)], [("--sensors", a.sensors), ("--candidates", a.candidates),
-                                                               ("--region", a.region)])
-        check_output(a.raster, "--raster")
+    outputs_of(a, [("--raster", a.raster)], [("--sensors", a.sensors), ("--candidates", a.candidates),
+                                             ("--region", a.region)])
     b = MapBundle.read(a.heights)
     if a.raster is not None:
         b.need_georeferenced("--raster")
@@ -206,8 +194,7 @@ def _tile_options(a) -> dict:
 
 
 def _cmd_tiles_plan(a) -> int:
-    distinct_outputs(a.heights, [("--out", a.out)])
-    check_output(a.out)
+    outputs_of(a, [("--out", a.out)])
     plan = tiles.make_plan(MapBundle.read(a.heights), a.tile_m, a.max_range_m)
     save_json(a.out, plan)
     m, n = plan["map"]["shape"]
@@ -218,9 +205,7 @@ def _cmd_tiles_plan(a) -> int:
 
 
 def _cmd_tiles_place(a) -> int:
-    distinct_outputs(a.heights, [("--out", a.out)], [("--plan", a.plan), ("--candidates", a.candidates),
-                                                     ("--fixed", a.fixed)])
-    check_output(a.out)
+    outputs_of(a, [("--out", a.out)], [("--plan", a.plan), ("--candidates", a.candidates), ("--fixed", a.fixed)])
     plan = tiles.load_plan(a.plan)
     out = tiles.place_tile(MapBundle.read(a.heights), plan, a.tile, progress=_progress(a), plan_path=a.plan,
                            **_tile_options(a))
@@ -329,6 +314,9 @@ def build_parser() -> Parser:
     im.add_argument("--height-column", default=None, help="footprints: the column of heights in metres")
     im.add_argument("--layer", default=None, help="footprints: the layer of a multi-layer file (GeoPackage)")
     im.add_argument("--dtm", default=None, help="surface models: a DTM on the DSM's grid (heights = DSM - DTM)")
+    im.add_argument("--band", type=whole_number(1, what="--band"), default=None,
+                    help="surface models: the band that holds the surface (1-based; required when the raster has "
+                         "more than one)")
     im.add_argument("--storey-m", type=number(0, lo_open=True, what="--storey-m"), default=3.0,
                     help="OSM: metres per building:levels (default 3)")
     im.add_argument("--default-height-m", type=number(0, lo_open=True, what="--default-height-m"), default=9.0,
@@ -402,17 +390,35 @@ def build_parser() -> Parser:
     return p
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Every warning, ours and the libraries', as one ``repro: warning: ...`` line."""
-    print(f"{PROG}: warning: {' '.join(str(message).split())}", file=sys.stderr)
+class _Warnings:
+    """Every warning, ours and the libraries', as one ``repro: warning: ...`` line, each message
+    once. They are held until the command ends: a command that succeeds prints them after its
+    own output; one that fails prints only its error line (the one line of bad input)."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:
+        text = f"{PROG}: warning: {' '.join(str(message).split())}"
+        if text not in self.lines:
+            self.lines.append(text)
+
+    def flush(self) -> None:
+        for text in self.lines:
+            print(text, file=sys.stderr)
+        self.lines = []
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(build_parser(), argv)
+    held = _Warnings()
     with warnings.catch_warnings():
         warnings.simplefilter("always", ReproWarning)
-        warnings.showwarning = _show_warning
-        return run(getattr(args, "prog", PROG), args.func, args)
+        warnings.showwarning = held.show
+        rc = run(getattr(args, "prog", PROG), args.func, args)
+    if rc == 0:
+        held.flush()
+    return rc
 
 
 if __name__ == "__main__":

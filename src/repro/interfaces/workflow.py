@@ -19,7 +19,7 @@ from repro.analyses.reporting import (banner, checked_claims, machine_words, rea
                                       stale_reports, stamp, write_plotly_js)
 from repro.base.checks import is_int
 from repro.base.errors import ReproError
-from repro.base.files import check_output, input_file, load_json, made_dirs
+from repro.base.files import check_output, check_outputs, input_file, load_json, made_dirs
 from repro.base.progress import Progress
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
@@ -291,6 +291,10 @@ def _batch(a) -> int:
             raise ReproError(f"{opt} {str(path)!r} is not a file name")
     if summary_path.resolve() == traces_path.resolve():
         raise ReproError("--summary and --traces must be two different files")
+    if summary_path.parent.is_dir() and traces_path.parent.is_dir():  # (missing folders: made below, empty)
+        check_outputs([("--summary", summary_path), ("--traces", traces_path),
+                       ("the timings of --summary", timings_path(summary_path))],
+                      [(f"--models {n}", pth) for n, pth in models.items()])
     existed = {p: p.exists() for p in (summary_path, traces_path, timings_path(summary_path))}
     idx = batches(a.n_maps, a.n_batches)[a.batch]
     with made_dirs(summary_path.parent, traces_path.parent):
@@ -328,7 +332,9 @@ def _report(a) -> int:
             print(f"{h}  {rel}")
         print(f"{d['digest']}  ({d['n_files']} files)")
         return 0
-    check_output(a.out)
+    inputs = [("--claims", c) for c in list(getattr(a, "claims", None) or []) + list(getattr(a, "optional_claims", None) or [])]
+    inputs += [("--reports", r) for r in getattr(a, "reports", None) or []]
+    check_outputs([("--out", a.out)], inputs)
     if a.cmd == "plotly-js":
         write_plotly_js(a.out)
         return 0
@@ -349,7 +355,8 @@ def _report(a) -> int:
 def _city_figure(a) -> int:
     for flag, path in (("--heights", a.heights), ("--sensors", a.sensors), ("--raster", a.raster)):
         input_file(path, flag)
-    check_output(a.out)
+    check_outputs([("--out", a.out)], [("--heights", a.heights), ("the map's sidecar", str(Path(a.heights).with_suffix(".json"))),
+                                       ("--sensors", a.sensors), ("--raster", a.raster)])
     city_figure(a.heights, a.sensors, a.raster, a.out, k=a.k)
     return 0
 
