@@ -259,13 +259,13 @@ def _bad_rasters(tmp_path):
     ("no crs", ["{d}/nocrs.tif"], "no CRS"),
     ("grids differ", ["{d}/a.tif", "--dtm", "{d}/b.tif"], "different grids"),
     ("no column", ["bundled:bubenec", "--height-column", "height"], "no column 'height'"),
-    ("too large", ["bundled:helsinki", "--cell-m", "0.001"], "larger --cell-m"),
+    ("too large", ["bundled:helsinki", "--cell-m", "0.01"], "larger --cell-m"),
     ("bad bbox", ["bundled:helsinki", "--bbox", "25,60,24,61"], "W < E"),
     ("missing file", ["{d}/nothing.pbf"], "does not exist"),
     ("unknown bundled", ["bundled:atlantis"], "unknown bundled"),
     ("not npy", ["bundled:helsinki", "--out", "{d}/x.tif"], "must end in .npy"),
     ("dtm with footprints", ["bundled:bubenec", "--dtm", "{d}/a.tif"], "--dtm goes with"),
-    ("geotiff is the bundle", ["bundled:bubenec", "--geotiff", "{d}/out.json"], "own name"),
+    ("geotiff is the bundle", ["bundled:bubenec", "--geotiff", "{d}/out.json"], "its own file name"),
 ])
 def test_import_bad_input(tmp_path, capsys, case, argv, words):
     _bad_rasters(tmp_path)

@@ -1937,13 +1937,195 @@ def test_fuzz_repaired_input_gives_the_answer_and_says_so(base, case):
     assert len(lines) == 1, lines
 
 
+LON, LAT, DEG = 24.94, 60.165, 0.0003
+
+
+def _sq(lon=LON, lat=LAT, d=DEG):
+    return [[lon, lat], [lon + d, lat], [lon + d, lat + d], [lon, lat + d], [lon, lat]]
+
+
+def _fp(rings, props=None, crs=None, allow_nan=False) -> bytes:
+    fc = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": (props[i] if props else {}), "geometry": {"type": "Polygon",
+                                                                                  "coordinates": [r]}}
+        for i, r in enumerate(rings)]}
+    if crs is not None:
+        fc["crs"] = {"type": "name", "properties": {"name": crs}}
+    return json.dumps(fc, allow_nan=allow_nan).encode()
+
+
+def _dsm(data, pixel=1.0, crs=32635, nodata=None) -> bytes:
+    """A DSM's bytes: ``data`` (k, M, N) or (M, N) float32 metres, ``pixel`` in the CRS's units."""
+    import rasterio
+    from rasterio.io import MemoryFile
+    from rasterio.transform import Affine
+
+    b = np.asarray(data, dtype=np.float32)
+    b = b[None] if b.ndim == 2 else b
+    x0, y0 = (385400.0, 6673200.0) if crs != 4326 else (LON, LAT + 0.001)
+    with MemoryFile() as mf:
+        with mf.open(driver="GTiff", width=b.shape[2], height=b.shape[1], count=b.shape[0], dtype="float32",
+                     crs=rasterio.crs.CRS.from_epsg(crs), transform=Affine(pixel, 0, x0, 0, -pixel, y0),
+                     nodata=nodata) as dst:
+            dst.write(b)
+        return mf.read()
+
+
+def _surface(m=24):
+    h = np.zeros((m, m), dtype=np.float32)
+    h[5:12, 5:12] = 15.0
+    h[15:20, 3:9] = 8.0
+    return h
+
+
+@st.composite
+def import_trust_case(draw):
+    """Odd geometries, heights and rasters that repro import must refuse, in one line."""
+    files = {}
+    kind = draw(st.sampled_from(["bool-heights", "geometry-column", "huge-heights", "negative-heights",
+                                 "unknown-crs", "all-nan", "multiband", "band-range", "tiny-pixels", "cell-range",
+                                 "dtm-above", "bbox-west-east", "bbox-swapped", "dtm-bands"]))
+    src, extra = "{d}/fp.geojson", []
+    rings = [_sq(LON + 2 * DEG * i) for i in range(3)]
+    if kind == "bool-heights":
+        files["fp.geojson"] = _fp(rings, [{"h": draw(st.booleans())} for _ in rings])
+        extra = ["--height-column", "h"]
+    elif kind == "geometry-column":
+        files["fp.geojson"] = _fp(rings, [{"h": 10} for _ in rings])
+        extra = ["--height-column", "geometry"]
+    elif kind in ("huge-heights", "negative-heights"):
+        v = draw(st.floats(1000.5, 1e12) if kind == "huge-heights" else st.floats(-1e9, -0.01))
+        props = [{"h": 12.0}, {"h": v}, {"h": 9.0}]
+        draw(st.randoms(use_true_random=False)).shuffle(props)
+        files["fp.geojson"] = _fp(rings, props)
+        extra = ["--height-column", "h"]
+    elif kind == "unknown-crs":
+        code = draw(st.sampled_from(["urn:ogc:def:crs:EPSG::999999", "EPSG:999999", "urn:ogc:def:crs:EPSG::1"]))
+        files["fp.geojson"] = _fp(rings, crs=code)
+    elif kind == "all-nan":
+        bad = [[[LON, float("nan")], [LON + DEG, LAT], [LON + DEG, LAT + DEG], [LON, LAT]] for _ in range(2)]
+        files["fp.geojson"] = _fp(bad, allow_nan=True)
+    elif kind == "bbox-west-east":
+        files["fp.geojson"] = _fp(rings)
+        w = draw(st.floats(-179, 179))
+        extra = [f"--bbox={w:.4f},{LAT - 0.01:.4f},{w - draw(st.floats(0.001, 1)):.4f},{LAT + 0.01:.4f}"]
+    elif kind == "bbox-swapped":  # lat,lon,lat,lon: outside the data, inside it if swapped
+        files["fp.geojson"] = _fp(rings)
+        extra = ["--bbox", f"{LAT - 0.001:.4f},{LON - 0.001:.4f},{LAT + 0.001:.4f},{LON + 0.002:.4f}"]
+    else:
+        src = "{d}/dsm.tif"
+        s = _surface()
+        if kind == "multiband":
+            files["dsm.tif"] = _dsm(np.stack([s] * draw(st.integers(2, 4))))
+        elif kind == "band-range":
+            files["dsm.tif"] = _dsm(np.stack([s] * 3))
+            extra = ["--band", str(draw(st.integers(4, 40)))]
+        elif kind == "tiny-pixels":
+            files["dsm.tif"] = _dsm(s, pixel=draw(st.sampled_from([1e-9, 1e-8, 5e-8])), crs=4326)
+        elif kind == "cell-range":
+            files["dsm.tif"] = _dsm(s)
+            extra = ["--cell-m", draw(st.sampled_from(["1e-310", "1e-5", "0.009", "20000", "1e30"]))]
+        elif kind == "dtm-above":  # the DTM above the surface: the two swapped
+            ground = np.full_like(s, 20.0)
+            files["dsm.tif"] = _dsm(ground + s * 0)
+            files["dtm.tif"] = _dsm(ground + s + draw(st.floats(1, 50)))
+            extra = ["--dtm", "{d}/dtm.tif"]
+        else:  # dtm-bands
+            files["dsm.tif"] = _dsm(s + 20)
+            files["dtm.tif"] = _dsm(np.stack([np.full_like(s, 20.0)] * 2))
+            extra = ["--dtm", "{d}/dtm.tif"]
+    return Case("repro", ["import", src, *extra, "--out", "{d}/city.npy"], files, None, f"import {kind}")
+
+
+@fuzz(80)
+@given(case=import_trust_case())
+def test_fuzz_import_odd_geometries_heights_and_rasters(base, case):
+    check_bad(case, base)
+    FUZZ_TESTS.add("import-trust")
+
+
+@st.composite
+def import_assumed_case(draw):
+    """Input repro import repairs or completes: it imports, and says so in an ``assumed:`` line."""
+    files = {}
+    kind = draw(st.sampled_from(["unclosed", "nan-vertex", "bowtie", "text-height", "no-column", "missing-values",
+                                 "nodata", "negatives", "bbox-clipped"]))
+    n = draw(st.integers(2, 5))
+    rings = [_sq(LON + 2 * DEG * i) for i in range(n)]
+    props = [{"h": 12.0, "levels": 4} for _ in rings]
+    src, extra = "{d}/fp.geojson", []
+    if kind == "unclosed":
+        rings[0] = rings[0][:-1]
+        expect, extra = r"repaired", ["--height-column", "h"]
+    elif kind == "nan-vertex":
+        rings[-1][1] = [float("nan"), LAT]
+        expect, extra = r"dropped", ["--height-column", "h"]
+    elif kind == "bowtie":
+        a, b, c, d, _ = rings[0]
+        rings[0] = [a, c, b, d, a]
+        expect, extra = r"repaired", ["--height-column", "h"]
+    elif kind == "text-height":
+        props[0]["h"] = draw(st.sampled_from(["tall", "n/a", "?", "many"]))
+        expect, extra = r"1 of \d+ .*(text|not a height|unreadable)", ["--height-column", "h"]
+    elif kind == "no-column":
+        expect = rf"{n} of {n} footprints have no height .*levels"
+    elif kind == "missing-values":
+        props[1] = {"levels": 2}
+        expect, extra = r"1 of \d+ footprints .*no value", ["--height-column", "h"]
+    elif kind == "bbox-clipped":
+        extra = ["--height-column", "h", "--bbox", f"{LON - 0.01:.4f},{LAT - 0.01:.4f},{LON + 0.01:.4f},{LAT + 0.01:.4f}"]
+        expect = r"--bbox .*clipped"
+    if kind in ("nodata", "negatives"):
+        src = "{d}/dsm.tif"
+        s = _surface()
+        if kind == "nodata":
+            k = draw(st.integers(1, 30))
+            s.flat[-k:] = -9999.0
+            files["dsm.tif"] = _dsm(s, nodata=-9999.0)
+            expect = rf"^  assumed: {k} of \d+ cells .*nodata"
+        else:
+            s[0, :draw(st.integers(1, 6))] = -0.2
+            files["dsm.tif"] = _dsm(s)
+            expect = r"negative|below"
+    else:
+        files["fp.geojson"] = _fp(rings, props, allow_nan=True)
+    return Case("repro", ["import", src, *extra, "--out", "{d}/city.npy"], files, None, f"import {kind}"), expect
+
+
+def check_assumed(case: Case, base: Path, expect: str) -> None:
+    """Run ``case``: exit 0, the bundle written, an ``assumed:`` line of the summary matching
+    ``expect``, stderr only ``repro: warning:`` lines."""
+    import re
+
+    d = Path(tempfile.mkdtemp(dir=base))
+    argv = lay_out(case, d)
+    rc, out, err = call(case.prog, argv)
+    what = f"{case.what}: {argv}\nstdout: {out!r}\nstderr: {err!r}"
+    assert rc == 0 and "Traceback" not in err, what
+    assert all(ln.startswith("repro: warning: ") for ln in err.splitlines()), what
+    assumed = [ln for ln in out.splitlines() if ln.startswith("  assumed: ")]
+    assert any(re.search(expect, ln) for ln in assumed), what
+    assert (d / "city.npy").is_file() and (d / "city.json").is_file(), what
+    side = json.loads((d / "city.json").read_text())
+    assert side["assumptions"] == [ln[len("  assumed: "):] for ln in assumed], what
+    TRIED[f"{case.prog} {case.argv[0]} (assumed)"] += 1
+
+
+@fuzz(40)
+@given(case=import_assumed_case())
+def test_fuzz_import_repairs_and_defaults_are_said(base, case):
+    c, expect = case
+    check_assumed(c, base, expect)
+    FUZZ_TESTS.add("import-assumed")
+
+
 def test_zz_count(capsys):
     """How many bad inputs were tried (all of them ended with exit 2 and one line)."""
     total = sum(TRIED.values())
     with capsys.disabled():
         print(f"\n{total} bad inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(TRIED.items())))
     if FUZZ_TESTS >= {"map", "import", "metric", "constraints", "viewshed", "place", "coverage", "study", "data", "plus", "train",
-                      "report", "tiles", "alias", "sidecar", "tiles-trust", "masks", "repaired"}:
+                      "report", "tiles", "alias", "sidecar", "tiles-trust", "masks", "repaired", "import-trust", "import-assumed"}:
         assert total >= MIN_CASES, TRIED
     else:
         pytest.skip("not every fuzz test ran")

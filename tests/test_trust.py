@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from repro.base.errors import ReproError, ReproWarning
-from repro.base.files import check_outputs, same_file
 from repro.city import tiles
 from repro.interfaces import cli
 from test_fuzz_cli import city_template
@@ -92,6 +91,8 @@ def test_no_command_writes_over_an_input(city, capsys, kind, how):
 
 
 def test_check_outputs_sees_through_links_and_companions(tmp_path):
+    from repro.base.files import check_outputs, same_file
+
     (tmp_path / "a.shp").write_bytes(b"x")
     (tmp_path / "a.dbf").write_bytes(b"y")
     os.link(tmp_path / "a.dbf", tmp_path / "b.csv")

@@ -299,7 +299,7 @@ def import_map(source, *, bbox=None, cell_m: float | None = None, height_column:
     """
     heights_m, facts = cities.import_map(str(source), bbox=bbox, cell_m=cell_m, height_column=height_column,
                                          layer=layer, dtm=None if dtm is None else str(dtm), storey_m=storey_m,
-                                         default_height_m=default_height_m, crs=crs, **({'band': band} if band is not None else {}))  # TEMPBAND
+                                         default_height_m=default_height_m, crs=crs, band=band)
     facts["input_paths"] = {"source": str(cities.resolve_source(str(source))),
                             "dtm": None if dtm is None else str(dtm)}  # (not in the sidecar: local paths)
     meta = cities.bundle_meta(heights_m, facts, top_m)

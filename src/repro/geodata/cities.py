@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.base.errors import ReproError
+from repro.base.errors import ReproError, ReproWarning
 from repro.geodata.metric import MapMeta, default_top_m
 
 __all__ = ["Footprints", "Grid", "read_osm", "read_footprints", "metric_crs", "grid_for", "rasterize",
@@ -97,6 +97,10 @@ class Footprints:
     extent: tuple | None = None  # (W, S, E, N) of the data in ``crs``, if the file states one
     how_each: np.ndarray | None = None  # per footprint: how its height was found ("height", "levels", ...)
     min_each: np.ndarray | None = None  # per footprint: a min_height / building:min_level was ignored
+    #: what reading found and did, for the import's assumptions: counts (geometries_repaired,
+    #: geometries_dropped, features_without_geometry, features_not_polygons, ...), examples, hints
+    notes: dict = field(default_factory=dict)
+    text_each: np.ndarray | None = None  # per footprint: its height value was text that is not a length
 
     def __len__(self) -> int:
         return len(self.geoms)
@@ -115,6 +119,61 @@ def parse_height(text) -> float | None:
     v = float(m.group(1).replace(",", "."))
     unit = (m.group(2) or "m").lower()
     return v * 0.3048 if unit in ("ft", "feet", "'") else v
+
+
+def _polygonal(g):
+    """The polygonal part of a geometry (a Polygon or MultiPolygon), None if it has no area."""
+    import shapely
+
+    if g is None or g.is_empty:
+        return None
+    if g.geom_type in ("Polygon", "MultiPolygon"):
+        return g if g.area > 0 else None
+    parts = [q for q in shapely.get_parts(g) if q.geom_type in ("Polygon", "MultiPolygon") and not q.is_empty]
+    if not parts:
+        return None
+    out = shapely.union_all(parts) if len(parts) > 1 else parts[0]
+    return out if out.geom_type in ("Polygon", "MultiPolygon") and out.area > 0 else None
+
+
+def _clean_geoms(geoms) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Footprint polygons made fit to burn: those with a non-finite coordinate (NaN, inf) dropped,
+    the invalid ones (self-crossing rings, ...) repaired with ``shapely.make_valid`` (their
+    polygonal part kept), those that cannot be repaired into an area dropped. Returns (geometries,
+    a mask of those kept over the input, counts)."""
+    import shapely
+
+    geoms = np.asarray(geoms, dtype=object)
+    n = len(geoms)
+    counts = {"geometries_repaired": 0, "geometries_nonfinite": 0, "geometries_unrepairable": 0}
+    if n == 0:
+        return geoms, np.ones(0, bool), counts
+    with warnings.catch_warnings():  # NaN coordinates: counted and dropped below, said once
+        warnings.simplefilter("ignore", RuntimeWarning)
+        coords, idx = shapely.get_coordinates(geoms, return_index=True)
+        keep = np.ones(n, dtype=bool)
+        if len(coords):
+            bad = np.unique(idx[~np.isfinite(coords).all(axis=1)])
+            keep[bad] = False
+            counts["geometries_nonfinite"] = int(len(bad))
+        empty = np.array([g is None or g.is_empty for g in geoms], dtype=bool)
+        counts["geometries_unrepairable"] += int((empty & keep).sum())
+        keep &= ~empty
+        out = geoms.copy()
+        valid = np.zeros(n, dtype=bool)
+        valid[keep] = shapely.is_valid(geoms[keep])
+        for i in np.flatnonzero(keep & ~valid):
+            try:
+                g = _polygonal(shapely.make_valid(geoms[i]))
+            except shapely.errors.GEOSException:
+                g = None
+            if g is None:
+                keep[i] = False
+                counts["geometries_unrepairable"] += 1
+            else:
+                out[i] = g
+                counts["geometries_repaired"] += 1
+    return out[keep], keep, counts
 
 
 def read_osm(path, storey_m: float = STOREY_M, default_height_m: float = DEFAULT_HEIGHT_M) -> Footprints:
@@ -168,18 +227,90 @@ def read_osm(path, storey_m: float = STOREY_M, default_height_m: float = DEFAULT
         Handler().apply_file(str(path), locations=True)
     except RuntimeError as err:
         raise ReproError(f"cannot read {str(path)!r} as an OSM file ({err}); give an .osm.pbf extract") from None
-    g = shapely.from_wkb(geoms) if geoms else np.array([], dtype=object)
-    return Footprints(np.asarray(g, dtype=object), np.asarray(heights, dtype=np.float64), CRS.from_epsg(4326),
-                      np.asarray(is_bld, dtype=bool), how, extent, np.asarray(how_each, dtype=object),
-                      np.asarray(min_each, dtype=bool))
+    with warnings.catch_warnings():  # NaN coordinates: dropped and counted by _clean_geoms
+        warnings.simplefilter("ignore", RuntimeWarning)
+        g = shapely.from_wkb(geoms, on_invalid="ignore") if geoms else np.array([], dtype=object)
+    g, keep, notes = _clean_geoms(g)
+    notes["osm_unassembled"] = int(how["bad_geometry"])
+    return Footprints(g, np.asarray(heights, dtype=np.float64)[keep], CRS.from_epsg(4326),
+                      np.asarray(is_bld, dtype=bool)[keep], how, extent, np.asarray(how_each, dtype=object)[keep],
+                      np.asarray(min_each, dtype=bool)[keep], notes)
+
+
+#: column names that look like heights or storeys (a hint when a file's heights are defaulted)
+_HEIGHTISH = re.compile(r"height|hght|level|stor(e)?y|stories|floor|hoehe|höhe|geschoss|etage|stock|kerros|korkeus|"
+                        r"hauteur|niveau|altura|altezza|piani|hoogte|bouwlagen|^h$|^z$|elev", re.I)
+
+
+def _geojson_crs(path) -> None:
+    """Refuse a GeoJSON whose ``crs`` member names a CRS that pyproj does not know (GDAL would
+    read it as WGS84 lon/lat without a word)."""
+    import json
+
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    p = Path(path)
+    if p.suffix.lower() not in (".geojson", ".json"):
+        return
+    try:
+        size = p.stat().st_size
+        if size <= 64 << 20:
+            doc = json.loads(p.read_text(encoding="utf-8", errors="replace"))
+            member = doc.get("crs") if isinstance(doc, dict) else None
+        else:  # a large file: the member comes before the features when it is written at all
+            with open(p, encoding="utf-8", errors="replace") as f:
+                head = f.read(1 << 20)
+            m = re.search(r'"crs"\s*:\s*', head)
+            member = json.JSONDecoder().raw_decode(head, m.end())[0] if m else None
+    except (OSError, ValueError):
+        return  # not JSON that Python reads: GDAL's reading says what is wrong
+    if not isinstance(member, dict):
+        return
+    props = member.get("properties") or {}
+    name = props.get("name") if isinstance(props, dict) else None
+    if name is None and isinstance(props, dict) and props.get("code") is not None:  # the 2008 "EPSG" form
+        name = f"EPSG:{props.get('code')}"
+    if name is None:
+        return
+    try:
+        CRS.from_user_input(str(name))
+    except CRSError:
+        raise ReproError(f"{str(path)!r} names the CRS {str(name)!r} in its crs member, which is not a known CRS; fix "
+                         "it (e.g. urn:ogc:def:crs:EPSG::4326) or remove the member (GeoJSON is then WGS84 lon/lat)"
+                         ) from None
+
+
+def _height_hints(df, skip) -> list[str]:
+    """The numeric columns of ``df`` whose names look like heights or storeys (not ``skip``)."""
+    import pandas as pd
+
+    out = []
+    for c in df.columns:
+        if c == df.geometry.name or c == skip or not _HEIGHTISH.search(str(c)):
+            continue
+        col = df[c]
+        if pd.api.types.is_bool_dtype(col):
+            continue
+        v = pd.to_numeric(col, errors="coerce")
+        if not pd.api.types.is_numeric_dtype(col):
+            v = pd.Series([x if np.isfinite(x) else (parse_height(t) if isinstance(t, str) else None) or np.nan
+                           for x, t in zip(np.asarray(v, dtype=np.float64), col)], dtype=np.float64)
+        if np.isfinite(np.asarray(v, dtype=np.float64)).any():
+            out.append(str(c))
+    return out
 
 
 def read_footprints(path, height_column: str | None = None, layer: str | None = None,
                     default_height_m: float = DEFAULT_HEIGHT_M) -> Footprints:
     """Polygons of a GeoJSON, GeoPackage or Shapefile (geopandas) with heights from
-    ``height_column`` (metres; missing values take ``default_height_m``)."""
+    ``height_column`` (metres; missing values take ``default_height_m``). Invalid polygons are
+    repaired (``shapely.make_valid``), those that cannot be, or have non-finite coordinates, are
+    dropped; :attr:`Footprints.notes` counts it all."""
     import geopandas as gpd
+    import pandas as pd
     import pyogrio
+    import shapely
 
     try:
         layers = pyogrio.list_layers(path)
@@ -197,28 +328,95 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
             raise ReproError(f"{str(path)!r} has {len(names)} layers ({', '.join(names)}); choose one with --layer")
     elif layer not in names:
         raise ReproError(f"{str(path)!r} has no layer {layer!r}; its layers: {', '.join(names)}")
-    df = gpd.read_file(path, layer=layer)
+    _geojson_crs(path)
+    try:
+        with warnings.catch_warnings():  # NaN coordinates: dropped and counted below
+            warnings.filterwarnings("ignore", "invalid value encountered", RuntimeWarning)
+            warnings.filterwarnings("ignore", "Non closed ring", RuntimeWarning)  # closed and counted below
+            df = gpd.read_file(path, layer=layer, on_invalid="ignore")  # a broken ring: None, repaired below
+    except MemoryError:
+        raise
+    except Exception as err:  # noqa: BLE001 - GDAL / pyogrio / shapely on a broken file: one line
+        raise ReproError(f"cannot read {str(path)!r} as a vector file ({' '.join(str(err).split())}); check it "
+                         "(ogrinfo) or give a GeoJSON, GeoPackage or Shapefile") from None
     if df.crs is None:
         raise ReproError(f"{str(path)!r} has no CRS; set one first, e.g. ogr2ogr -a_srs EPSG:XXXX out.gpkg in.gpkg")
-    df = df[df.geometry.notna() & ~df.geometry.is_empty]
-    df = df[df.geometry.geom_type.isin(["Polygon", "MultiPolygon"])]
+    notes = {"features": int(len(df)), "features_without_geometry": 0, "features_not_polygons": 0,
+             "not_polygon_types": {}}
+    geo = df.geometry.to_numpy().copy()
+    isnone = np.array([g is None for g in geo], dtype=bool)
+    unreadable = np.zeros(len(geo), dtype=bool)
+    closed = 0
+    if isnone.any():  # a geometry GEOS refused to make (an unclosed ring), or none at all: tell them apart
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                raw = np.asarray(pyogrio.raw.read(path, layer=layer, columns=[])[2], dtype=object)
+        except Exception:  # noqa: BLE001 - cannot re-read: all count as without geometry
+            raw = np.full(len(df), None, dtype=object)
+        idx = np.flatnonzero(isnone & np.array([r is not None for r in raw], dtype=bool)) if len(raw) == len(df) else []
+        if len(idx):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                try:
+                    fixed = shapely.from_wkb(list(raw[idx]), on_invalid="fix")
+                except Exception:  # noqa: BLE001 - GEOS too old for "fix": none repaired
+                    fixed = [None] * len(idx)
+            for i, g in zip(idx, fixed):
+                if g is not None and not g.is_empty:
+                    geo[i] = g
+                    closed += 1
+                else:
+                    unreadable[i] = True
+    nogeom = np.array([g is None or g.is_empty for g in geo], dtype=bool) & ~unreadable
+    notes["features_without_geometry"] = int(nogeom.sum())
+    types = np.array([None if g is None else g.geom_type for g in geo], dtype=object)
+    poly = np.isin(types, ["Polygon", "MultiPolygon"]) & ~nogeom & ~unreadable
+    other = ~nogeom & ~unreadable & ~poly
+    notes["features_not_polygons"] = int(other.sum())
+    if other.any():
+        t, c = np.unique(types[other].astype(str), return_counts=True)
+        notes["not_polygon_types"] = {str(a): int(b) for a, b in zip(t, c)}
+    rows = np.flatnonzero(poly)
+    cleaned, keep, counts = _clean_geoms(geo[rows])
+    counts["geometries_unrepairable"] += int(unreadable.sum())
+    counts["geometries_repaired"] += closed
+    notes.update(counts)
+    df = df.iloc[rows[keep]]
     how = {"column": 0, "default": 0}
+    text_each = np.zeros(len(df), dtype=bool)
+    gname = df.geometry.name
     if height_column is not None:
+        if height_column == gname or (height_column in df.columns and isinstance(df[height_column], gpd.GeoSeries)):
+            raise ReproError(f"--height-column {height_column!r} is the geometry column of {str(path)!r}, not heights; "
+                             f"name the column of heights in metres (its columns: "
+                             f"{', '.join(str(c) for c in df.columns if c != gname) or 'none'})")
         if height_column not in df.columns:
-            cols = [c for c in df.columns if c != df.geometry.name]
+            cols = [c for c in df.columns if c != gname]
             raise ReproError(f"{str(path)!r} has no column {height_column!r}; its columns: "
                              f"{', '.join(map(str, cols)) or 'none'}; name the height column with --height-column")
-        import pandas as pd
-
         col = df[height_column]
+        nonnull = [v for v in col if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        if pd.api.types.is_bool_dtype(col) or (nonnull and all(isinstance(v, (bool, np.bool_)) for v in nonnull)):
+            raise ReproError(f"column {height_column!r} of {str(path)!r} holds true/false values, not heights in "
+                             "metres; name the column of heights with --height-column")
         h = np.array(pd.to_numeric(col, errors="coerce"), dtype=np.float64)
-        if col.dtype == object:  # "12 m", "40 ft": lengths as OSM writes them
+        if not pd.api.types.is_numeric_dtype(col):  # "12 m", "40 ft": lengths as OSM writes them (object or str)
             h = np.array([v if np.isfinite(v) else (parse_height(t) if isinstance(t, str) else None) or np.nan
                           for v, t in zip(h, col)], dtype=np.float64)
-        if np.any(h[np.isfinite(h)] < 0):
-            raise ReproError(f"column {height_column!r} of {str(path)!r} has negative heights; heights are metres "
-                             "above the ground")
+        fin = h[np.isfinite(h)]
+        if np.any(fin < 0):
+            raise ReproError(f"column {height_column!r} of {str(path)!r} has negative heights ({int((fin < 0).sum())} of "
+                             f"{len(h)}, down to {fin.min():g}); heights are metres above the ground")
+        if np.any(fin > 1000):
+            raise ReproError(f"column {height_column!r} of {str(path)!r} has {int((fin > 1000).sum())} heights above "
+                             f"1,000 m (up to {fin.max():,.6g}): no building is that tall; is the unit wrong (feet? "
+                             "centimetres?)? convert the column to metres")
+        isnull = np.asarray(col.isna(), dtype=bool)
         bad = ~np.isfinite(h)
+        text_each = bad & ~isnull
+        if text_each.any():
+            notes["text_examples"] = [str(v) for v in col[text_each].unique()[:3]]
         how["column"] = int((~bad).sum())
         how["default"] = int(bad.sum())
         h[bad] = default_height_m
@@ -227,8 +425,9 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
         h = np.full(len(df), float(default_height_m))
         how["default"] = len(df)
         each = np.full(len(df), "default", dtype=object)
-    return Footprints(df.geometry.to_numpy(), h, df.crs, np.ones(len(df), dtype=bool), how,
-                      tuple(df.total_bounds) if len(df) else None, each, None)
+    notes["height_columns"] = _height_hints(df, height_column)
+    return Footprints(np.asarray(cleaned, dtype=object), h, df.crs, np.ones(len(df), dtype=bool), how,
+                      tuple(shapely.total_bounds(cleaned)) if len(df) else None, each, None, notes, text_each)
 
 
 def metric_crs(crs, lon: float, lat: float, override: str | None = None):
@@ -252,6 +451,8 @@ def metric_crs(crs, lon: float, lat: float, override: str | None = None):
     c = CRS.from_user_input(crs)
     if _is_metric(c, lon, lat):
         return c
+    if lat > 84 or lat < -80:  # UTM stops at 84 N and 80 S; the poles have UPS
+        return CRS.from_epsg(32661 if lat > 0 else 32761)
     info = query_utm_crs_info(datum_name="WGS 84", area_of_interest=AreaOfInterest(lon, lat, lon, lat))
     if not info:
         raise ReproError(f"no UTM zone for lon {lon:g}, lat {lat:g}; give --crs")
@@ -324,12 +525,48 @@ def _tiles(cell: float, native: float) -> bool:
     return q >= 1 - 1e-6 and abs(q - round(q)) <= 1e-6
 
 
+#: the plausible cell sizes of a height map, metres: a centimetre to ten kilometres
+CELL_RANGE_M = (0.01, 10000.0)
+
+
+def _check_cell(cell_m) -> float:
+    lo, hi = CELL_RANGE_M
+    try:
+        c = float(cell_m)
+    except (TypeError, ValueError):
+        raise ReproError(f"--cell-m must be a number of metres, got {cell_m!r}") from None
+    if not (math.isfinite(c) and lo <= c <= hi):
+        fix = "a larger --cell-m" if c < lo else "a smaller --cell-m" if c > hi else "a --cell-m"
+        raise ReproError(f"--cell-m {c:g} is outside {lo:g}..{hi:g} m; give the cell size in metres: {fix}, e.g. 1")
+    return c
+
+
+def _crs_label(crs) -> str:
+    """``EPSG:32635 (UTM zone 35N)``: a CRS's code and the short part of its name."""
+    from pyproj import CRS
+
+    try:
+        c = CRS.from_user_input(crs)
+    except Exception:  # noqa: BLE001 - whatever it is, say it
+        return str(crs)
+    code = c.to_authority()
+    name = c.name or ""
+    short = name.split(" / ", 1)[1] if " / " in name else name
+    if code:
+        return f"{code[0]}:{code[1]}" + (f" ({short})" if short and short != "unknown" and c.is_projected else "")
+    return short or "its CRS"
+
+
 def grid_for(bounds, cell_m: float, crs, max_cells: int | None = None, origin=None) -> Grid:
     """The grid of cell side ``cell_m`` that covers ``bounds`` (W, S, E, N in ``crs``), snapped
     outwards to multiples of ``cell_m`` from ``origin`` (x, y; default (0, 0)). A map too big for
     memory (see :data:`BYTES_PER_CELL`; ``max_cells`` overrides) is an error before anything is
     allocated."""
+    _check_cell(cell_m)
     w, s, e, n = (float(v) for v in bounds)
+    if not all(math.isfinite(v) for v in (w, s, e, n)):
+        raise ReproError(f"the area to import has no finite extent in {_crs_label(crs)} (its corners do not project); "
+                         "give a --crs that covers the data, or a smaller --bbox")
     if not (e > w and n > s):
         raise ReproError("the area to import is empty (zero width or height); give a larger --bbox")
     ox, oy = (0.0, 0.0) if origin is None else (float(origin[0]), float(origin[1]))
@@ -373,6 +610,9 @@ def _bbox_arg(bbox) -> tuple[float, float, float, float]:
     w, s, e, n = (float(v) for v in bbox)
     if not all(math.isfinite(v) for v in (w, s, e, n)):
         raise ReproError(f"--bbox must be four finite numbers W,S,E,N in degrees, got {bbox!r}")
+    if w > e and -180 <= e and w <= 180 and -90 <= s < n <= 90:
+        raise ReproError(f"--bbox {','.join(f'{v:g}' for v in (w, s, e, n))} has W > E: --bbox is W,S,E,N with W < E; "
+                         "for data across the antimeridian give no --bbox or a --crs")
     if not (-180 <= w < e <= 180 and -90 <= s < n <= 90):
         raise ReproError(f"--bbox is W,S,E,N in degrees with W < E and S < N (lon -180..180, lat -90..90), got "
                          f"{','.join(f'{v:g}' for v in (w, s, e, n))}")
@@ -410,14 +650,39 @@ def footprint_mask(source, cell_m: float = 1.0) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_override=None, max_cells=None):
+def _n(k: int, one: str, many: str) -> str:
+    return f"{k} {one if k == 1 else many}"
+
+
+def _mcells(n: int) -> str:
+    return f"{n / 1e6:.3g} M"
+
+
+def _swap_hint(box, ext) -> str:
+    """The hint for a --bbox that misses the data but would not with lat and lon swapped."""
+    w, s, e, n = box
+    return " (did you give lat,lon? --bbox is W,S,E,N: lon,lat,lon,lat)" if _overlaps((s, w, n, e), ext) else ""
+
+
+def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_override=None, max_cells=None,
+                 band: int | None = None):
     """Heights above ground (float64, metres) and their :class:`Grid` from a GeoTIFF surface model
     (with ``dtm``: DSM - DTM), on a grid of ``cell_m`` (default: the raster's own) in a metric CRS,
-    each cell the maximum of what it covers. Returns (heights, grid, info)."""
+    each cell the maximum of what it covers. ``band``: the band of the DSM (1-based; None: the only
+    one, a raster with several is refused). Everything is checked before the pixels are read (a
+    grid or raster too big for memory is refused first). Returns (heights, grid, info); ``info``
+    holds ``assumptions`` (lines) and ``counts`` (see :func:`import_map`)."""
     import rasterio
     from rasterio.enums import Resampling
     from rasterio.errors import NotGeoreferencedWarning, RasterioIOError
     from rasterio.warp import reproject
+
+    notes = []
+    counts = {"nodata_cells_made_ground": 0, "negative_cells_made_ground": 0, "bbox_clipped": 0, "reprojected": 0}
+    if band is not None and (isinstance(band, bool) or not isinstance(band, (int, np.integer)) or band < 1):
+        raise ReproError(f"--band must be a whole number from 1 (the band of the surface model), got {band!r}")
+    if cell_m is not None:
+        _check_cell(cell_m)
 
     def open_(p, what):
         try:
@@ -433,23 +698,38 @@ def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_over
                              f"{Path(dsm).name}")
         if src.count < 1:
             raise ReproError(f"the raster {str(dsm)!r} has no band")
-        data = src.read(1, masked=True).astype(np.float64)
+        if band is None and src.count > 1:
+            raise ReproError(f"the raster {str(dsm)!r} has {src.count} bands; a surface model has one: choose it with "
+                             f"--band N (1..{src.count})")
+        if band is not None and band > src.count:
+            raise ReproError(f"--band {band}: the raster {str(dsm)!r} has {src.count} band{'s' if src.count > 1 else ''} "
+                             f"(1..{src.count})")
+        b = 1 if band is None else int(band)
         s_crs, s_tr, s_bounds = src.crs, src.transform, src.bounds
-        info = {"nodata_cells": 0}
+        shape = (int(src.height), int(src.width))
     if abs(s_tr.b) > 0 or abs(s_tr.d) > 0 or s_tr.e > 0:
         raise ReproError(f"the raster {str(dsm)!r} is rotated or south-up; warp it north-up first (gdalwarp)")
+    cap = max_cells if max_cells is not None else _memory_bytes() // (2 * BYTES_PER_CELL)
+    npx = shape[0] * shape[1]
+    if npx > cap:
+        raise ReproError(
+            f"the raster {str(dsm)!r} is {shape[0]} x {shape[1]} pixels ({_mcells(npx)} cells, about "
+            f"{npx * BYTES_PER_CELL / 2**30:.1f} GiB to read), more than this machine can hold (at most {_mcells(cap)} "
+            "cells); crop it (gdal_translate -projwin W N E S) or coarsen it (gdalwarp -tr X Y -r max) first")
     if dtm is not None:
         with open_(dtm, "terrain model") as t:
             if t.crs is None:
                 raise ReproError(f"the raster {str(dtm)!r} has no CRS; set one first, e.g. gdal_edit.py -a_srs EPSG:XXXX")
-            if t.crs != s_crs or t.transform != s_tr or t.shape != data.shape:
+            if t.crs != s_crs or t.transform != s_tr or t.shape != shape:
                 raise ReproError(
-                    f"the DSM and the DTM are on different grids (DSM {data.shape[0]} x {data.shape[1]} in "
+                    f"the DSM and the DTM are on different grids (DSM {shape[0]} x {shape[1]} in "
                     f"{s_crs.to_string()}, DTM {t.shape[0]} x {t.shape[1]} in {t.crs.to_string()}, or other origins or "
                     f"cell sizes); warp the DTM onto the DSM's grid first, e.g. gdalwarp -te ... -tr ... -r bilinear")
-            ground = t.read(1, masked=True).astype(np.float64)
-        data = data - ground
+            if t.count > 1:
+                raise ReproError(f"the terrain model {str(dtm)!r} has {t.count} bands; a DTM has one: extract it first "
+                                 "(gdal_translate -b N)")
     from pyproj import CRS
+    from pyproj.transformer import Transformer
 
     scrs = CRS.from_wkt(s_crs.to_wkt())
     lon_lat = _lonlat_bounds(tuple(s_bounds), scrs)
@@ -457,32 +737,56 @@ def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_over
         box = _bbox_arg(bbox)
         if not _overlaps(box, lon_lat):
             raise ReproError(f"--bbox {_fmt_box(box)} lies outside the raster {str(dsm)!r} (it covers "
-                             f"{_fmt_box(lon_lat)} in lon/lat)")
+                             f"{_fmt_box(lon_lat)} in lon/lat){_swap_hint(box, lon_lat)}")
+        inner = (max(box[0], lon_lat[0]), max(box[1], lon_lat[1]), min(box[2], lon_lat[2]), min(box[3], lon_lat[3]))
+        if inner != tuple(box):
+            counts["bbox_clipped"] = 1
+            notes.append(f"--bbox {_fmt_box(box)} reaches beyond the raster's extent ({_fmt_box(lon_lat)}); clipped to "
+                         f"{_fmt_box(inner)}")
     else:
         box = lon_lat
     lon, lat = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
     crs = metric_crs(scrs, lon, lat, crs_override)
     if crs == scrs:
+        px, py = abs(s_tr.a), abs(s_tr.e)
         native = abs(s_tr.a)
         bounds = tuple(s_bounds)
         if bbox is not None:
-            from pyproj.transformer import Transformer
-
             bb = Transformer.from_crs(4326, crs, always_xy=True).transform_bounds(*box, densify_pts=21)
             bounds = (max(bb[0], bounds[0]), max(bb[1], bounds[1]), min(bb[2], bounds[2]), min(bb[3], bounds[3]))
     else:
-        from pyproj.transformer import Transformer
-
         tr = Transformer.from_crs(scrs, crs, always_xy=True)
         full = tr.transform_bounds(*tuple(s_bounds), densify_pts=21)
-        native = math.sqrt(abs((full[2] - full[0]) * (full[3] - full[1])) / data.size)
+        px, py = abs(full[2] - full[0]) / shape[1], abs(full[3] - full[1]) / shape[0]
+        native = math.sqrt(px * py)
         bounds = Transformer.from_crs(4326, crs, always_xy=True).transform_bounds(*box, densify_pts=21)
         bounds = (max(bounds[0], full[0]), max(bounds[1], full[1]), min(bounds[2], full[2]), min(bounds[3], full[3]))
+        counts["reprojected"] = 1
+        notes.append(f"reprojected from {_crs_label(scrs)} to {_crs_label(crs)}{_crs_reason(crs, crs_override, lon, lat)}")
+    lo, hi = CELL_RANGE_M
+    if not all(math.isfinite(v) and lo <= v <= hi for v in (px, py)):
+        unit = scrs.axis_info[0].unit_name if scrs.axis_info else "units"
+        raise ReproError(f"the raster {str(dsm)!r} has pixels of {px:.3g} x {py:.3g} m ({abs(s_tr.a):g} x "
+                         f"{abs(s_tr.e):g} {unit}s in {_crs_label(scrs)}): not a surface model's cell size "
+                         f"({lo:g} m to {hi:g} m); check its georeferencing (gdalinfo; gdal_edit.py -a_srs / -a_ullr)")
     cell = float(cell_m) if cell_m is not None else float(native)
     # in the raster's own CRS, at a cell size its pixels tile, the grid keeps its lattice: a cell
     # is then exactly the maximum of the pixels it holds, none of its neighbours'
     origin = (s_tr.c, s_tr.f) if crs == scrs and _tiles(cell, native) else None
     grid = grid_for(bounds, cell, crs, max_cells, origin)
+    with open_(dsm, "surface model") as src:
+        data = src.read(b, masked=True).astype(np.float64)
+    info = {"nodata_cells": 0, "band": b}
+    if dtm is not None:
+        with open_(dtm, "terrain model") as t:
+            ground = t.read(1, masked=True).astype(np.float64)
+        data = data - ground
+        vals = data.compressed()
+        neg = int((vals < 0).sum())
+        big_neg, big_pos = int((vals < -0.5).sum()), int((vals > 0.5).sum())
+        if len(vals) and (neg > 0.5 * len(vals) or (big_neg > big_pos and big_neg >= max(1, 0.01 * len(vals)))):
+            raise ReproError(f"DSM - DTM is negative at {neg} of {len(vals)} cells (down to {vals.min():.1f} m): are "
+                             f"--dtm {Path(dtm).name} and the DSM {Path(dsm).name} swapped? (heights = DSM - DTM)")
     filled = np.where(np.ma.getmaskarray(data), np.nan, np.ma.getdata(data))
     if not np.isfinite(filled).any():
         raise ReproError(f"the raster {str(dsm)!r} holds only nodata; nothing to import")
@@ -505,7 +809,29 @@ def read_surface(dsm, dtm=None, cell_m: float | None = None, bbox=None, crs_over
     info["negative_cells"] = int((out < 0).sum())
     out = np.maximum(out, 0.0)
     info["min_m"] = float(np.nanmin(filled))
+    what = "DSM - DTM" if dtm is not None else "the DSM"
+    if info["nodata_cells"]:
+        counts["nodata_cells_made_ground"] = info["nodata_cells"]
+        notes.append(f"{info['nodata_cells']} of {out.size} cells of {what} are nodata (or outside it after "
+                     "reprojection) and were made street (0 m), where sensors may stand; exclude them from --candidates "
+                     "if they may not")
+    if info["negative_cells"]:
+        counts["negative_cells_made_ground"] = info["negative_cells"]
+        notes.append(f"{info['negative_cells']} of {out.size} cells of {what} are below 0 (down to "
+                     f"{info['min_m']:.2f} m) and were made 0 m (ground)")
+    info["assumptions"], info["counts"] = notes, counts
     return out, grid, info
+
+
+def _crs_reason(crs, override, lon: float, lat: float) -> str:
+    """Why the import grids in ``crs``: the --crs, the UTM zone or UPS of the data's centre."""
+    if override is not None:
+        return " (--crs)"
+    code = crs.to_epsg()
+    if code in (32661, 32761):
+        return (f" (UPS {'North' if code == 32661 else 'South'}: the data's centre, lat {lat:.4f}, lies beyond UTM's "
+                "84 N / 80 S)")
+    return f" (the UTM zone of the data's centre, lon {lon:.4f}, lat {lat:.4f})"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -525,95 +851,282 @@ def source_kind(path: Path) -> str:
                      ".shp footprint file or a .tif surface model")
 
 
+def _library_of(filename: str) -> str:
+    parts = Path(str(filename)).parts
+    for k, part in enumerate(parts):
+        if part in ("site-packages", "dist-packages") and k + 1 < len(parts):
+            return parts[k + 1].split(".")[0]
+    return "a library"
+
+
+class _LibraryWarnings:
+    """Every warning raised while reading, said once: ours (:class:`ReproWarning`) as they are, a
+    library's (shapely, pyogrio, rasterio, numpy: runtime and user warnings) as one ReproWarning line
+    each (duplicates dropped), deprecations left to Python's filters. Nothing is said when the
+    reading fails: the error is what matters then."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def __enter__(self):
+        self._cm = warnings.catch_warnings(record=True)
+        self.caught = self._cm.__enter__()
+        warnings.simplefilter("always")
+        return self
+
+    def __exit__(self, et, ev, tb):
+        self._cm.__exit__(et, ev, tb)
+        if et is not None:
+            return False
+        from repro.base.errors import one_line
+
+        seen = set()
+        for w in self.caught:
+            cat = w.category
+            if issubclass(cat, ReproWarning):
+                warnings.warn(w.message, stacklevel=2)
+            elif issubclass(cat, (DeprecationWarning, PendingDeprecationWarning, FutureWarning, ImportWarning,
+                                  ResourceWarning)):
+                warnings.warn_explicit(w.message, cat, w.filename, w.lineno)
+            else:
+                text = one_line(w.message)
+                if text in seen:
+                    continue
+                seen.add(text)
+                warnings.warn(f"reading {self.path.name}: {_library_of(w.filename)} warned {text!r}; the import went on, "
+                              "check the map", ReproWarning, stacklevel=2)
+        return False
+
+
 def import_map(source: str, bbox=None, cell_m: float | None = 2.0, height_column: str | None = None,
                layer: str | None = None, dtm: str | None = None, storey_m: float = STOREY_M,
-               default_height_m: float = DEFAULT_HEIGHT_M, crs: str | None = None, max_cells: int | None = None):
+               default_height_m: float = DEFAULT_HEIGHT_M, crs: str | None = None, max_cells: int | None = None,
+               band: int | None = None):
     """Read a real city into heights above ground (float64 metres, rows north to south) and the
     sidecar's facts (a dict: grid, CRS, source, attribution, buildings, how heights were found).
-    ``cell_m`` None keeps a raster's own cell size (2 m for footprints)."""
+    ``cell_m`` None keeps a raster's own cell size (2 m for footprints); ``band``: the band of a
+    surface model (1-based; None: its only band).
+
+    ``facts["assumptions"]`` lists, one plain line each, every default and repair applied (heights
+    defaulted, geometries repaired or dropped, nodata made street, the --bbox clipped, the
+    reprojection); ``facts["counts"]`` holds their counts (integers, snake_case keys)."""
     path = resolve_source(source)
     kind = source_kind(path)
     if dtm is not None and kind != "surface":
         raise ReproError("--dtm goes with a GeoTIFF surface model (the DSM), not with footprints")
+    if band is not None and kind != "surface":
+        raise ReproError("--band goes with a GeoTIFF surface model (the DSM), not with footprints")
     if height_column is not None and kind != "footprints":
         raise ReproError("--height-column goes with a footprint file (GeoJSON, GeoPackage, Shapefile)")
-    facts = {"source": {"kind": kind, "file": path.name, "input": source}}
-    if kind == "surface":
-        dtm_path = None if dtm is None else resolve_source(dtm)
-        heights, grid, info = read_surface(path, dtm_path, cell_m, bbox, crs, max_cells)
-        box = None if bbox is None else _bbox_arg(bbox)
-        facts["source"].update({"dtm": None if dtm is None else Path(dtm).name, **info})
-        facts["n_buildings"] = None
-        facts["heights"] = {"from": "DSM - DTM" if dtm is not None else "DSM taken as heights above ground",
-                            "resampling": "max"}
-        facts["attribution"], facts["licence"] = "", ""
-    else:
-        if kind == "osm":
-            fp = read_osm(path, storey_m, default_height_m)
-            facts["attribution"], facts["licence"] = OSM_ATTRIBUTION, OSM_LICENCE
-        else:
-            fp = read_footprints(path, height_column, layer, default_height_m)
+    if cell_m is not None:
+        _check_cell(cell_m)
+    if bbox is not None:
+        _bbox_arg(bbox)
+    facts = {"source": {"kind": kind, "file": path.name, "input": source}, "assumptions": [], "counts": {}}
+    with _LibraryWarnings(path):
+        if kind == "surface":
+            dtm_path = None if dtm is None else resolve_source(dtm)
+            heights, grid, info = read_surface(path, dtm_path, cell_m, bbox, crs, max_cells, band)
+            facts["assumptions"].extend(info.pop("assumptions"))
+            facts["counts"].update(info.pop("counts"))
+            box = None if bbox is None else _bbox_arg(bbox)
+            facts["source"].update({"dtm": None if dtm is None else Path(dtm).name, **info})
+            facts["n_buildings"] = None
+            facts["heights"] = {"from": "DSM - DTM" if dtm is not None else "DSM taken as heights above ground",
+                                "resampling": "max"}
             facts["attribution"], facts["licence"] = "", ""
-        if path.name == "bubenec.gpkg":
-            facts["attribution"] = "momepy's Bubenec (Prague) example data"
-        extent = fp.extent
-        if extent is None and len(fp):
-            import shapely
-
-            extent = tuple(shapely.total_bounds(fp.geoms))
-        if extent is None:
-            raise ReproError(f"{str(path)!r} holds no building footprint")
-        ext_ll = _lonlat_bounds(extent, fp.crs)
-        if bbox is not None:
-            box = _bbox_arg(bbox)
-            if not _overlaps(box, ext_ll):
-                raise ReproError(f"--bbox {_fmt_box(box)} lies outside {str(path)!r}, which covers {_fmt_box(ext_ll)} "
-                                 "(W,S,E,N in lon/lat)")
-            # nothing is known beyond the data's extent: never invent open street there
-            clipped = (max(box[0], ext_ll[0]), max(box[1], ext_ll[1]), min(box[2], ext_ll[2]), min(box[3], ext_ll[3]))
-            if clipped != tuple(box):
-                facts["source"]["bbox_clipped_to_extent"] = list(clipped)
-                box = clipped
         else:
-            box = ext_ll
-        lon, lat = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-        mcrs = metric_crs(fp.crs, lon, lat, crs)
-        from pyproj.transformer import Transformer
-
-        bounds = Transformer.from_crs(4326, mcrs, always_xy=True).transform_bounds(*box, densify_pts=21)
-        if bbox is None and kind == "footprints":  # the footprints' own extent, exactly
-            fpm = _to_crs(fp, mcrs)
-            import shapely
-
-            bounds = tuple(shapely.total_bounds(fpm.geoms))
-        grid = grid_for(bounds, 2.0 if cell_m is None else float(cell_m), mcrs, max_cells)
-        import shapely
-
-        fp = _to_crs(fp, mcrs)
-        box_poly = shapely.box(*grid.bounds)
-        keep = shapely.intersects(fp.geoms, box_poly) if len(fp) else np.zeros(0, bool)
-        how = fp.how
-        if fp.how_each is not None:  # count how the heights were found over the footprints kept
-            labels, counts = np.unique(fp.how_each[keep], return_counts=True)
-            how = {k: 0 for k in fp.how if k not in ("min_height_ignored", "bad_geometry")}
-            how.update({str(a): int(b) for a, b in zip(labels, counts)})
-            if fp.min_each is not None:
-                how["min_height_ignored"] = int(fp.min_each[keep].sum())
-        sel = Footprints(fp.geoms[keep], fp.height_m[keep], mcrs, fp.is_building[keep], how, fp.extent)
-        heights = rasterize(sel, grid)
-        n_bld = int(sel.is_building.sum())
-        if len(sel) == 0 or not (heights > 0).any():
-            where = f"--bbox {_fmt_box(box)}" if bbox is not None else "the file's extent"
-            raise ReproError(f"no building of {str(path)!r} lies in {where} at {grid.cell_m:g} m per cell; choose a "
-                             "larger or another --bbox")
-        facts["n_buildings"] = n_bld
-        facts["n_parts"] = int((~sel.is_building).sum())
-        facts["heights"] = {"found_by": sel.how, "storey_m": storey_m, "default_height_m": default_height_m,
-                            "height_column": height_column, "overlaps": "tallest wins",
-                            "burned": "cell centres inside a footprint"}
+            heights, grid, box = _import_vector(path, kind, facts, bbox, cell_m, height_column, layer, storey_m,
+                                                default_height_m, crs, max_cells)
     facts["grid"] = grid
     facts["bbox_lonlat"] = list(box) if bbox is not None else None
     return heights, facts
+
+
+def _unwrapped(ext_ll, fp: Footprints):
+    """The lon/lat extent (W, S, E, N) with W < E; data across the antimeridian get E > 180 (from a
+    W > E extent, or from the coordinates when the extent is wider than 180 degrees)."""
+    import shapely
+    from pyproj import CRS
+
+    w, s, e, n = ext_ll
+    if w > e:
+        return w, s, e + 360.0, n
+    if e - w > 180 and len(fp) and CRS.from_user_input(fp.crs).is_geographic:
+        lon = shapely.get_coordinates(fp.geoms)[:, 0]
+        lon = lon[np.isfinite(lon)]
+        if len(lon):
+            shifted = np.where(lon < 0, lon + 360.0, lon)
+            if shifted.max() - shifted.min() < e - w:
+                return float(shifted.min()), s, float(shifted.max()), n
+    return w, s, e, n
+
+
+def _import_vector(path, kind, facts, bbox, cell_m, height_column, layer, storey_m, default_height_m, crs, max_cells):
+    import shapely
+    from pyproj.transformer import Transformer
+
+    A, C = facts["assumptions"], facts["counts"]
+    C.update({k: 0 for k in ("geometries_repaired", "geometries_dropped", "features_without_geometry",
+                             "features_not_polygons", "heights_defaulted", "heights_unreadable", "heights_zero",
+                             "min_height_ignored", "bbox_clipped", "reprojected")})
+    if kind == "osm":
+        fp = read_osm(path, storey_m, default_height_m)
+        facts["attribution"], facts["licence"] = OSM_ATTRIBUTION, OSM_LICENCE
+        what = "buildings"
+    else:
+        fp = read_footprints(path, height_column, layer, default_height_m)
+        facts["attribution"], facts["licence"] = "", ""
+        what = "footprints"
+    if path.name == "bubenec.gpkg":
+        facts["attribution"] = "momepy's Bubenec (Prague) example data"
+    notes = fp.notes
+    name = path.name
+    if notes.get("features_without_geometry"):
+        C["features_without_geometry"] = notes["features_without_geometry"]
+        A.append(f"{notes['features_without_geometry']} of {notes['features']} features of {name} have no geometry "
+                 "and were left out")
+    if notes.get("features_not_polygons"):
+        C["features_not_polygons"] = notes["features_not_polygons"]
+        kinds = ", ".join(f"{k}: {v}" for k, v in notes.get("not_polygon_types", {}).items())
+        A.append(f"{notes['features_not_polygons']} features of {name} are not polygons ({kinds}) and were left out "
+                 "(footprints are polygons)")
+    if notes.get("geometries_repaired"):
+        C["geometries_repaired"] = notes["geometries_repaired"]
+        k = notes["geometries_repaired"]
+        A.append(f"{_n(k, 'invalid footprint geometry', 'invalid footprint geometries')} of {name} (unclosed or "
+                 f"self-crossing rings) {'was' if k == 1 else 'were'} repaired (rings closed, shapely.make_valid)")
+    why = [(notes.get("geometries_nonfinite", 0), "with non-finite (NaN or infinite) coordinates"),
+           (notes.get("geometries_unrepairable", 0), "that cannot be repaired into a polygon"),
+           (notes.get("osm_unassembled", 0), "whose outlines osmium could not assemble")]
+    dropped = sum(k for k, _ in why)
+    if dropped:
+        C["geometries_dropped"] = dropped
+        A.append(f"{_n(dropped, what[:-1], what)} of {name} {'was' if dropped == 1 else 'were'} dropped: "
+                 + ", ".join(f"{k} {t}" for k, t in why if k))
+    extent = fp.extent
+    if extent is None and len(fp):
+        extent = tuple(shapely.total_bounds(fp.geoms))
+    if extent is None or not len(fp):
+        extra = f" ({dropped} dropped as broken: fix them, e.g. ogr2ogr -makevalid)" if dropped else ""
+        raise ReproError(f"{str(path)!r} holds no building footprint{extra}")
+    ext_ll = _unwrapped(_lonlat_bounds(extent, fp.crs), fp)
+    if bbox is not None:
+        box = _bbox_arg(bbox)
+        if not _overlaps(box, ext_ll) and ext_ll[2] > 180 and _overlaps((box[0] + 360, box[1], box[2] + 360, box[3]),
+                                                                         ext_ll):
+            box = (box[0] + 360, box[1], box[2] + 360, box[3])  # east of the antimeridian, as the data's extent
+        if not _overlaps(box, ext_ll):
+            raise ReproError(f"--bbox {_fmt_box(box)} lies outside {str(path)!r}, which covers {_fmt_box(ext_ll)} "
+                             f"(W,S,E,N in lon/lat){_swap_hint(box, ext_ll)}")
+        # nothing is known beyond the data's extent: never invent open street there
+        clipped = (max(box[0], ext_ll[0]), max(box[1], ext_ll[1]), min(box[2], ext_ll[2]), min(box[3], ext_ll[3]))
+        if clipped != tuple(box):
+            facts["source"]["bbox_clipped_to_extent"] = list(clipped)
+            C["bbox_clipped"] = 1
+            A.append(f"--bbox {_fmt_box(box)} reaches beyond the data's extent ({_fmt_box(ext_ll)}); clipped to "
+                     f"{_fmt_box(clipped)}")
+            box = clipped
+    else:
+        box = ext_ll
+    lon, lat = ((box[0] + box[2]) / 2 + 180.0) % 360.0 - 180.0, (box[1] + box[3]) / 2
+    mcrs = metric_crs(fp.crs, lon, lat, crs)
+    if mcrs != fp.crs:
+        C["reprojected"] = 1
+        across = " (the data lie across the antimeridian)" if ext_ll[2] > 180 else ""
+        A.append(f"reprojected from {_crs_label(fp.crs)} to {_crs_label(mcrs)}{_crs_reason(mcrs, crs, lon, lat)}"
+                 f"{across}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a point that does not project: inf, dropped below
+        fpm = _to_crs(fp, mcrs)
+        coords, idx = shapely.get_coordinates(fpm.geoms, return_index=True)
+    off = np.zeros(len(fpm), dtype=bool)
+    off[np.unique(idx[~np.isfinite(coords).all(axis=1)])] = True
+    if off.any():
+        C["geometries_dropped"] += int(off.sum())
+        A.append(f"{_n(int(off.sum()), what[:-1], what)} of {name} cannot be projected to {_crs_label(mcrs)} "
+                 "and were dropped")
+        if off.all():
+            raise ReproError(f"no footprint of {str(path)!r} projects to {_crs_label(mcrs)}; give another --crs")
+        ok = ~off
+        fpm = Footprints(fpm.geoms[ok], fpm.height_m[ok], mcrs, fpm.is_building[ok], fpm.how, fpm.extent,
+                         None if fpm.how_each is None else fpm.how_each[ok],
+                         None if fpm.min_each is None else fpm.min_each[ok], fpm.notes,
+                         None if fp.text_each is None else fp.text_each[ok])
+    else:
+        fpm.text_each = fp.text_each
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        bounds = Transformer.from_crs(4326, mcrs, always_xy=True).transform_bounds(*box, densify_pts=21)
+    if bbox is None and kind == "footprints":  # the footprints' own extent, exactly
+        bounds = tuple(shapely.total_bounds(fpm.geoms))
+    # the grid must hold the data where they are, as compact as they are on the ground: a CRS that
+    # tears them apart (a wrong zone, a --crs of another continent) is refused, not gridded
+    ew = abs(box[2] - box[0]) * 111320.0 * max(math.cos(math.radians(lat)), 0.01)
+    ns = abs(box[3] - box[1]) * 110574.0
+    span = max(bounds[2] - bounds[0], bounds[3] - bounds[1]) if all(map(math.isfinite, bounds)) else math.inf
+    if not span <= 10 * max(ew, ns) + 10000.0:
+        raise ReproError(f"the data of {str(path)!r} ({_fmt_box(box)} in lon/lat) do not project compactly to "
+                         f"{_crs_label(mcrs)} ({span / 1000:.0f} km across instead of about {max(ew, ns) / 1000:.1f} km); "
+                         "give a --crs that covers them, e.g. the local UTM zone")
+    grid = grid_for(bounds, 2.0 if cell_m is None else float(cell_m), mcrs, max_cells)
+    fp = fpm
+    box_poly = shapely.box(*grid.bounds)
+    keep = shapely.intersects(fp.geoms, box_poly) if len(fp) else np.zeros(0, bool)
+    how = fp.how
+    if fp.how_each is not None:  # count how the heights were found over the footprints kept
+        labels, counts = np.unique(fp.how_each[keep], return_counts=True)
+        how = {k: 0 for k in fp.how if k not in ("min_height_ignored", "bad_geometry")}
+        how.update({str(a): int(b) for a, b in zip(labels, counts)})
+        if fp.min_each is not None:
+            how["min_height_ignored"] = int(fp.min_each[keep].sum())
+    n_kept = int(keep.sum())
+    n_default = int(how.get("default", 0))
+    C["heights_defaulted"] = n_default
+    if kind == "osm":
+        if n_default:
+            A.append(f"{n_default} of {n_kept} buildings and building parts have no height or building:levels tag: they got "
+                     f"{default_height_m:g} m (--default-height-m)")
+        if how.get("min_height_ignored"):
+            C["min_height_ignored"] = int(how["min_height_ignored"])
+            A.append(f"{how['min_height_ignored']} of {n_kept} buildings and building parts have a min_height or building:min_level: they "
+                     "were made solid from the ground (a height map has one top per column)")
+    else:
+        hints = [c for c in notes.get("height_columns", []) if c != height_column]
+        hint = f"; the file has columns that look like heights or storeys: {', '.join(hints)}" if hints else ""
+        text = int(fp.text_each[keep].sum()) if fp.text_each is not None else 0
+        C["heights_unreadable"] = text
+        if height_column is None and n_default:
+            A.append(f"{n_default} of {n_kept} footprints have no height (no --height-column given): they got "
+                     f"--default-height-m {default_height_m:g} m{hint}" + (" (give one with --height-column)" if hints
+                                                                            else ""))
+        elif n_default - text:
+            A.append(f"{n_default - text} of {n_kept} footprints have no value in --height-column {height_column!r}: "
+                     f"they got --default-height-m {default_height_m:g} m{hint}")
+        if text:
+            ex = ", ".join(repr(v) for v in notes.get("text_examples", [])[:2])
+            A.append(f"{text} of {n_kept} footprints have a value in --height-column {height_column!r} that is not a "
+                     f"height (e.g. {ex}): they got --default-height-m {default_height_m:g} m")
+    zero = keep & (fp.height_m <= 0)
+    if zero.any():
+        C["heights_zero"] = int(zero.sum())
+        z = int(zero.sum())
+        A.append(f"{_n(z, what[:-1], what)} {'has' if z == 1 else 'have'} height 0 and {'is' if z == 1 else 'are'} "
+                 "left out (a 0 m building is no building)")
+        keep = keep & ~zero
+    sel = Footprints(fp.geoms[keep], fp.height_m[keep], mcrs, fp.is_building[keep], how, fp.extent)
+    heights = rasterize(sel, grid)
+    n_bld = int(sel.is_building.sum())
+    if len(sel) == 0 or not (heights > 0).any():
+        where = f"--bbox {_fmt_box(box)}" if bbox is not None else "the file's extent"
+        raise ReproError(f"no building of {str(path)!r} lies in {where} at {grid.cell_m:g} m per cell; choose a "
+                         "larger or another --bbox")
+    facts["n_buildings"] = n_bld
+    facts["n_parts"] = int((~sel.is_building).sum())
+    facts["heights"] = {"found_by": sel.how, "storey_m": storey_m, "default_height_m": default_height_m,
+                        "height_column": height_column, "overlaps": "tallest wins",
+                        "burned": "cell centres inside a footprint"}
+    return heights, grid, box
 
 
 def bundle_meta(heights_m: np.ndarray, facts: dict, top_m: float | None = None):
@@ -621,7 +1134,7 @@ def bundle_meta(heights_m: np.ndarray, facts: dict, top_m: float | None = None):
     grid = facts["grid"]
     top = default_top_m(heights_m) if top_m is None else float(top_m)
     code = grid.crs.to_authority()
-    clipped = int((heights_m > top).sum())
+    clipped = int((heights_m > top + 1e-3).sum())  # float32 noise at the top is no clipping
     hinfo = dict(facts.get("heights", {}))
     hinfo.update({"units": "domain units (metres / m_per_unit) in the .npy; metres above the ground here",
                   "max_m": float(heights_m.max()), "building_cells": int((heights_m > 0).sum()),

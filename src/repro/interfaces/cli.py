@@ -10,6 +10,7 @@ file; ``python -m repro`` is the same program.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -409,8 +410,15 @@ class _Warnings:
         self.lines = []
 
 
+@functools.lru_cache(maxsize=1)
+def _parser() -> Parser:
+    """The command tree, built once a process (it takes about 10 ms: ``main`` may run many times
+    in one process, as the tests and the API's callers do)."""
+    return build_parser()
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(build_parser(), argv)
+    args = parse_args(_parser(), argv)
     held = _Warnings()
     with warnings.catch_warnings():
         warnings.simplefilter("always", ReproWarning)

@@ -134,8 +134,15 @@ def bbox_arg(text: str) -> tuple[float, float, float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"a bbox is W,S,E,N: four numbers in degrees (lon/lat), got {text!r}") from None
     if not all(np.isfinite(v) for v in (w, s, e, n)) or not (-180 <= w < e <= 180 and -90 <= s < n <= 90):
+        hint = ""
+        if all(np.isfinite(v) for v in (w, s, e, n)):
+            if -180 <= s < n <= 180 and -90 <= w < e <= 90 and not (-90 <= s < n <= 90):
+                hint = " (did you give lat,lon? --bbox is lon,lat,lon,lat)"
+            elif w > e and -180 <= e and w <= 180 and -90 <= s < n <= 90:
+                hint = (" (W > E: across the antimeridian? give no --bbox, for the data's own extent, or split the "
+                        "area at longitude 180)")
         raise argparse.ArgumentTypeError(f"a bbox is W,S,E,N in degrees with W < E, S < N, lon in -180..180 and lat in "
-                                         f"-90..90, got {text!r}")
+                                         f"-90..90, got {text!r}{hint}")
     return w, s, e, n
 
 
