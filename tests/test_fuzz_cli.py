@@ -1585,7 +1585,8 @@ def _edit(draw, side: dict) -> str:
     """Edit a sidecar in one of the ways a damaged, foreign or hand-made one differs."""
     kind = draw(st.sampled_from(["digest", "digest-gone", "digest-type", "old-format", "format", "a", "e", "south-up",
                                  "rotated", "cell", "cell-tiny", "cell-huge", "crs-other", "crs-unknown", "crs-type",
-                                 "wkt-geographic", "wkt-junk", "wkt-gone", "transform-gone", "shape", "top-huge"]))
+                                 "wkt-geographic", "wkt-junk", "wkt-gone", "transform-gone", "shape", "top-huge",
+                                 "huge-int"]))
     if kind == "digest":
         side["heights_sha256"] = draw(st.text("0123456789abcdef", min_size=64, max_size=64))
     elif kind == "digest-gone":
@@ -1629,6 +1630,12 @@ def _edit(draw, side: dict) -> str:
         side["transform"] = None
     elif kind == "shape":
         side["shape"] = [12, draw(st.integers(1, 30).filter(lambda v: v != 12))]
+    elif kind == "huge-int":  # beyond float's range: no OverflowError may escape
+        key = draw(st.sampled_from(["top_m", "cell_m", "transform"]))
+        if key == "transform":
+            side["transform"][draw(st.integers(0, 5))] = 10 ** draw(st.integers(309, 500))
+        else:
+            side[key] = 10 ** draw(st.integers(309, 500))
     else:
         side["top_m"] = draw(st.sampled_from([1e6, 1e300]))
     return kind

@@ -261,3 +261,71 @@ def test_max_range_in_cells_on_a_metric_map_warns_and_the_summary_says_metres(ci
 def test_the_sidecar_given_as_heights_names_the_map(city, capsys):
     rc, out, err = run(["place", "--heights", city / "city.json", "--out", city / "r.json"], capsys)
     assert rc == 2 and len(err) == 1 and "is the sidecar of the map" in err[0] and "--heights " in err[0], err
+
+
+# --------------------------------------------------------------------------------------------
+# What the review of this change found (each failed before its fix)
+# --------------------------------------------------------------------------------------------
+
+
+def test_map_sources_and_the_index_s_side_files_are_inputs_too(city, capsys):
+    from PIL import Image
+
+    (city / "masks").mkdir()
+    a = np.zeros((64, 64), np.uint8)
+    a[5:20, 5:20] = 255
+    Image.fromarray(a).save(city / "masks" / "a.png")
+    before = digests(city / "masks")
+    rc, out, err = run(["map", "--size", "16", "--seed", "1", "--crop-px", "32", "--source", f"masks:{city / 'masks'}",
+                        "--out", city / "masks" / "a.png"], capsys)
+    assert rc == 2 and "--source" in err[0] and "never writes over its inputs" in err[0], err
+    rc, out, err = run(["study", "batch", "--batch", "0", "--n-batches", "1", "--n-maps", "1", "--size", "16",
+                        "--crop-px", "32", "--methods", "random", "--source", f"masks:{city / 'masks'}", "--summary",
+                        city / "new" / "s.parquet", "--traces", city / "masks" / "a.png"], capsys)
+    assert rc == 2 and "never writes over its inputs" in err[0] and not (city / "new").exists(), err
+    assert digests(city / "masks") == before
+    rc, out, err = run(["report", "index", "--claims", city / "claims.json", "--profile", "ci", "--commit", "x",
+                        "--out", city / "claims.stamp.json"], capsys)
+    assert rc == 2 and "beside --claims" in err[0], err
+
+
+def test_a_crs_without_an_exact_code_reads_back(city, capsys):
+    rc, out, err = run(["import", city / "fp.json", "--height-column", "h", "--crs",
+                        "+proj=utm +zone=35 +ellps=GRS80 +units=m +no_defs", "--out", city / "p.npy"], capsys)
+    assert rc == 0, err
+    assert json.loads((city / "p.json").read_text())["crs"] is None  # no code at 70% confidence
+    rc, out, err = run(["viewshed", "--heights", city / "p.npy", "--sensor", "0,0", "--out", city / "g.npy"], capsys)
+    assert rc == 0 and err == [], err
+
+
+def test_huge_integers_in_the_tool_s_files_are_one_line(city, capsys):
+    _edit_side(city, top_m=10**400)
+    rc, out, err = run(["coverage", "--heights", city / "city.npy"], capsys)
+    assert rc == 2 and len(err) == 1 and "'top_m'" in err[0], err
+    (city / "city.json").write_bytes(city_template()["city.json"])
+    plan = json.loads((city / "plan.json").read_text())
+    plan["max_range_m"] = 10**400
+    (city / "plan.json").write_text(json.dumps(plan))
+    rc, out, err = run(merge_argv(city), capsys)
+    assert rc == 2 and len(err) == 1 and "damaged" in err[0], err
+
+
+def test_a_plan_for_other_cells_is_refused(city, capsys):
+    side = json.loads((city / "city.json").read_text())
+    side["cell_m"], side["transform"][0], side["transform"][4] = 1.0, 1.0, -1.0
+    (city / "city.json").write_text(json.dumps(side))  # the same heights: the same digest
+    rc, out, err = run(["tiles", "place", "--plan", city / "plan.json", "--tile", "0", "--heights", city / "city.npy",
+                        "--max-range-m", "6", "--quiet", "--out", city / "x.json"], capsys)
+    assert rc == 2 and "cells of 2 m" in err[0] and "cells of 1 m" in err[0], err
+
+
+@pytest.mark.parametrize("field, value", [("ceiling_units3", ["a", "b", "c"]), ("ceiling_units3", [1.0]),
+                                          ("covered_units3", [1e300, 1e300, 1e300]), ("n_candidates", -5),
+                                          ("timings", {"total_s": "x"})])
+def test_a_forged_tile_result_with_impossible_numbers_is_refused(city, capsys, field, value):
+    t = json.loads((city / "t2.json").read_text())
+    t[field] = value
+    t["digest"] = tiles.result_digest(t)
+    (city / "t2.json").write_text(json.dumps(t))
+    rc, out, err = run(merge_argv(city), capsys)
+    assert rc == 2 and len(err) == 1 and "t2.json" in err[0] and "not what repro tiles place writes" in err[0], err

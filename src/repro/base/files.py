@@ -69,10 +69,11 @@ def companions(path) -> list[Path]:
     ext = p.suffix.lower()
     out = []
     for c in _COMPANIONS.get(ext, ()):
-        if c.startswith("-") or c in (".aux.xml", ".ovr"):
-            out.append(p.with_name(p.name + c))
-        else:
-            out.append(p.with_suffix(c))
+        for spelt in dict.fromkeys((c, c.upper())):  # ROADS.SHP keeps ROADS.SHX beside it
+            if spelt.startswith("-") or c in (".aux.xml", ".ovr"):
+                out.append(p.with_name(p.name + spelt))
+            else:
+                out.append(p.with_suffix(spelt))
     return out
 
 

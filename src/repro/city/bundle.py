@@ -13,13 +13,16 @@ domain units: the command line, the API and the tiles all call it.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from repro.base.checks import as_heights
-from repro.base.errors import ReproError
+from repro.base.errors import ReproError, ReproWarning
 from repro.base.files import check_outputs, load_heights, save_json, save_npy, sha256_file
 from repro.geodata import cities
 from repro.geodata.georef import write_heights_tif
@@ -65,6 +68,7 @@ class MapBundle:
         self.facts = facts or {}
         self._units32 = None  # the float32 heights a write saves (an import's, before it is written)
         self._heights_m = None  # an import's heights in metres, clipped to the top (its --geotiff)
+        self._digest = None  # the heights' SHA-256, for a bundle made in memory (see digest)
 
     # -- making and writing -----------------------------------------------------------------
 
@@ -169,12 +173,11 @@ class MapBundle:
         read), else that of the bytes :meth:`write` would save (an import or a bundle made in memory)."""
         if self.meta is not None and self.meta.heights_sha256 and self.path is not None:
             return self.meta.heights_sha256
-        import hashlib
-        import io
-
-        buf = io.BytesIO()
-        np.save(buf, self._units32 if self._units32 is not None else self.heights.astype(np.float32))
-        return hashlib.sha256(buf.getvalue()).hexdigest()
+        if self._digest is None:  # once: the heights of a bundle are not changed in place
+            buf = io.BytesIO()
+            np.save(buf, self._units32 if self._units32 is not None else self.heights.astype(np.float32))
+            self._digest = hashlib.sha256(buf.getvalue()).hexdigest()
+        return self._digest
 
     @property
     def label(self) -> str:
@@ -260,10 +263,6 @@ class MapBundle:
             return float(to_units(metres, self.meta))
         if cells is not None:
             if self.meta is not None:
-                import warnings
-
-                from repro.base.errors import ReproWarning
-
                 warnings.warn(f"--max-range {float(cells):g} is in cells: {float(cells) * self.meta.cell_m:g} m on "
                               f"{self.label} ({self.meta.cell_m:g} m cells); on a map in metres give --max-range-m",
                               ReproWarning, stacklevel=3)

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from repro.base.checks import is_number
 from repro.base.errors import ReproError
 from repro.base.files import load_json
 from repro.base.progress import Progress
@@ -128,7 +129,7 @@ def load_plan(path) -> dict:
         return isinstance(v, list) and len(v) == n and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
 
     def num(v):
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        return is_number(v)
 
     m = plan.get("map")
     ok = (isinstance(m, dict) and ints(m.get("shape"), 2) and isinstance(plan.get("digest"), str)
@@ -213,6 +214,23 @@ def _check_tile_result(t, name: str, plan: dict, plan_path, shared: dict, allowe
         diff = sorted(key for key in SHARED if (t.get("parameters") or {}).get(key) != shared[key])
         raise ReproError(f"{name} was placed with other options ({', '.join(diff)}) than this merge; place "
                          "it again with the same options")
+    k = len(shared["weights"])
+
+    def amounts(v, n=None):
+        return isinstance(v, list) and (n is None or len(v) == n) and all(is_number(x) and x >= 0 for x in v)
+
+    bad = [key for key, ok in (("ceiling_units3", amounts(t.get("ceiling_units3"), k)),
+                               ("covered_units3", amounts(t.get("covered_units3"), k)),
+                               ("free_volume_units3", amounts([t.get("free_volume_units3")])),
+                               ("n_candidates", isinstance(t.get("n_candidates"), int) and t["n_candidates"] >= 0),
+                               ("timings", all(is_number(v) and v >= 0 for v in t["timings"].values()))) if not ok]
+    if not bad:
+        fv = float(t["free_volume_units3"])
+        if any(float(v) > fv * (1 + 1e-9) + 1e-300 for v in t["ceiling_units3"] + t["covered_units3"]):
+            bad = ["ceiling_units3 or covered_units3 (above the free volume)"]
+    if bad:
+        raise ReproError(f"{name}: {', '.join(bad)} {'is' if len(bad) == 1 else 'are'} not what repro tiles place writes "
+                         f"(order-1..{k} volumes >= 0, counts, seconds){again}")
     r0, r1, c0, c1 = box["crop"]
     for j, s in enumerate(t["sensors"]):
         if not (isinstance(s, list) and len(s) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in s)):
@@ -432,9 +450,15 @@ def resolve(bundle: MapBundle, *, k=3, weights=None, target=None, target_of="fre
 
 def _check_plan(plan: dict, bundle: MapBundle, max_range_m: float, plan_path=None) -> None:
     name = repr(str(plan_path)) if plan_path is not None else "the plan"
+    bundle.need_georeferenced("tiles (a map bundle from repro import)")
     if list(bundle.shape) != plan["map"]["shape"]:
         raise ReproError(f"the plan {name} is for a {plan['map']['shape'][0]} x {plan['map']['shape'][1]} map "
                          f"but {bundle.label} is {bundle.shape[0]} x {bundle.shape[1]}; plan it again")
+    meta = bundle.meta
+    if meta is not None and (not math.isclose(plan["map"]["cell_m"], meta.cell_m, rel_tol=1e-9)
+                             or plan["map"].get("crs") != meta.crs):
+        raise ReproError(f"the plan {name} is for cells of {plan['map']['cell_m']:g} m in {plan['map'].get('crs')}, but "
+                         f"{bundle.label} has cells of {meta.cell_m:g} m in {meta.crs}; plan it again")
     if plan["map"].get("heights_sha256") != bundle.digest:
         raise ReproError(f"the plan {name} was made for another map than {bundle.label} (the heights' SHA-256 differs); "
                          "give the plan's map as --heights, or plan this map again")
@@ -449,8 +473,8 @@ def place_tile(bundle: MapBundle, plan: dict, tile: int, *, progress=None, plan_
     if not 0 <= tile < len(plan["tiles"]):
         name = repr(str(plan_path)) if plan_path is not None else "the plan"
         raise ReproError(f"--tile {tile} is not in the plan {name} (tiles 0..{len(plan['tiles']) - 1})")
+    _check_plan(plan, bundle, _need_range(options.get("max_range_m")), plan_path)
     s = resolve(bundle, **options)
-    _check_plan(plan, bundle, options["max_range_m"], plan_path)
     st, sh = s["setup"], s["shared"]
     prog = progress if progress is not None else Progress(quiet=True)
     with prog.phase(f"tile {tile}", order=sh["k"]):
@@ -468,8 +492,8 @@ def place_tile(bundle: MapBundle, plan: dict, tile: int, *, progress=None, plan_
 def merge(bundle: MapBundle, plan: dict, tile_results, *, progress=None, plan_path=None, **options) -> PlacementResult:
     """Round 2 over the tiles' results (paths or dicts): a :class:`~repro.city.design.PlacementResult`
     on the whole map whose :meth:`to_dict` is what ``repro tiles merge --out`` writes."""
+    _check_plan(plan, bundle, _need_range(options.get("max_range_m")), plan_path)
     s = resolve(bundle, **options)
-    _check_plan(plan, bundle, options["max_range_m"], plan_path)
     shared = json.loads(json.dumps(s["shared"]))  # as a tile's JSON holds it
     found, names = {}, {}
     allowed = _allowed(s["setup"].heights, s["where"], s["mask"])

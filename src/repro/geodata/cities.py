@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.base.errors import ReproError, ReproWarning
+from repro.base.errors import ReproError, ReproWarning, one_line
 from repro.geodata.metric import MapMeta, default_top_m
 
 __all__ = ["Footprints", "Grid", "read_osm", "read_footprints", "metric_crs", "grid_for", "rasterize",
@@ -549,12 +549,12 @@ def _crs_label(crs) -> str:
         c = CRS.from_user_input(crs)
     except Exception:  # noqa: BLE001 - whatever it is, say it
         return str(crs)
-    code = c.to_authority()
+    code = c.to_authority(min_confidence=100)
     name = c.name or ""
     short = name.split(" / ", 1)[1] if " / " in name else name
     if code:
         return f"{code[0]}:{code[1]}" + (f" ({short})" if short and short != "unknown" and c.is_projected else "")
-    return short or "its CRS"
+    return short if short and short != "unknown" else (str(getattr(c, "srs", "") or "")[:80] or "its CRS")
 
 
 def grid_for(bounds, cell_m: float, crs, max_cells: int | None = None, origin=None) -> Grid:
@@ -878,8 +878,6 @@ class _LibraryWarnings:
         self._cm.__exit__(et, ev, tb)
         if et is not None:
             return False
-        from repro.base.errors import one_line
-
         seen = set()
         for w in self.caught:
             cat = w.category
@@ -1133,7 +1131,7 @@ def bundle_meta(heights_m: np.ndarray, facts: dict, top_m: float | None = None):
     """The :class:`repro.geodata.metric.MapMeta` of an import (``top_m`` None: :func:`repro.geodata.metric.default_top_m`)."""
     grid = facts["grid"]
     top = default_top_m(heights_m) if top_m is None else float(top_m)
-    code = grid.crs.to_authority()
+    code = grid.crs.to_authority(min_confidence=100)  # a label only when it is exactly this CRS
     clipped = int((heights_m > top + 1e-3).sum())  # float32 noise at the top is no clipping
     hinfo = dict(facts.get("heights", {}))
     hinfo.update({"units": "domain units (metres / m_per_unit) in the .npy; metres above the ground here",

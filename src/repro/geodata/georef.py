@@ -121,7 +121,7 @@ def crs_label(meta: MapMeta) -> str:
     if meta.crs:
         return str(meta.crs)
     crs = meta.pyproj_crs()
-    auth = crs.to_authority()
+    auth = crs.to_authority(min_confidence=100)
     return ":".join(auth) if auth else crs.to_wkt()
 
 

@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from repro.base.checks import is_number
 from repro.base.errors import ReproError
+from repro.base.files import sha256_file
 
 __all__ = ["FORMAT", "DEFAULT_MOUNT_M", "PEDESTRIAN_M", "MapMeta", "sidecar_path", "load_meta", "bundle_units",
            "to_units", "to_metres", "volume_m3", "default_top_m", "cell_centres", "metric_summary"]
@@ -102,14 +104,10 @@ def sidecar_path(npy) -> Path:
 
 def _num(d: dict, key: str, where: str, positive: bool = True) -> float:
     v = d.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
-        raise ReproError(f"'{key}' in the map sidecar {where} must be a finite number > 0, got {v!r}"[:200]
+    if not is_number(v) or (positive and v <= 0):
+        raise ReproError(f"'{key}' in the map sidecar {where} must be a finite number > 0, got {str(v)[:60]}"
                          + "; rewrite it with repro import")
     return float(v)
-
-
-def _rewrite(where: str) -> str:
-    return f"the map sidecar {where}"
 
 
 def load_meta(npy, shape: tuple[int, int] | None = None, verify: bool = True) -> MapMeta | None:
@@ -152,8 +150,6 @@ def load_meta(npy, shape: tuple[int, int] | None = None, verify: bool = True) ->
         raise ReproError(f"'heights_sha256' in the map sidecar {where} must be the SHA-256 of its heights (64 hex "
                          f"digits), got {str(digest)[:70]!r}{fix}")
     if verify:
-        from repro.base.files import sha256_file
-
         if sha256_file(npy) != digest:
             raise ReproError(f"the heights {str(npy)!r} are not the ones the map sidecar {where} was written for (their "
                              f"SHA-256 differs): another map's sidecar, or heights changed since the import{fix}; "
@@ -166,8 +162,7 @@ def load_meta(npy, shape: tuple[int, int] | None = None, verify: bool = True) ->
     if top > 100000:
         raise ReproError(f"'top_m' in the map sidecar {where} is {top:g} m, above 100 km{fix}")
     tr = d.get("transform")
-    if tr is not None and not (isinstance(tr, list) and len(tr) == 6 and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in tr)):
+    if tr is not None and not (isinstance(tr, list) and len(tr) == 6 and all(is_number(v) for v in tr)):
         raise ReproError(f"'transform' in the map sidecar {where} must be 6 numbers [a, b, c, d, e, f], got {tr!r}"[:200]
                          + fix)
     if tr is not None:
@@ -204,9 +199,9 @@ def load_meta(npy, shape: tuple[int, int] | None = None, verify: bool = True) ->
             except CRSError:
                 raise ReproError(f"'crs' in the map sidecar {where} ({label[:60]!r}) is not a CRS{fix}") from None
             if not named.equals(c, ignore_axis_order=True):
+                code = ":".join(c.to_authority(min_confidence=100) or ())
                 raise ReproError(f"'crs' in the map sidecar {where} says {label[:60]} but 'crs_wkt' holds "
-                                 f"{c.name[:60]!r}{':'.join(c.to_authority() or ()) and ' (' + ':'.join(c.to_authority()) + ')'}; "
-                                 f"the two must name one CRS{fix}")
+                                 f"{c.name[:60]!r}{f' ({code})' if code else ''}; the two must name one CRS{fix}")
     elif label is not None:
         raise ReproError(f"the map sidecar {where} names a CRS ({label[:60]}) but has no crs_wkt or transform{fix}")
     nb = d.get("n_buildings")

@@ -28,7 +28,7 @@ from repro.interfaces import workflow
 from repro.interfaces.options import (EXPORT_FLAGS, SETUP, Parser, add, bbox_arg, check_map_args, commands, number,
                                       parse_args, positive_int, run, sensor_arg, setup_options, target_arg,
                                       top_m_arg, whole_number)
-from repro.maps.environments import sample_environment
+from repro.maps.environments import sample_environment, source_files
 from repro.placement.problem import CLI_METHODS
 
 PROG = "repro"
@@ -90,8 +90,7 @@ def _progress(a) -> Progress:
 
 def _cmd_map(a) -> int:
     crop_px = check_map_args(a.size, a.crop_px, a.source)
-    src = a.source[len("masks:"):] if a.source.startswith("masks:") else None
-    outputs_of(a, [("--out", a.out)], [("--source", src)])
+    outputs_of(a, [("--out", a.out)], [("--source", str(p)) for p in source_files(a.source)])
     env = sample_environment(a.size, a.seed, a.source, crop_px)
     save_npy(a.out, env.heights)
     m = env.meta

@@ -15,7 +15,8 @@ import numpy as np
 
 from repro.analyses.batches import batches, run_batch, timings_path, write_tables
 from repro.analyses.plots import city_figure
-from repro.analyses.reporting import (banner, checked_claims, machine_words, read_facts, render_index, results_digest,
+from repro.analyses.reporting import (banner, checked_claims, facts_path, machine_words, read_facts, render_index,
+                                      results_digest, stamp_path, varying_path,
                                       stale_reports, stamp, write_plotly_js)
 from repro.base.checks import is_int
 from repro.base.errors import ReproError
@@ -23,7 +24,7 @@ from repro.base.files import check_output, check_outputs, input_file, load_json,
 from repro.base.progress import Progress
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
-from repro.maps.environments import grid_crops
+from repro.maps.environments import grid_crops, source_files
 from repro.placement.problem import METHODS
 
 PROG = "repro surrogate"
@@ -291,10 +292,12 @@ def _batch(a) -> int:
             raise ReproError(f"{opt} {str(path)!r} is not a file name")
     if summary_path.resolve() == traces_path.resolve():
         raise ReproError("--summary and --traces must be two different files")
-    if summary_path.parent.is_dir() and traces_path.parent.is_dir():  # (missing folders: made below, empty)
-        check_outputs([("--summary", summary_path), ("--traces", traces_path),
-                       ("the timings of --summary", timings_path(summary_path))],
-                      [(f"--models {n}", pth) for n, pth in models.items()])
+    # (an output in a folder still to be made can be no input; its writability is checked below)
+    check_outputs([(flag, p) if p.parent.is_dir() else (flag, None) for flag, p in (
+                      ("--summary", summary_path), ("--traces", traces_path),
+                      ("the timings of --summary", timings_path(summary_path)))],
+                  [(f"--models {n}", pth) for n, pth in models.items()]
+                  + [("--source", str(p)) for p in source_files(a.source)])
     existed = {p: p.exists() for p in (summary_path, traces_path, timings_path(summary_path))}
     idx = batches(a.n_maps, a.n_batches)[a.batch]
     with made_dirs(summary_path.parent, traces_path.parent):
@@ -332,8 +335,15 @@ def _report(a) -> int:
             print(f"{h}  {rel}")
         print(f"{d['digest']}  ({d['n_files']} files)")
         return 0
-    inputs = [("--claims", c) for c in list(getattr(a, "claims", None) or []) + list(getattr(a, "optional_claims", None) or [])]
+    inputs = []
+    for c in list(getattr(a, "claims", None) or []) + list(getattr(a, "optional_claims", None) or []):
+        p = Path(c)  # a claims file, and what the index reads beside it
+        inputs += [("--claims", c)] + [("a file beside --claims", str(f)) for f in (
+            stamp_path(p), facts_path(p), varying_path(p), p.with_suffix(".html"))]
     inputs += [("--reports", r) for r in getattr(a, "reports", None) or []]
+    rd = getattr(a, "results_dir", None)
+    if rd is not None and Path(rd).is_dir():
+        inputs += [("a file of --results-dir", str(p)) for p in sorted(Path(rd).rglob("*")) if p.is_file()]
     check_outputs([("--out", a.out)], inputs)
     if a.cmd == "plotly-js":
         write_plotly_js(a.out)

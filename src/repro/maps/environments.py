@@ -118,6 +118,22 @@ def list_masks(path) -> list[Path]:
     raise ReproError(f"no PNG/TIFF mask in {str(p)!r} (nor in its map/ folder)")
 
 
+def source_files(source) -> list[Path]:
+    """The files a map source reads (``masks:DIR``: its mask files; ``osm:SPEC``: its footprint
+    files, bundled extracts aside; ``synthetic``: none), so that no command writes over one. A
+    source that does not exist is left to the command's own check (nothing is listed)."""
+    if not isinstance(source, str):
+        return []
+    try:
+        if source.startswith("masks:") and source[len("masks:"):]:
+            return list_masks(source[len("masks:"):])
+        if source.startswith("osm:"):
+            return [Path(v) for v in osm_extracts(source) if not v.startswith("bundled:")]
+    except ReproError:
+        return []
+    return []
+
+
 def load_mask(path) -> np.ndarray:
     """Read a binary footprint mask: bool (H, W), True = building.
 
