@@ -1481,7 +1481,11 @@ def _template() -> tuple:
     a result and a claims file. (Made before the module's kernel check: placing compiles.)"""
     from repro.city.bundle import MapBundle
 
+    import atexit
+    import shutil
+
     d = Path(tempfile.mkdtemp(prefix="fuzz-template-"))
+    atexit.register(shutil.rmtree, d, True)  # (the bytes are kept; the folder goes with the process)
     h = base_map(12) * 10.0  # metres: 6 m and 2.5 m buildings
     MapBundle.from_metres(h, _meta()).write(d / "city.npy")
     h2 = h.copy()
