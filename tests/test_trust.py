@@ -329,3 +329,20 @@ def test_a_forged_tile_result_with_impossible_numbers_is_refused(city, capsys, f
     (city / "t2.json").write_text(json.dumps(t))
     rc, out, err = run(merge_argv(city), capsys)
     assert rc == 2 and len(err) == 1 and "t2.json" in err[0] and "not what repro tiles place writes" in err[0], err
+
+
+def test_city_figure_checks_what_it_draws(city, capsys):
+    """(Found in review, older than issue 25: --k above the result's order was an IndexError.)"""
+    rc, out, err = run(["coverage", "--heights", city / "city.npy", "--sensors", city / "result.json", "--raster",
+                        city / "cov.tif"], capsys)
+    assert rc == 0
+    base = ["report", "city-figure", "--heights", city / "city.npy", "--raster", city / "cov.tif"]
+    for extra, message in ((["--sensors", city / "result.json", "--k", "5"], "holds order-3 coverage, not order 5"),
+                           (["--sensors", city / "fixed.csv"], "is not valid JSON"),
+                           (["--sensors", city / "plan.json"], "is not a repro place result"),
+                           (["--sensors", city / "result.json", "--raster", city / "cand.npy"], "as a GeoTIFF")):
+        rc, out, err = run(base + extra + ["--out", city / "f.png"], capsys)
+        assert rc == 2 and len(err) == 1 and message in err[0], (extra, err)
+        assert not (city / "f.png").exists()
+    rc, out, err = run(base + ["--sensors", city / "result.json", "--out", city / "f.png"], capsys)
+    assert rc == 0 and (city / "f.png").is_file()

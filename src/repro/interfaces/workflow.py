@@ -22,6 +22,7 @@ from repro.base.checks import is_int
 from repro.base.errors import ReproError
 from repro.base.files import check_output, check_outputs, input_file, load_json, made_dirs
 from repro.base.progress import Progress
+from repro.city.bundle import MapBundle
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
 from repro.maps.environments import grid_crops, source_files
@@ -367,8 +368,36 @@ def _city_figure(a) -> int:
         input_file(path, flag)
     check_outputs([("--out", a.out)], [("--heights", a.heights), ("the map's sidecar", str(Path(a.heights).with_suffix(".json"))),
                                        ("--sensors", a.sensors), ("--raster", a.raster)])
+    _check_city_inputs(a)
     city_figure(a.heights, a.sensors, a.raster, a.out, k=a.k)
     return 0
+
+
+def _check_city_inputs(a) -> None:
+    """The figure's inputs read back and checked before drawing: a map in metres (its sidecar
+    verified), a placement result with order-``--k`` coverage, a raster on the map's grid with a
+    band ``--k``."""
+    import rasterio
+
+    b = MapBundle.read(a.heights)
+    b.need_georeferenced("repro report city-figure")
+    res = load_json(a.sensors, "--sensors")
+    cov = res.get("coverage") if isinstance(res, dict) else None
+    if not (isinstance(res, dict) and isinstance(res.get("sensors"), list) and isinstance(cov, list)
+            and all(isinstance(row, list) for row in cov)):
+        raise ReproError(f"--sensors {a.sensors!r} is not a repro place result (sensors and coverage); give one")
+    if cov and len(cov[-1]) < a.k:
+        raise ReproError(f"--sensors {a.sensors!r} holds order-{len(cov[-1])} coverage, not order {a.k}; give --k "
+                         f"{len(cov[-1])} or less")
+    try:
+        with rasterio.open(a.raster) as src:
+            count, shape = src.count, (src.height, src.width)
+    except rasterio.errors.RasterioIOError as err:
+        raise ReproError(f"cannot read --raster {a.raster!r} as a GeoTIFF ({str(err).splitlines()[0][:120]})") from None
+    if count < a.k or shape != b.shape:
+        raise ReproError(f"--raster {a.raster!r} is {shape[0]} x {shape[1]} with {count} bands, the map is "
+                         f"{b.shape[0]} x {b.shape[1]} and --k {a.k} needs band {a.k}; give repro coverage --raster of "
+                         "this map")
 
 
 # --------------------------------------------------------------------------------------------
