@@ -51,8 +51,12 @@ def to_lonlat(x, y):
 
 
 def write_tif(path, data, transform=None, crs=None, nodata=None):
-    profile = dict(driver="GTiff", width=data.shape[1], height=data.shape[0], count=1, dtype=data.dtype.name,
-                   nodata=nodata)
+    """A GeoTIFF of ``data``: (M, N) one band, or (bands, M, N)."""
+    data = np.asarray(data)
+    if data.ndim == 2:
+        data = data[None]
+    profile = dict(driver="GTiff", width=data.shape[2], height=data.shape[1], count=data.shape[0],
+                   dtype=data.dtype.name, nodata=nodata)
     if transform is not None:
         profile["transform"] = transform
     if crs is not None:
@@ -62,7 +66,7 @@ def write_tif(path, data, transform=None, crs=None, nodata=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
         with rasterio.open(path, "w", **profile) as dst:
-            dst.write(data, 1)
+            dst.write(data)
     return path
 
 

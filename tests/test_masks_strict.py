@@ -18,6 +18,7 @@ shapely = pytest.importorskip("shapely")
 pyproj = pytest.importorskip("pyproj")
 
 from affine import Affine  # noqa: E402 - after the importorskip of rasterio, which brings it
+from test_constraints import err, write_tif  # noqa: E402 - the same GeoTIFF writer and one-line check
 
 M, N = 12, 12
 CELL = 2.0
@@ -37,31 +38,6 @@ def centre(r, c):
 
 def lonlat(x, y):
     return pyproj.Transformer.from_crs(UTM, "EPSG:4326", always_xy=True).transform(x, y)
-
-
-def write_tif(path, data, transform=None, crs=None, nodata=None):
-    data = np.asarray(data)
-    if data.ndim == 2:
-        data = data[None]
-    profile = dict(driver="GTiff", width=data.shape[2], height=data.shape[1], count=data.shape[0],
-                   dtype=data.dtype.name, nodata=nodata)
-    if transform is not None:
-        profile["transform"] = transform
-    if crs is not None:
-        profile["crs"] = crs
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
-        with rasterio.open(path, "w", **profile) as dst:
-            dst.write(data)
-    return path
-
-
-def err(fn, *args, **kw) -> str:
-    with pytest.raises(ReproError) as info:
-        fn(*args, **kw)
-    msg = str(info.value)
-    assert "\n" not in msg
-    return msg
 
 
 def ours(record):
