@@ -32,6 +32,7 @@ import numpy as np
 
 from repro.base.errors import ReproError, ReproWarning, one_line
 from repro.geodata.metric import MapMeta, default_top_m
+from repro.geodata.vectors import geojson_crs, read_quietly
 
 __all__ = ["Footprints", "Grid", "read_osm", "read_footprints", "metric_crs", "grid_for", "rasterize",
            "footprint_mask", "import_map", "read_surface", "bundled_extract", "BUNDLED", "OSM_ATTRIBUTION",
@@ -242,45 +243,6 @@ _HEIGHTISH = re.compile(r"height|hght|level|stor(e)?y|stories|floor|hoehe|höhe|
                         r"hauteur|niveau|altura|altezza|piani|hoogte|bouwlagen|^h$|^z$|elev", re.I)
 
 
-def _geojson_crs(path) -> None:
-    """Refuse a GeoJSON whose ``crs`` member names a CRS that pyproj does not know (GDAL would
-    read it as WGS84 lon/lat without a word)."""
-    import json
-
-    from pyproj import CRS
-    from pyproj.exceptions import CRSError
-
-    p = Path(path)
-    if p.suffix.lower() not in (".geojson", ".json"):
-        return
-    try:
-        size = p.stat().st_size
-        if size <= 64 << 20:
-            doc = json.loads(p.read_text(encoding="utf-8", errors="replace"))
-            member = doc.get("crs") if isinstance(doc, dict) else None
-        else:  # a large file: the member comes before the features when it is written at all
-            with open(p, encoding="utf-8", errors="replace") as f:
-                head = f.read(1 << 20)
-            m = re.search(r'"crs"\s*:\s*', head)
-            member = json.JSONDecoder().raw_decode(head, m.end())[0] if m else None
-    except (OSError, ValueError):
-        return  # not JSON that Python reads: GDAL's reading says what is wrong
-    if not isinstance(member, dict):
-        return
-    props = member.get("properties") or {}
-    name = props.get("name") if isinstance(props, dict) else None
-    if name is None and isinstance(props, dict) and props.get("code") is not None:  # the 2008 "EPSG" form
-        name = f"EPSG:{props.get('code')}"
-    if name is None:
-        return
-    try:
-        CRS.from_user_input(str(name))
-    except CRSError:
-        raise ReproError(f"{str(path)!r} names the CRS {str(name)!r} in its crs member, which is not a known CRS; fix "
-                         "it (e.g. urn:ogc:def:crs:EPSG::4326) or remove the member (GeoJSON is then WGS84 lon/lat)"
-                         ) from None
-
-
 def _height_hints(df, skip) -> list[str]:
     """The numeric columns of ``df`` whose names look like heights or storeys (not ``skip``)."""
     import pandas as pd
@@ -328,12 +290,9 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
             raise ReproError(f"{str(path)!r} has {len(names)} layers ({', '.join(names)}); choose one with --layer")
     elif layer not in names:
         raise ReproError(f"{str(path)!r} has no layer {layer!r}; its layers: {', '.join(names)}")
-    _geojson_crs(path)
+    geojson_crs(path)
     try:
-        with warnings.catch_warnings():  # NaN coordinates: dropped and counted below
-            warnings.filterwarnings("ignore", "invalid value encountered", RuntimeWarning)
-            warnings.filterwarnings("ignore", "Non closed ring", RuntimeWarning)  # closed and counted below
-            df = gpd.read_file(path, layer=layer, on_invalid="ignore")  # a broken ring: None, repaired below
+        df, rebuilt, unreadable = read_quietly(path, layer)  # a broken ring: rebuilt; NaN vertices: dropped below
     except MemoryError:
         raise
     except Exception as err:  # noqa: BLE001 - GDAL / pyogrio / shapely on a broken file: one line
@@ -344,30 +303,7 @@ def read_footprints(path, height_column: str | None = None, layer: str | None = 
     notes = {"features": int(len(df)), "features_without_geometry": 0, "features_not_polygons": 0,
              "not_polygon_types": {}}
     geo = df.geometry.to_numpy().copy()
-    isnone = np.array([g is None for g in geo], dtype=bool)
-    unreadable = np.zeros(len(geo), dtype=bool)
-    closed = 0
-    if isnone.any():  # a geometry GEOS refused to make (an unclosed ring), or none at all: tell them apart
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                raw = np.asarray(pyogrio.raw.read(path, layer=layer, columns=[])[2], dtype=object)
-        except Exception:  # noqa: BLE001 - cannot re-read: all count as without geometry
-            raw = np.full(len(df), None, dtype=object)
-        idx = np.flatnonzero(isnone & np.array([r is not None for r in raw], dtype=bool)) if len(raw) == len(df) else []
-        if len(idx):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                try:
-                    fixed = shapely.from_wkb(list(raw[idx]), on_invalid="fix")
-                except Exception:  # noqa: BLE001 - GEOS too old for "fix": none repaired
-                    fixed = [None] * len(idx)
-            for i, g in zip(idx, fixed):
-                if g is not None and not g.is_empty:
-                    geo[i] = g
-                    closed += 1
-                else:
-                    unreadable[i] = True
+    closed = int(rebuilt.sum())
     nogeom = np.array([g is None or g.is_empty for g in geo], dtype=bool) & ~unreadable
     notes["features_without_geometry"] = int(nogeom.sum())
     types = np.array([None if g is None else g.geom_type for g in geo], dtype=object)

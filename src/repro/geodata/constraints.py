@@ -28,9 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.base.errors import ReproError, ReproWarning, one_line
+from repro.base.errors import ReproError, ReproWarning
 from repro.base.files import input_file, load_sensors
 from repro.geodata.metric import MapMeta
+from repro.geodata.vectors import geojson_crs, read_quietly
 from repro.base.checks import is_integral
 
 __all__ = ["MASK_FORMATS", "FIXED_FORMATS", "read_mask", "read_fixed", "check_mask_array", "burn_geometries",
@@ -101,39 +102,6 @@ def _plural(n: int, one: str, many: str | None = None) -> str:
     return f"{n} {one if n == 1 else (many or one + 's')}"
 
 
-def _geojson_crs(p: Path, what: str):
-    """The CRS that a GeoJSON's (pre-RFC 7946) ``crs`` member names, checked with pyproj; None
-    when it has none (or is no JSON: the reader says why). GDAL reads a code it does not know as
-    WGS84 without a word; this refuses it instead."""
-    import pyproj
-
-    try:
-        obj = json.loads(p.read_text(encoding="utf-8-sig"))
-    except Exception:  # noqa: BLE001 - not JSON, not UTF-8, too deep: gpd.read_file gives the error
-        return None
-    if not isinstance(obj, dict) or obj.get("crs") is None:
-        return None
-    c = obj["crs"]
-    props = c.get("properties") if isinstance(c, dict) and isinstance(c.get("properties"), dict) else {}
-    kind = c.get("type") if isinstance(c, dict) else None
-    name = None
-    if kind == "name" and isinstance(props.get("name"), str):
-        name = props["name"].strip()
-    elif kind == "EPSG" and is_integral(props.get("code")):
-        name = f"EPSG:{int(props['code'])}"
-    example = '{"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32635"}}'
-    if not name:
-        raise ReproError(f"{what} {str(p)!r} has a 'crs' member that names no CRS "
-                         f"({one_line(json.dumps(c))[:80]}); name one, e.g. {example}, or remove it (the file is "
-                         "then lon/lat, CRS84)")
-    try:
-        return pyproj.CRS.from_user_input(name)
-    except Exception:  # noqa: BLE001 - pyproj.exceptions.CRSError
-        raise ReproError(f"{what} {str(p)!r} names the CRS {name[:80]!r} in its 'crs' member, which is not a CRS "
-                         f"pyproj knows; name a known one, e.g. {example}, or remove the member (the file is then "
-                         "lon/lat, CRS84)") from None
-
-
 def _vector_file(p: Path, what: str):
     """(the file's features as read, the CRS they are in (None: none), a bool per feature: its
     geometry was repaired on reading (an unclosed ring closed))."""
@@ -149,46 +117,17 @@ def _vector_file(p: Path, what: str):
     if len(layers) > 1:
         raise ReproError(f"{what} {str(p)!r} has {len(layers)} layers ({', '.join(layers)[:120]}); give a file with "
                          f"one layer, e.g. ogr2ogr out{p.suffix} {p.name} {layers[0]}")
-    declared = _geojson_crs(p, what) if p.suffix.lower() in (".geojson", ".json") else None
+    declared = geojson_crs(p, what)
     try:
-        with warnings.catch_warnings():
-            # GDAL's "Non closed ring detected ..." and numpy's "invalid value" for a NaN vertex: the
-            # geometries are repaired or dropped below, with a warning of ours
-            warnings.simplefilter("ignore", RuntimeWarning)
-            df = gpd.read_file(p, engine="pyogrio", on_invalid="ignore")
+        df, fixed, unreadable = read_quietly(p)
     except Exception as err:  # noqa: BLE001 - pyogrio raises its own error types
         raise ReproError(f"cannot read {what} {str(p)!r} as a vector file ({_short(err)}); give a GeoJSON, "
                          "GeoPackage or Shapefile") from None
     if not isinstance(df, gpd.GeoDataFrame) or df._geometry_column_name not in df.columns:
         return None, None, None
-    fixed = np.zeros(len(df), dtype=bool)
-    missing = np.asarray(df.geometry.isna())
-    if missing.any():  # null geometries, or ones shapely could not build (an unclosed ring): which?
-        import shapely
-        from pyogrio.raw import read as raw_read
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                wkb = raw_read(p, columns=[], read_geometry=True)[2]
-        except Exception:  # noqa: BLE001 - read once already: leave the geometries as they are
-            wkb = None
-        if wkb is not None and len(wkb) == len(df):
-            redo = np.flatnonzero(missing & np.array([w is not None for w in wkb], dtype=bool))
-            if len(redo):
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    again = shapely.from_wkb(np.asarray([wkb[i] for i in redo], dtype=object), on_invalid="fix")
-                ok = np.array([g is not None for g in again], dtype=bool)
-                if (~ok).any():
-                    warnings.warn(f"{what} {str(p)!r}: {_plural(int((~ok).sum()), 'feature')} with a geometry that "
-                                  "cannot be read or repaired dropped", ReproWarning, stacklevel=4)
-                if ok.any():
-                    geom = df.geometry.to_numpy().copy()
-                    geom[redo[ok]] = again[ok]
-                    df = df.copy()
-                    df[df.geometry.name] = gpd.GeoSeries(geom, index=df.index, crs=df.crs)
-                    fixed[redo[ok]] = True
+    if unreadable.any():
+        warnings.warn(f"{what} {str(p)!r}: {_plural(int(unreadable.sum()), 'feature')} with a geometry that "
+                      "cannot be read or repaired dropped", ReproWarning, stacklevel=4)
     crs = df.crs
     if declared is not None and crs is None:
         crs = declared
