@@ -31,7 +31,8 @@ from repro.base.files import check_outputs, input_file, load_sensors, save_json
 from repro.base.progress import Progress
 from repro.city.bundle import MapBundle, Setup
 from repro.engine import objective as cv
-from repro.engine.viewsheds import as_sensor, candidate_cells, kind_mounts, total_viewshed
+from repro.engine.viewsheds import (as_sensor, azimuth_list, candidate_cells, check_azimuth, check_fov, kind_mounts,
+                                   total_viewshed)
 from repro.engine.viewsheds import viewshed as sweep_viewshed
 from repro.geodata import georef
 from repro.geodata.constraints import (burn_geometries, cells_of_points, cells_on_map, check_mask_array,
@@ -275,11 +276,26 @@ class PlacementResult:
         p, r, h = self.problem, self.result, self.setup.heights
         fcov, fgain = p.fixed_steps()
         cells = np.asarray(r.fixed_sensors + r.sensors, dtype=np.int64).reshape(-1, 2)
-        return georef.sensor_table(self.bundle.meta, cells, mount_for(self.setup.sensor_height, h, cells),
-                                   np.asarray(fgain + r.gains, dtype=np.float64),
-                                   np.asarray(fcov + r.coverage, dtype=np.float64).reshape(-1, p.k),
-                                   fixed=np.arange(len(cells)) < len(fcov), heights_units=h,
-                                   range_m=self.range_m)
+        t = georef.sensor_table(self.bundle.meta, cells, mount_for(self.setup.sensor_height, h, cells),
+                                np.asarray(fgain + r.gains, dtype=np.float64),
+                                np.asarray(fcov + r.coverage, dtype=np.float64).reshape(-1, p.k),
+                                fixed=np.arange(len(cells)) < len(fcov), heights_units=h,
+                                range_m=self.range_m)
+        if p.directional:  # only for directional sensors: the tables of all-round ones are as they were
+            az = (r.fixed_azimuths_deg or []) + (r.azimuths_deg or [])
+            t["azimuth_deg"] = np.asarray([np.nan if a is None else a for a in az], dtype=np.float64)
+            t["fov_deg"] = float(p.fov_deg)
+        return t
+
+    def wedges(self):
+        """The fields of view as a ``geopandas.GeoDataFrame`` of polygons in the map's CRS, one per
+        sensor (fixed ones first), clipped to the range (to the map's extent without one): a
+        wedge from the sensor's cell centre, ``fov_deg`` wide about ``azimuth_deg``; a sensor that
+        sees all around gets a disc. The columns are the sensor table's order, row, col,
+        azimuth_deg, fov_deg, fixed. The GeoPackage export holds them as its layer ``fov``."""
+        if not self.problem.directional:
+            raise ReproError("wedges are for directional sensors (a field of view below 360 degrees: --fov-deg)")
+        return georef.fov_wedges(self.table(), self.bundle.meta, self.range_m)
 
     @property
     def range_m(self) -> float | None:
@@ -308,7 +324,10 @@ class PlacementResult:
         if fmt not in EXPORTS:
             raise ReproError(f"cannot tell the format of {str(path)!r}; give a .json, .geojson, .gpkg or .csv path, or "
                              "driver='geojson' | 'gpkg' | 'csv' | 'json'")
-        return georef.write_sensors(path, self.table(), self.bundle.meta, fmt)
+        table = self.table()
+        layers = {"fov": georef.fov_wedges(table, self.bundle.meta, self.range_m)} \
+            if fmt == "gpkg" and self.problem.directional else None
+        return georef.write_sensors(path, table, self.bundle.meta, fmt, layers=layers)
 
     def coverage_of(self, **kwargs) -> "CoverageResult":
         """The coverage of this placement's sensors (fixed ones included) with the same setup."""
@@ -324,6 +343,9 @@ class PlacementResult:
         where = {"mask": "allowed", "anywhere": "anywhere"}.get(p.where, p.where)
         space = "of the region's free volume" if p.region is not None else "of the free volume"
         wrote = f"; wrote {', '.join(str(o) for o in outputs)}" if outputs else ""
+        if p.directional:
+            beside += (f" looking {len(p.azimuth_set)} way{'s' if len(p.azimuth_set) > 1 else ''} with a "
+                       f"{p.fov_deg:g} deg field of view")
         return (f"placed {r.n_sensors} sensors{beside} ({self.options.get('method_name', r.method)}): order-{p.k} "
                 f"coverage {100 * final[-1]:.1f}% {space}{volumes_text(b, p.free_volume, final[-1])} ({of_ceiling:.1f}% "
                 f"of the {100 * ceil:.1f}% that {where} sensors can reach; {setup_text(b, self.setup)}); stopped: "
@@ -360,7 +382,7 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
           candidates=None, region=None, fixed=None, budget: int | None = None, sensor_height=None, top=None,
           mount_m=None, top_m=None, max_range=None, max_range_m=None, sample_eps: float = 0.01, memory: str = "auto",
           max_memory_gib: float = 4.0, model=None, gain: str = "auto", device: str = "auto",
-          progress: Progress | None = None) -> PlacementResult:
+          progress: Progress | None = None, fov_deg: float = 360.0, azimuths=None) -> PlacementResult:
     """Place sensors on a map for order-k coverage; ``repro place`` with its flags as keywords.
 
     Parameters
@@ -385,6 +407,13 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
     budget : int
         Sensors in all, fixed included: the best coverage at that count (instead of the fewest
         for ``target``).
+    fov_deg, azimuths
+        Directional sensors (cameras, sector antennas): a horizontal field of view in degrees
+        (default 360: all around) and the azimuths each place is offered (a whole number N: N
+        evenly spaced clockwise from north, the first at 0; or a list of degrees; default
+        ceil(360 / fov_deg)). A candidate is a place and an azimuth; every method chooses both.
+        Fixed sensors take their azimuths from an ``azimuth_deg`` column (or a result's
+        ``azimuths_deg``); one without sees all around.
     progress : Progress, optional
         Where phases and the bar go (:class:`repro.base.progress.Progress`); None: silent.
 
@@ -409,13 +438,27 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
                                                                     dict)):
         raise ReproError("--method surrogate takes neither --region nor a mount per kind of place (the networks were "
                          "trained without them); use --method lazy")
+    fov = check_fov(fov_deg)
+    if method == "surrogate" and fov < 360:
+        raise ReproError("--method surrogate predicts the gains of sensors that see all around; with --fov-deg below "
+                         "360 use --method lazy (or greedy, stochastic, parallel, random)")
+    if azimuths is not None and fov >= 360 and not (np.ndim(azimuths) == 0 and azimuths == 1):
+        raise ReproError("--azimuths needs --fov-deg below 360: a sensor that sees all around is the same whichever "
+                         "way it looks")
     setup = b.setup(top=top, sensor_height=sensor_height, top_m=top_m, mount_m=mount_m, max_range=max_range,
                     max_range_m=max_range_m, anywhere=anywhere)
     h = setup.heights
     mask, reg = masks_for(b, setup, candidates, region)
-    fixed_cells = None
+    fixed_cells = fixed_az = None
     if fixed is not None:
-        fixed_cells, dup = fixed_input(fixed, b, "--fixed")
+        if fov < 360:  # a sensor is a place and an azimuth: one place may hold several
+            fsi = sensors_input(fixed, b, "--fixed")
+            fixed_cells, dup, fixed_az = fsi.cells, fsi.repeats, fsi.azimuths
+            if fsi.fov_deg is not None and fsi.fov_deg != fov:
+                warn(f"the fixed sensors were exported with a field of view of {fsi.fov_deg:g} degrees; they are "
+                     f"counted with --fov-deg {fov:g}")
+        else:
+            fixed_cells, dup = fixed_input(fixed, b, "--fixed")
         label = f" {str(fixed)!r}" if isinstance(fixed, (str, Path)) else ""
         if dup:
             warn(f"{dup} repeated fixed sensor cell(s){' in' + label if label else ''} counted once")
@@ -451,7 +494,7 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
         # the surrogate sweeps only the sensors it places: no table unless asked for
         table=(False if net is not None else None) if memory == "auto" else memory == "table",
         max_table_gib=max_memory_gib, max_range=setup.max_range, region=reg, fixed=fixed_cells,
-        progress=prog,
+        progress=prog, fov_deg=fov, azimuths=azimuths if fov < 360 else None, fixed_azimuths=fixed_az,
     )
     goal = target if target is not None else (1.0 if budget is not None else 0.9)
     if target_of == "ceiling":  # a fraction of what the candidates can see at best
@@ -485,7 +528,35 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
 
 #: Columns a sensor export computes; every other column of a sensors file is an attribute, carried
 _COMPUTED = {"order", "row", "col", "x", "y", "lon", "lat", "ground_m", "mount_m", "z_m", "gain", "gain_m3",
-             "fixed", "crs", "range_m", "geometry"}
+             "fixed", "crs", "range_m", "geometry", "azimuth_deg", "fov_deg"}
+
+
+def azimuth_values(values, what: str, label: str) -> np.ndarray:
+    """A column of azimuths (degrees clockwise from north) as (n,) float64 in [0, 360): a blank
+    or null value is NaN (a sensor that sees all around); anything else not a finite number is an
+    error naming the file."""
+    out = np.full(len(values), np.nan)
+    for i, v in enumerate(values):
+        if v is None or (isinstance(v, str) and not v.strip()) or (isinstance(v, float) and math.isnan(v)):
+            continue
+        try:
+            out[i] = check_azimuth(float(v))
+        except (TypeError, ValueError, ReproError):
+            raise ReproError(f"{what} {label}: the column 'azimuth_deg' must hold degrees clockwise from north "
+                             f"(or nothing, for a sensor that sees all around); sensor {i + 1} has {v!r}"[:240]) from None
+    return out
+
+
+def _one_fov(values, what: str, label: str) -> float | None:
+    """The one field of view of a ``fov_deg`` column (blank: none)."""
+    vals = {float(v) for v in values if v is not None and not (isinstance(v, str) and not v.strip())
+            and not (isinstance(v, float) and math.isnan(v))} if values is not None else set()
+    if not vals:
+        return None
+    if len(vals) > 1:
+        raise ReproError(f"{what} {label}: the column 'fov_deg' must hold one field of view for every sensor, "
+                         f"got {sorted(vals)}; give --fov-deg instead")
+    return check_fov(vals.pop())
 
 
 def file_parameters(meta: dict, path) -> dict:
@@ -529,6 +600,16 @@ def file_parameters(meta: dict, path) -> dict:
         if not (is_number(mr) and mr > 0):
             raise ReproError(f"'parameters.max_range' {where} must be a finite number > 0, got {mr!r}"[:200])
         out["max_range"] = float(mr)
+    if "fov_deg" in params:
+        f = params["fov_deg"]
+        if not (is_number(f) and 0 < f <= 360):
+            raise ReproError(f"'parameters.fov_deg' {where} must be a number of degrees in (0, 360], got {f!r}"[:200])
+        out["fov_deg"] = float(f)
+    if "azimuth_set_deg" in params:
+        a = params["azimuth_set_deg"]
+        if not (isinstance(a, list) and a and all(is_number(v) for v in a)):
+            raise ReproError(f"'parameters.azimuth_set_deg' {where} must be a list of degrees, got {a!r}"[:200])
+        out["azimuth_set_deg"] = [float(v) for v in a]
     if "candidates" in params:
         c = params["candidates"]
         if c not in ("street", "anywhere", "mask"):
@@ -552,6 +633,8 @@ class SensorInput:
     meta: dict = field(default_factory=dict)
     repeats: int = 0
     label: str = "the sensors"
+    azimuths: np.ndarray | None = None  #: (n,) degrees, NaN for one that sees all around; None: none given
+    fov_deg: float | None = None  #: the field of view the file records (an export's column, a result's)
 
 
 def _table_columns(path: Path) -> dict | None:
@@ -603,13 +686,30 @@ def _read_sensor_path(path, bundle: MapBundle, what: str) -> SensorInput:
                     is_number(v) and v == int(v) and abs(v) < 2**62 for v in c) for c in fx)):
                 raise ReproError(f"'fixed_sensors' in {str(p)!r} must be a list of integer [row, col] pairs")
             cells = np.concatenate([np.asarray(fx, dtype=np.int64).reshape(-1, 2), cells])
-        return SensorInput(cells, fp, meta=meta, label=repr(str(p)))
+        az = _result_azimuths(meta, len(cells), repr(str(p)))
+        return SensorInput(cells, fp, meta=meta, label=repr(str(p)), azimuths=az, fov_deg=fp.get("fov_deg"))
     if ext not in (".csv", ".npy"):  # GeoJSON, GeoPackage, Shapefile
         bundle.need_georeferenced(f"{what} {str(p)!r} (a vector file)")
         return _from_frame(read_vector_frame(p, what, bundle.meta), bundle, what, repr(str(p)))
-    cells, dropped, keep = read_fixed(p, bundle.shape, bundle.meta, what, return_index=True)
     cols = (_table_columns(p) or {}) if ext == ".csv" else {}
+    keys = azimuth_values(cols["azimuth_deg"], what, repr(str(p))) if "azimuth_deg" in cols else None
+    cells, dropped, keep = read_fixed(p, bundle.shape, bundle.meta, what, return_index=True, keys=keys)
     return _with_columns(cells, keep, dropped, cols, what, repr(str(p)))
+
+
+def _result_azimuths(meta: dict, n: int, label: str) -> np.ndarray | None:
+    """A result's azimuths, fixed sensors first (as its cells are read), or None (all around)."""
+    if "azimuths_deg" not in meta:
+        return None
+    vals = list(meta.get("fixed_azimuths_deg") or []) if meta.get("fixed_sensors") else []
+    new = meta["azimuths_deg"]
+    if not isinstance(new, list) or not isinstance(vals, list):
+        raise ReproError(f"'azimuths_deg' in {label} must be a list of degrees, one per sensor")
+    vals = vals + new
+    if len(vals) != n:
+        raise ReproError(f"{label} holds {n} sensors but {len(vals)} azimuths ('fixed_azimuths_deg' and "
+                         "'azimuths_deg' give one per sensor)")
+    return azimuth_values(vals, "the sensors", label)
 
 
 def _with_columns(cells, keep, dropped, cols: dict, what: str, label: str) -> SensorInput:
@@ -641,8 +741,15 @@ def _with_columns(cells, keep, dropped, cols: dict, what: str, label: str) -> Se
         ks = sorted(int(c[3:]) for c in cols if c.lower().startswith("cov") and c[3:].isdigit())
         if ks and ks == list(range(1, len(ks) + 1)):
             k = len(ks)
+    az = fov = None
+    if n_all and len(keep) and int(np.max(keep)) < n_all:
+        if "azimuth_deg" in cols:
+            az = azimuth_values([cols["azimuth_deg"][i] for i in keep], what, label)
+        if "fov_deg" in cols:
+            fov = _one_fov([cols["fov_deg"][i] for i in keep], what, label)
     fp = {"k": k} if k else {}
-    return SensorInput(np.ascontiguousarray(cells), fp, attrs, mount_m, range_m, repeats=dropped, label=label)
+    return SensorInput(np.ascontiguousarray(cells), fp, attrs, mount_m, range_m, repeats=dropped, label=label,
+                       azimuths=az, fov_deg=fov)
 
 
 def _from_frame(df, bundle: MapBundle, what: str, label: str) -> SensorInput:
@@ -653,8 +760,9 @@ def _from_frame(df, bundle: MapBundle, what: str, label: str) -> SensorInput:
                          "sensors are Point features (one a sensor)")
     cells = cells_of_points(np.asarray(df.geometry.x, dtype=np.float64), np.asarray(df.geometry.y, dtype=np.float64),
                             bundle.meta) if len(df) else np.zeros((0, 2), dtype=np.int64)
-    kept, keep = cells_on_map(cells, bundle.shape, what, label)
     cols = {str(c): df[c].tolist() for c in df.columns if c != df.geometry.name}
+    keys = azimuth_values(cols["azimuth_deg"], what, label) if "azimuth_deg" in cols else None
+    kept, keep = cells_on_map(cells, bundle.shape, what, label, keys=keys)
     return _with_columns(kept, keep, len(cells) - len(keep), cols, what, label)
 
 
@@ -667,7 +775,9 @@ def sensors_input(value, bundle: MapBundle, what: str = "--sensors") -> SensorIn
     if isinstance(value, PlacementResult):
         d = value.to_dict()
         cells = np.asarray(value.result.fixed_sensors + value.result.sensors, dtype=np.int64).reshape(-1, 2)
-        return SensorInput(cells, file_parameters(d, "the placement"), meta=d, label="the placement")
+        fp = file_parameters(d, "the placement")
+        return SensorInput(cells, fp, meta=d, label="the placement",
+                           azimuths=_result_azimuths(d, len(cells), "the placement"), fov_deg=fp.get("fov_deg"))
     if _is_geo(value):
         return _from_frame(_frame(value, bundle, what), bundle, what, "(geometries)")
     return SensorInput(_cells_input(value, bundle, what))
@@ -713,6 +823,8 @@ class CoverageResult:
     info: dict
     mounts: object = None
     region: np.ndarray | None = None
+    azimuths: np.ndarray | None = None  #: (n,) each sensor's azimuth, degrees (NaN: all around); None: all around
+    fov_deg: float = 360.0
 
     def to_dict(self) -> dict:
         return dict(self.info)
@@ -727,7 +839,8 @@ class CoverageResult:
         if self.region is not None:
             bands[:, ~self.region] = np.nan  # outside the region nothing is counted
         ped = float(to_units(pedestrian_m, b.meta))
-        counts = georef.pedestrian_counts(h, self.sensors, self.mounts, ped, max_range=self.setup.max_range)
+        counts = georef.pedestrian_counts(h, self.sensors, self.mounts, ped, max_range=self.setup.max_range,
+                                          azimuths=self.azimuths, fov_deg=self.fov_deg)
         desc = [f"fraction of the column's free space seen by >= {i} sensor{'s' if i > 1 else ''}" for i in range(1, k + 1)]
         desc.append(f"sensors that see {pedestrian_m:g} m above the surface")
         return Raster(np.concatenate([bands, counts.astype(np.float32)[None]]).astype(np.float32), b.transform, b.crs,
@@ -753,7 +866,8 @@ def _mount_of_column(mount_m: np.ndarray, bundle: MapBundle, heights, cells):
 
 def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere: bool = False, candidates=None,
              region=None, sensor_height=None, top=None, mount_m=None, top_m=None, max_range=None, max_range_m=None,
-             progress: Progress | None = None) -> CoverageResult:
+             progress: Progress | None = None, fov_deg: float | None = None, azimuth_deg=None,
+             azimuths=None) -> CoverageResult:
     """Order-1..k coverage of ``sensors`` on a map and the ceiling; ``repro coverage``'s options.
 
     ``sensors``: None (the ceiling only), a :class:`PlacementResult`, a path (a result JSON, the
@@ -762,6 +876,12 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
     default to what the file records (a result's parameters; an export's ``mount_m`` and ``range_m``
     columns), else to ``repro place``'s defaults. Attributes of the file (an id or a name column)
     are carried into ``info["sensors"]``.
+
+    Directional sensors: ``fov_deg`` (default the file's: a result's parameters, an export's
+    ``fov_deg`` column; else 360) with each sensor's azimuth from the file (``azimuths_deg``, an
+    ``azimuth_deg`` column; a blank one sees all around) or ``azimuth_deg`` (one per sensor);
+    the ceiling is every candidate place with each of ``azimuths`` (as :func:`place`; default
+    the result's, else ceil(360 / fov_deg) evenly spaced).
     """
     b = as_bundle(city)
     if isinstance(sensors, PlacementResult):  # a plan: its own candidates and region, unless given
@@ -804,9 +924,34 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
         if not (0 <= r < M and 0 <= c < N):
             raise ReproError(f"sensor ({r}, {c}) in {si.label} is not inside the {M} x {N} map "
                              f"(rows 0..{M - 1}, columns 0..{N - 1})")
+    fov = check_fov(fov_deg if fov_deg is not None else (si.fov_deg or fp.get("fov_deg") or 360.0))
+    az = None
+    if fov < 360:
+        if azimuth_deg is not None:
+            az = azimuth_values(list(np.ravel(np.asarray(azimuth_deg, dtype=object))), "azimuth_deg", "(given)")
+            if len(az) != len(cells):
+                raise ReproError(f"need one azimuth per sensor ({len(cells)}), got {len(az)}")
+        elif si.azimuths is not None:
+            az = si.azimuths
+        elif len(cells):
+            raise ReproError(f"the sensors in {si.label} have no azimuth; with --fov-deg {fov:g} give each one (an "
+                             "'azimuth_deg' column, or a result of repro place --fov-deg), or use --fov-deg 360")
+        if az is None:
+            az = np.zeros(0)
+        az_set = fp.get("azimuth_set_deg") if azimuths is None else azimuths
+        az_set = (azimuth_list(min(360, int(math.ceil(360.0 / fov - 1e-9)))) if az_set is None else
+                  (azimuth_list(az_set) if np.ndim(az_set) == 0 else
+                   np.asarray(sorted({check_azimuth(a) for a in np.ravel(az_set)}), dtype=np.float64)))
     keep = np.arange(len(cells))
     repeats = si.repeats
-    if len(cells):
+    if len(cells) and az is not None:  # a sensor is a place and an azimuth
+        key = np.column_stack([cells.astype(np.float64), np.where(np.isnan(az), -np.inf, az)])
+        _, first = np.unique(key, axis=0, return_index=True)
+        if len(first) < len(cells):
+            repeats += len(cells) - len(first)
+            keep = np.sort(first)
+            cells, az = cells[keep], az[keep]
+    elif len(cells):
         _, first = np.unique(cells, axis=0, return_index=True)
         if len(first) < len(cells):
             repeats += len(cells) - len(first)
@@ -838,9 +983,17 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
         mounts = mount_for(sh, h, cells)
     prog = _check_progress(progress)
     with prog.phase("viewsheds"):
-        psi = cv.psi_of(total_viewshed(h, cells, mounts, max_range=setup.max_range), k, top_u, shape=h.shape)
+        psi = cv.psi_of(total_viewshed(h, cells, mounts, max_range=setup.max_range, azimuths=az, fov_deg=fov), k,
+                        top_u, shape=h.shape)
     with prog.phase("ceiling"):
-        ceiling = cv.ceiling_psi(h, cand, k, top_u, mount_for(sh, h, cand), max_range=setup.max_range)
+        cmount = mount_for(sh, h, cand)
+        if az is None:
+            ceiling = cv.ceiling_psi(h, cand, k, top_u, cmount, max_range=setup.max_range)
+        else:  # every candidate place with each azimuth (as repro place offers them)
+            n_az = len(az_set)
+            ceiling = cv.ceiling_psi(h, np.repeat(cand, n_az, axis=0), k, top_u,
+                                     np.repeat(cmount, n_az) if np.ndim(cmount) else cmount,
+                                     max_range=setup.max_range, azimuths=np.tile(az_set, len(cand)), fov_deg=fov)
     if reg is not None:  # outside the region nothing counts: Psi there is the surface (see GainState)
         out_reg = ~reg
         psi[:, out_reg] = h.astype(np.float32)[out_reg]
@@ -861,6 +1014,10 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
     }
     if setup.max_range is not None:
         info["max_range"] = setup.max_range
+    if az is not None:
+        info["fov_deg"] = fov
+        info["azimuths_deg"] = [None if np.isnan(a) else float(a) for a in az]
+        info["azimuth_set_deg"] = [float(a) for a in az_set]
     if reg is not None:
         info["region_cells"] = int(reg.sum())
     metric = metric_block(b, setup, fv, frac, ceil)
@@ -869,7 +1026,7 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
     if si.attributes:
         info["sensors"] = [{"row": int(r), "col": int(c), **{a: v[i] for a, v in si.attributes.items()}}
                            for i, (r, c) in zip(keep, cells)]
-    return CoverageResult(b, setup, cells, psi, frac, ceil, info, mounts, reg)
+    return CoverageResult(b, setup, cells, psi, frac, ceil, info, mounts, reg, az, fov)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -889,6 +1046,8 @@ class ViewshedResult:
     seen_fraction: float
     free_volume: float
     model: str
+    azimuth_deg: float | None = None
+    fov_deg: float = 360.0
 
     def raster(self) -> Raster:
         """g in metres above street level as a one-band raster (out of range: nodata)."""
@@ -901,8 +1060,15 @@ class ViewshedResult:
 
 
 def viewshed(city, sensor, *, model: str = "sweep", sensor_height=None, top=None, mount_m=None, top_m=None,
-             max_range=None, max_range_m=None) -> ViewshedResult:
-    """g of the sensor at cell ``sensor`` = (row, col): ``repro viewshed``'s options as keywords."""
+             max_range=None, max_range_m=None, azimuth_deg=None, fov_deg: float = 360.0) -> ViewshedResult:
+    """g of the sensor at cell ``sensor`` = (row, col): ``repro viewshed``'s options as keywords
+    (``azimuth_deg`` and ``fov_deg``: a directional sensor, see
+    :func:`repro.engine.viewsheds.in_sector`)."""
+    fov = check_fov(fov_deg)
+    if fov < 360 and azimuth_deg is None:
+        raise ReproError(f"--fov-deg {fov:g} needs --azimuth-deg (where the sensor looks, degrees clockwise from north)")
+    if azimuth_deg is not None:
+        check_azimuth(azimuth_deg)
     b = as_bundle(city)
     if model not in ("sweep", "r3"):
         raise ReproError(f"model is 'sweep' or 'r3', got {model!r}")
@@ -913,6 +1079,7 @@ def viewshed(city, sensor, *, model: str = "sweep", sensor_height=None, top=None
     fv = cv.free_volume(h, top_u)
     cell = as_sensor(h, sensor)  # on the map, before its kind of place is looked up
     g = sweep_viewshed(h, cell, float(np.atleast_1d(mount_for(setup.sensor_height, h, [cell]))[0]),
-                       model=model, max_range=setup.max_range)
+                       model=model, max_range=setup.max_range, azimuth_deg=azimuth_deg, fov_deg=fov)
     seen = cv.cell_area(h.shape) * float(np.sum(top_u - np.minimum(g, top_u)))
-    return ViewshedResult(b, setup, cell, g, seen / fv, fv, model)
+    return ViewshedResult(b, setup, cell, g, seen / fv, fv, model,
+                          None if azimuth_deg is None else check_azimuth(azimuth_deg), fov)

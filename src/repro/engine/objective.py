@@ -27,7 +27,8 @@ import numpy as np
 from repro.base.checks import as_heights, is_whole
 from repro.base.errors import ReproError
 from repro.engine.viewsheds import (as_candidates, disc_half, block_count, scratch_buffers, sweep_full, sweep_window,
-                              transposed, range_window, window_cells, RANGE_SLACK, range_cells, sensor_heights)
+                              transposed, range_window, window_cells, RANGE_SLACK, range_cells, sensor_heights,
+                              NO_SECTORS, sectors_for, cut_copy, cut_map)
 
 __all__ = [
     "cell_area",
@@ -352,21 +353,54 @@ _NO_CAND = np.zeros((1, 2), dtype=np.int64)
 _NO_CACHE = (np.zeros(0, dtype=np.int64), np.zeros((1, 1), dtype=np.float32), np.zeros(1, dtype=np.bool_))
 
 
+@nb.njit(cache=True, inline="always")
+def _same_sweep(cand, shs, a, b):
+    """Do candidates a and b share a sweep (the same cell and mount: one cell's azimuths)?"""
+    return a >= 0 and cand[a, 0] == cand[b, 0] and cand[a, 1] == cand[b, 1] and shs[a] == shs[b]
+
+
 @nb.njit(cache=True, parallel=True)
 def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
-                   tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled):
-    """Gains without a table: each candidate's g swept and reduced at once. A candidate with a
-    slot of the table of windows (``wslot[i] >= 0``; without a range the window is the map) keeps
-    its g there after its first sweep (``wfilled[i]``), so a re-evaluation sweeps nothing (the
-    same g, so the same bits)."""
+                   tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled, sec, masks, cell_id):
+    """Gains without a table: each candidate's g swept and reduced at once. A candidate whose
+    sweep has a slot of the table of windows (``wslot[cell_id[i]] >= 0``; without a range the
+    window is the map) keeps its g there after its first sweep (``wfilled``), so a
+    re-evaluation sweeps nothing (the same g, so the same bits). A directional candidate
+    (``sec[i] >= 0``) is its cell's sweep cut to its sector (:func:`repro.engine.viewsheds.cut_copy`):
+    the azimuths of one cell share its slot (filled before any is read, by one thread), and
+    consecutive ones in ``idx`` share one sweep."""
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
     lim = rc * rc * (1.0 + RANGE_SLACK) if rc >= 0 else -1.0
     # a ranged sensor's buffers are its window's size: small, cache-resident, no map-sized pages
     cells = window_cells(n_rows, n_cols, rc)
+    directional = sec.shape[0] > 0
+    if directional and wslot.shape[0]:
+        # first fill the slots this batch needs, each cell's by one thread (its first candidate in
+        # ``idx``, which holds a cell's candidates next to each other): a slot is never swept while
+        # another thread reads it
+        for b in nb.prange(n_blocks):
+            ws = scratch_buffers(n_rows, n_cols, rc)
+            for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+                i = idx[q]
+                u = cell_id[i]
+                if wslot[u] < 0 or wfilled[u] or (q > 0 and cell_id[idx[q - 1]] == u):
+                    continue
+                need = False
+                e = q
+                while e < n and cell_id[idx[e]] == u and not need:
+                    j = idx[e]
+                    ra, rb, ca, cb = range_window(n_rows, n_cols, cand[j, 0], cand[j, 1], rc)
+                    need = not tiles.shape[0] or _is_stale(tiles, j, tile_stamp, since[e], rc, tile, n_tile_cols, ra, ca)
+                    e += 1
+                if need:
+                    sweep_window(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, wcache[wslot[u]])
+                    wfilled[u] = True
     for b in nb.prange(n_blocks):
         ws = scratch_buffers(n_rows, n_cols, rc)
         gbuf = np.empty(cells, dtype=np.float32)
+        raw = np.empty(cells if directional else 1, dtype=np.float32)
+        have = -1  # the candidate whose sweep ``raw`` holds
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
             r0, c0 = cand[i, 0], cand[i, 1]
@@ -374,15 +408,27 @@ def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, r
             if tiles.shape[0] and not _is_stale(tiles, i, tile_stamp, since[q], rc, tile, n_tile_cols, ra, ca):
                 out[q] = last[slot[q]]
                 continue
-            if wslot.shape[0] and wslot[i] >= 0:
-                o = wcache[wslot[i]]
-                if not wfilled[i]:
+            j = sec[i] if directional else -1
+            u = cell_id[i] if directional else i
+            if wslot.shape[0] and wslot[u] >= 0 and (wfilled[u] or not directional):
+                o = wcache[wslot[u]]
+                if not wfilled[u]:  # all around: a slot is one candidate's, met once in ``idx``
                     sweep_window(heights, heights_t, r0, c0, shs[i], rc, ws, o)
-                    wfilled[i] = True
-            else:
+                    wfilled[u] = True
+            elif j < 0:
                 o = gbuf
                 sweep_window(heights, heights_t, r0, c0, shs[i], rc, ws, o)
-            gw = o[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+            else:
+                if not _same_sweep(cand, shs, have, i):
+                    sweep_window(heights, heights_t, r0, c0, shs[i], rc, ws, raw)
+                    have = i
+                o = raw
+            nw = (rb - ra) * (cb - ca)
+            if j >= 0:
+                gw = gbuf[:nw].reshape((rb - ra, cb - ca))
+                cut_copy(o, gw, ra, rb, ca, cb, r0, c0, masks, j, ra, ca)
+            else:
+                gw = o[:nw].reshape((rb - ra, cb - ca))
             if rc < 0:
                 _eval_one(gw, psi, top, stamp, since[q], rs[slot[q]], out[q], ra, rb, ca, cb, 0, 0, lim)
             else:
@@ -550,16 +596,29 @@ def _kmin3_row(p0, p1, p2, gr, top):
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region):
+def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region, sec, masks):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     heights_t = transposed(heights)
+    directional = sec.shape[0] > 0
     for b in nb.prange(n_blocks):
         ws = scratch_buffers(n_rows, n_cols, rc)
-        gbuf = np.empty(window_cells(n_rows, n_cols, rc), dtype=np.float32)
+        cells = window_cells(n_rows, n_cols, rc)
+        gbuf = np.empty(cells, dtype=np.float32)
+        raw = np.empty(cells if directional else 1, dtype=np.float32)
+        have = -1  # the candidate whose sweep ``raw`` holds (consecutive azimuths of a cell share it)
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
-            ra, rb, ca, cb = sweep_window(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, gbuf)
-            g = gbuf[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+            j = sec[i] if directional else -1
+            if j < 0:
+                ra, rb, ca, cb = sweep_window(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, gbuf)
+                g = gbuf[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+            else:
+                if not _same_sweep(cand, shs, have, i):
+                    sweep_window(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, raw)
+                    have = i
+                ra, rb, ca, cb = range_window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+                g = gbuf[: (rb - ra) * (cb - ca)].reshape((rb - ra, cb - ca))
+                cut_copy(raw, g, ra, rb, ca, cb, cand[i, 0], cand[i, 1], masks, j, ra, ca)
             vis[i] = _kmin_add(g, acc[b], top, ra, rb, ca, cb, region, ra, ca)
             if rc >= 0:
                 _mark_tiles_local(g, top, tile, tiles[i], ra, rb, ca, cb, ra, ca)
@@ -731,11 +790,23 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
         _eval_streamed(h, transposed(h), cand, sensor_heights(sensor_height, len(cand)), idx, psi, np.float32(top),
                        stamp, since, rs,
                        slot, out, n_blocks, *_NO_TILES(rs, psi), range_cells(max_range, h.shape),
-                       np.zeros((h.shape[0], 1), dtype=np.int64), side, 1, *_NO_CACHE)
+                       np.zeros((h.shape[0], 1), dtype=np.int64), side, 1, *_NO_CACHE, *NO_SECTORS,
+                       np.zeros(0, dtype=np.int64))
     return out * cell_area(h.shape)
 
 
-def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, region=None):
+def _sectors(sectors, azimuths, fov_deg, shape, rc, n):
+    """(sec, masks) from a precomputed ``sectors`` pair or from ``azimuths`` and ``fov_deg``."""
+    if sectors is None:
+        sectors = sectors_for(azimuths, fov_deg, shape, rc)
+    sec, masks = sectors
+    if sec.shape[0] and len(sec) != n:
+        raise ReproError(f"need one azimuth per candidate ({n}), got {len(sec)}")
+    return np.ascontiguousarray(sec, dtype=np.int64), np.ascontiguousarray(masks, dtype=np.uint8)
+
+
+def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, region=None, azimuths=None,
+          fov_deg=360.0, sectors=None):
     h = as_heights(heights)
     reg = _NO_REGION if region is None else check_region(region, h.shape)
     cand = as_candidates(h, candidates)
@@ -747,38 +818,42 @@ def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, reg
     rc = range_cells(max_range, h.shape)
     tile, n_tr, n_tc = _tile_grid(h.shape, rc)
     tiles = np.zeros((len(cand), _tile_words(n_tr, n_tc, rc)), dtype=np.uint64)
+    sec, masks = _sectors(sectors, azimuths, fov_deg, h.shape, rc, len(cand))
     if len(cand):
         if table is None:
             _kmin_blocks(h, cand, sensor_heights(sensor_height, len(cand)), np.float32(top), acc, vis, tile, n_tc, tiles,
-                         rc, reg)
+                         rc, reg, sec, masks)
         else:
             _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, rc, reg)
     return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
 
 
 def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0,
-                  max_range=None) -> np.ndarray:
+                  max_range=None, azimuths=None, fov_deg: float = 360.0) -> np.ndarray:
     """Psi (k, M, N) of all ``candidates`` at once, streamed (no table)."""
-    return _kmin(heights, candidates, k, top, sensor_height, None, max_range)[0]
+    return _kmin(heights, candidates, k, top, sensor_height, None, max_range, None, azimuths, fov_deg)[0]
 
 
 def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
-                 max_range=None, region=None):
+                 max_range=None, region=None, azimuths=None, fov_deg: float = 360.0, sectors=None):
     """One pass over every candidate's viewshed: (ceiling Psi (k, M, N), visible volume of each
     candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into).
-    A ``table`` must hold the candidates' g for the same ``max_range`` (which then is not used).
-    With a ``region`` (bool (M, N)) the visible volumes count the region only (Psi is the same)."""
-    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, region)
+    A ``table`` must hold the candidates' g for the same ``max_range`` and sectors (which then are
+    not used). With a ``region`` (bool (M, N)) the visible volumes count the region only (Psi is
+    the same). Directional candidates: ``azimuths`` (n,) degrees (NaN: all around) and
+    ``fov_deg``, or ``sectors`` from :func:`repro.engine.viewsheds.sectors_for`; consecutive
+    candidates on one cell share its sweep."""
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, region, azimuths, fov_deg, sectors)
 
 
 def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
-                max_range=None):
+                max_range=None, azimuths=None, fov_deg: float = 360.0):
     """Psi of every candidate at once: what the candidates can see at best (the ceiling).
 
     Uses ``table`` when given (its rows must be the candidates' g), else the streamed kernel;
     :func:`ceiling_pass` returns what the same pass learns about each candidate as well.
     """
-    return _kmin(heights, candidates, k, top, sensor_height, table, max_range)[0]
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, None, azimuths, fov_deg)[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -848,10 +923,16 @@ class GainState:
     window_cache_gib : ranged and streamed: memory for a table of windows, each candidate's g
         over its window kept after its first sweep (as many candidates as fit, the first met
         first), so that re-evaluating it sweeps nothing. The same bits with or without.
+    azimuths, fov_deg, sectors : optional directional candidates: ``azimuths`` (n,) degrees, one
+        per candidate (NaN: all around), with the field of view ``fov_deg``, or ``sectors`` from
+        :func:`repro.engine.viewsheds.sectors_for`; a candidate's g is its cell's cut to its
+        sector. Candidates on one cell and mount share one sweep and one slot of the table of
+        windows; a ``table`` must hold the cut g.
     """
 
     def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, tiles=None,
-                 cache_rows=True, max_range=None, region=None, window_cache_gib: float = 0.0):
+                 cache_rows=True, max_range=None, region=None, window_cache_gib: float = 0.0, azimuths=None,
+                 fov_deg: float = 360.0, sectors=None):
         self.heights = as_heights(heights)
         self.candidates = as_candidates(self.heights, candidates)
         self.k = int(k)
@@ -902,14 +983,24 @@ class GainState:
         else:
             self.stamp2 = np.zeros((m, 1), dtype=np.int64)
         self.heights_t = transposed(self.heights) if table is None else None
+        self._sec, self._masks = _sectors(sectors, azimuths, fov_deg, self.heights.shape, self.rc, n)
+        self.directional = bool(self._sec.shape[0])
+        if self.directional:  # one sweep per cell and mount, shared by its azimuths
+            key = np.column_stack([self.candidates.astype(np.float64), self.sensor_heights])
+            _, self._cell_id = np.unique(key, axis=0, return_inverse=True)
+            self._cell_id = np.ascontiguousarray(self._cell_id.ravel(), dtype=np.int64)
+            n_cells = int(self._cell_id.max()) + 1 if n else 0
+        else:
+            self._cell_id = np.zeros(0, dtype=np.int64)
+            n_cells = n
         self._wcache = None
         if table is None and self.cache_rows and window_cache_gib > 0:
             cells = window_cells(m, self.heights.shape[1], self.rc)
-            n_slots = min(n, int(window_cache_gib * 2**30 // (cells * 4)))
+            n_slots = min(n_cells, int(window_cache_gib * 2**30 // (cells * 4)))
             if n_slots > 0:
                 self._wcache = np.empty((n_slots, cells), dtype=np.float32)
-                self._wslot = np.full(n, -1, dtype=np.int64)
-                self._wfilled = np.zeros(n, dtype=np.bool_)
+                self._wslot = np.full(n_cells, -1, dtype=np.int64)
+                self._wfilled = np.zeros(n_cells, dtype=np.bool_)
                 self._owner = np.full(n_slots, -1, dtype=np.int64)
                 self._hand = np.zeros(1, dtype=np.int64)
 
@@ -922,6 +1013,8 @@ class GainState:
         h = self.heights
         sweep_full(h, transposed(h) if self.heights_t is None else self.heights_t, r, c, self.sensor_heights[i],
                     self.rc, scratch_buffers(h.shape[0], h.shape[1], self.rc), out)
+        if self.directional and self._sec[i] >= 0:
+            cut_map(out, r, c, self._masks, self._sec[i])
         return out
 
     def evaluate(self, idx, full: bool = False) -> np.ndarray:
@@ -930,6 +1023,14 @@ class GainState:
         out = np.empty((len(idx), self.k), dtype=np.float64)
         if len(idx) == 0:
             return out
+        if self.directional and self.table is None:
+            # by cell, so that a cell's azimuths meet in one block and share its sweep (and its slot
+            # of the table of windows is filled once, before any of them reads it)
+            cid = self._cell_id[idx]
+            if np.any(np.diff(cid) < 0) or np.any((np.diff(cid) == 0) & (np.diff(idx) < 0)):
+                perm = np.lexsort((idx, cid))
+                out[perm] = self.evaluate(idx[perm], full)
+                return out
         if self.cache_rows:
             since = np.full(len(idx), -1, dtype=np.int64) if full else self.since[idx]
             stamp, rs, slot, n_blocks = self.stamp, self.rs, idx, block_count(len(idx))
@@ -945,7 +1046,7 @@ class GainState:
                 self.heights, self.heights_t, self.candidates, self.sensor_heights, idx, self.psi, self.top,
                 stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, self.rc,
                 self.stamp2, self.tile if self.rc >= 0 else max(self.heights.shape), self.n_tile_cols,
-                *self._window_cache(idx),
+                *self._window_cache(idx), self._sec, self._masks, self._cell_id,
             )
         if self.cache_rows:
             self.since[idx] = self.step
@@ -975,7 +1076,8 @@ class GainState:
         live = idx if not self.tiles.shape[0] else idx[_stale_of(
             idx, self.since[idx], self.tiles, self.tile_stamp, self.rc, self.tile, self.n_tile_cols, self.candidates,
             self.heights.shape[0], self.heights.shape[1])]
-        _cache_slots(live, self._wslot, self._wfilled, self._owner, self._hand)
+        _cache_slots(self._cell_id[live] if self.directional else live, self._wslot, self._wfilled, self._owner,
+                     self._hand)
         return self._wslot, self._wcache, self._wfilled
 
     def _add_window(self, i, g):
@@ -990,6 +1092,8 @@ class GainState:
             ra, rb, ca, cb = sweep_window(self.heights, self.heights_t, r0, c0, self.sensor_heights[i], self.rc, self._ws,
                                        self._gw)
             g, gr, gc = self._gw[: (rb - ra) * (cb - ca)].reshape(rb - ra, cb - ca), ra, ca
+            if self.directional and self._sec[i] >= 0:
+                cut_copy(self._gw, g, ra, rb, ca, cb, r0, c0, self._masks, self._sec[i], ra, ca)
         _insert_window(self.psi, g, gr, gc, self.top, ra, rb, ca, cb, self._changed, self.tile, self._changed_tiles)
         self.step += 1
         rows = self._changed[ra:rb]

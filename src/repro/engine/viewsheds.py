@@ -44,6 +44,14 @@ __all__ = [
     "visibility_2d",
     "table_nbytes",
     "sweep_vs_r3",
+    "check_fov",
+    "cut_sector",
+    "check_azimuth",
+    "azimuth_list",
+    "in_sector",
+    "sector_masks",
+    "sectors_for",
+    "NO_SECTORS",
 ]
 
 
@@ -357,16 +365,166 @@ def sweep_full(heights, heights_t, r0, c0, sensor_height, rc, ws, out):
 
 
 @nb.njit(cache=True, parallel=True)
-def _total_sweep(heights, cand, shs, out, n_blocks, rc=-1.0):
+def _total_sweep(heights, cand, shs, out, n_blocks, rc, sec, masks):
+    """g of every candidate into ``out`` (n, M, N); candidate i seen through sector ``sec[i]`` of
+    ``masks`` (:func:`sectors_for`; an empty ``sec``: all around). Consecutive candidates on the
+    same cell and mount (a cell's azimuths) share one sweep."""
     n = cand.shape[0]
     n_rows, n_cols = heights.shape
     heights_t = transposed(heights)
     for b in nb.prange(n_blocks):
         ws = scratch_buffers(n_rows, n_cols, rc)
+        raw = np.empty(window_cells(n_rows, n_cols, rc), dtype=np.float64)
         lo = b * n // n_blocks
         hi = (b + 1) * n // n_blocks
+        have = -1  # the candidate whose sweep ``raw`` holds (a cell's azimuths share it)
         for i in range(lo, hi):
-            sweep_full(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, out[i])
+            j = sec[i] if sec.shape[0] else -1
+            if j < 0:
+                sweep_full(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, out[i])
+                continue
+            r0, c0 = cand[i, 0], cand[i, 1]
+            if not (have >= 0 and cand[have, 0] == r0 and cand[have, 1] == c0 and shs[have] == shs[i]):
+                sweep_window(heights, heights_t, r0, c0, shs[i], rc, ws, raw)
+                have = i
+            ra, rb, ca, cb = range_window(n_rows, n_cols, r0, c0, rc)
+            out[i, :, :] = np.inf
+            cut_copy(raw, out[i], ra, rb, ca, cb, r0, c0, masks, j, 0, 0)
+
+
+# --------------------------------------------------------------------------------------------
+# Directional sensors: a horizontal field of view
+# --------------------------------------------------------------------------------------------
+
+#: Slack of the sector test, in degrees: a column centre whose azimuth lies within F/2 + this of
+#: the sensor's azimuth is inside (so boundary rays, which rounding may put an ulp out, are in).
+SECTOR_SLACK_DEG = 1e-9
+
+
+def check_fov(fov_deg) -> float:
+    """A horizontal field of view in degrees: a finite number in (0, 360]; 360 sees all around."""
+    try:
+        f = float(fov_deg)
+    except (TypeError, ValueError):
+        raise ReproError(f"the field of view must be a number of degrees in (0, 360], got {fov_deg!r}") from None
+    if not np.isfinite(f) or not 0 < f <= 360:
+        raise ReproError(f"the field of view must be a number of degrees in (0, 360], got {fov_deg!r}")
+    return f
+
+
+def check_azimuth(azimuth_deg) -> float:
+    """An azimuth in degrees clockwise from north, any finite number, returned in [0, 360)."""
+    try:
+        a = float(azimuth_deg)
+    except (TypeError, ValueError):
+        raise ReproError(f"an azimuth must be a number of degrees clockwise from north, got {azimuth_deg!r}") from None
+    if not np.isfinite(a):
+        raise ReproError(f"an azimuth must be a finite number of degrees clockwise from north, got {azimuth_deg!r}")
+    a = a % 360.0
+    return 0.0 if a >= 360.0 else a
+
+
+def azimuth_list(n) -> np.ndarray:
+    """``n`` azimuths evenly spaced clockwise from north, the first at 0: (n,) float64 degrees."""
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= 360:
+        raise ReproError(f"the number of azimuths must be a whole number from 1 to 360, got {n!r}")
+    return np.arange(int(n), dtype=np.float64) * (360.0 / int(n))
+
+
+def in_sector(drow, dcol, azimuth_deg: float, fov_deg: float):
+    """The sector rule, the one definition every kernel uses (through :func:`sector_masks`).
+
+    A column whose centre lies ``drow`` rows south and ``dcol`` columns east of the sensor's
+    cell centre (arrays of whole numbers, broadcast) is inside the field of view ``fov_deg``
+    centred on ``azimuth_deg`` when its azimuth theta = atan2(dcol, -drow), in degrees clockwise
+    from north in [0, 360) (row 0 is north, as in GDAL's angles), satisfies
+    ``|((theta - azimuth + 180) mod 360) - 180| <= fov / 2 + SECTOR_SLACK_DEG``: boundary rays are
+    inside. The sensor's own cell is always inside, and a field of view of 360 is every cell.
+    Returns a bool array."""
+    dr = np.asarray(drow, dtype=np.float64)
+    dc = np.asarray(dcol, dtype=np.float64)
+    f = check_fov(fov_deg)
+    if f >= 360.0:
+        return np.ones(np.broadcast(dr, dc).shape, dtype=bool)
+    a = check_azimuth(azimuth_deg)
+    theta = np.degrees(np.arctan2(dc, -dr)) % 360.0
+    d = np.abs((theta - a + 180.0) % 360.0 - 180.0)
+    return (d <= f / 2.0 + SECTOR_SLACK_DEG) | ((dr == 0) & (dc == 0))
+
+
+def _half_sides(shape, rc: float) -> tuple[int, int]:
+    """Rows and columns a sensor's window reaches on either side (the whole map without a range)."""
+    m, n = int(shape[0]), int(shape[1])
+    if rc < 0:
+        return m - 1, n - 1
+    w = int(np.floor(rc * (1.0 + RANGE_SLACK)))
+    return min(w, m - 1), min(w, n - 1)
+
+
+def sector_masks(azimuths_deg, fov_deg: float, shape, rc: float = -1.0) -> np.ndarray:
+    """The sector of each azimuth as a mask of offsets from the sensor: (n_az, 2W + 1, 2V + 1)
+    uint8, the sensor at (W, V) (W, V: the rows and columns its window reaches, the map's size
+    less one without a range), 1 where :func:`in_sector` holds."""
+    W, V = _half_sides(shape, rc)
+    dr = np.arange(-W, W + 1)[:, None]
+    dc = np.arange(-V, V + 1)[None, :]
+    az = np.atleast_1d(np.asarray(azimuths_deg, dtype=np.float64))
+    out = np.empty((len(az), 2 * W + 1, 2 * V + 1), dtype=np.uint8)
+    for j, a in enumerate(az):
+        out[j] = in_sector(dr, dc, a, fov_deg)
+    return out
+
+
+#: (per-candidate sector index, masks) for sensors that see all around: every kernel's default
+NO_SECTORS = (np.zeros(0, dtype=np.int64), np.ones((1, 1, 1), dtype=np.uint8))
+
+
+def sectors_for(azimuths, fov_deg: float, shape, rc: float = -1.0):
+    """(sec, masks) for the kernels: ``azimuths`` (n,) degrees, one per candidate, NaN for a
+    sensor that sees all around; ``sec[i]`` indexes ``masks`` (:func:`sector_masks` of the
+    distinct azimuths), -1 for all around. A field of view of 360, or no azimuth at all, gives
+    :data:`NO_SECTORS` (the paper's model, bit for bit)."""
+    f = check_fov(fov_deg)
+    if azimuths is None or f >= 360.0:
+        return NO_SECTORS
+    az = np.asarray(azimuths, dtype=np.float64).ravel()
+    live = ~np.isnan(az)
+    if not live.any():
+        return NO_SECTORS
+    norm = np.array([check_azimuth(a) for a in az[live]])
+    uniq, inv = np.unique(norm, return_inverse=True)
+    sec = np.full(len(az), -1, dtype=np.int64)
+    sec[live] = inv
+    return sec, sector_masks(uniq, f, shape, rc)
+
+
+@nb.njit(cache=True)
+def cut_map(g, r0, c0, masks, j):
+    """+inf, in place, on the cells of a map-shaped g (M, N) that sector ``j`` of ``masks``
+    excludes about a sensor at (r0, c0) (the masks span the sensor's window; beyond it g is
+    +inf already)."""
+    W = masks.shape[1] // 2
+    V = masks.shape[2] // 2
+    for r in range(max(r0 - W, 0), min(r0 + W + 1, g.shape[0])):
+        for c in range(max(c0 - V, 0), min(c0 + V + 1, g.shape[1])):
+            if not masks[j, r - r0 + W, c - c0 + V]:
+                g[r, c] = np.inf
+
+
+@nb.njit(cache=True)
+def cut_copy(src, dst, ra, rb, ca, cb, r0, c0, masks, j, gr, gc):
+    """Copy a window's g ``src`` (1D, the window rows [ra, rb) by columns [ca, cb), row-major) to
+    ``dst`` (2D, g at (r, c) in ``dst[r - gr, c - gc]``) through sector ``j`` of ``masks`` about
+    the sensor at (r0, c0): +inf where the sector excludes a cell. ``src`` and ``dst`` may be
+    the same buffer (gr = ra, gc = ca, dst its 2D view): each value is read before it is written."""
+    W = masks.shape[1] // 2
+    V = masks.shape[2] // 2
+    nc = cb - ca
+    for r in range(ra, rb):
+        q = (r - ra) * nc
+        mr = r - r0 + W
+        for c in range(ca, cb):
+            dst[r - gr, c - gc] = src[q + c - ca] if masks[j, mr, c - c0 + V] else np.inf
 
 
 # --------------------------------------------------------------------------------------------
@@ -498,7 +656,8 @@ def range_cells(max_range, shape) -> float:
     return -1.0 if rc * rc >= (m - 1) ** 2 + (n - 1) ** 2 else rc
 
 
-def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", max_range=None) -> np.ndarray:
+def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", max_range=None,
+             azimuth_deg=None, fov_deg: float = 360.0) -> np.ndarray:
     """g for one sensor.
 
     Parameters
@@ -514,11 +673,17 @@ def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", 
     max_range : float, optional
         Horizontal range in domain units: a cell whose centre is farther from the sensor's is
         never seen (g = +inf there), as ``gdal_viewshed -md`` measures it. None: no range.
+    azimuth_deg, fov_deg : float, optional
+        A directional sensor: it looks towards ``azimuth_deg`` (degrees clockwise from north)
+        with a horizontal field of view of ``fov_deg`` degrees; a column outside the sector
+        (:func:`in_sector`) is never seen (g = +inf there), the rest is unchanged (occlusion does
+        not depend on where the sensor looks). ``fov_deg`` 360 (default) sees all around.
 
     Returns
     -------
     g : (M, N) float64 array
-        Lowest visible absolute height over each cell centre, ``g >= heights`` (+inf out of range).
+        Lowest visible absolute height over each cell centre, ``g >= heights`` (+inf out of range
+        or out of the field of view).
     """
     h = as_heights(heights)
     r0, c0 = as_sensor(h, sensor)
@@ -536,7 +701,21 @@ def viewshed(heights, sensor, sensor_height: float = 0.0, model: str = "sweep", 
             out[(rr - r0) ** 2 + (cc - c0) ** 2 > rc * rc * (1 + RANGE_SLACK)] = np.inf
     else:
         raise ReproError(f"visibility model must be 'sweep' or 'r3', got {model!r}")
+    cut_sector(out, r0, c0, azimuth_deg, fov_deg)
     return out
+
+
+def cut_sector(g, r0: int, c0: int, azimuth_deg, fov_deg: float = 360.0):
+    """Set g (M, N) to +inf, in place, outside the field of view ``fov_deg`` about ``azimuth_deg``
+    of a sensor at (r0, c0) (:func:`in_sector`); nothing for 360. Returns g."""
+    f = check_fov(fov_deg)
+    if f >= 360.0:
+        return g
+    if azimuth_deg is None:
+        raise ReproError(f"a field of view of {f:g} degrees needs an azimuth (where the sensor looks)")
+    rr, cc = np.ogrid[: g.shape[-2], : g.shape[-1]]
+    g[..., ~in_sector(rr - r0, cc - c0, azimuth_deg, f)] = np.inf
+    return g
 
 
 def viewshed_r3(heights, sensor, sensor_height: float = 0.0) -> np.ndarray:
@@ -549,7 +728,7 @@ def block_count(n: int) -> int:
 
 
 def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndarray | None = None,
-                   model: str = "sweep", max_range=None) -> np.ndarray:
+                   model: str = "sweep", max_range=None, azimuths=None, fov_deg: float = 360.0) -> np.ndarray:
     """g of every candidate at once, as a float32 table (``model``: "sweep", or "r3", O(M^3) each).
 
     Parameters
@@ -559,6 +738,8 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
     sensor_height : float
     out : optional (n, M, N) float32 C-contiguous array to write into (e.g. a memmap)
     max_range : optional horizontal range in domain units (see :func:`viewshed`; sweep only)
+    azimuths, fov_deg : optional (n,) azimuths in degrees, one per candidate (NaN: all around),
+        and the field of view of every candidate (see :func:`viewshed`)
 
     Returns
     -------
@@ -584,17 +765,24 @@ def total_viewshed(heights, candidates, sensor_height: float = 0.0, out: np.ndar
     rc = range_cells(max_range, h.shape)
     if rc >= 0 and model != "sweep":
         raise ReproError("a range goes with the sweep model only in total_viewshed; use viewshed(..., model='r3')")
+    sec, masks = sectors_for(azimuths, fov_deg, h.shape, rc)
+    if sec.shape[0] and len(sec) != len(cand):
+        raise ReproError(f"need one azimuth per candidate ({len(cand)}), got {len(sec)}")
     if len(cand):
         if model == "sweep":
-            _total_sweep(h, cand, sh, out, block_count(len(cand)), rc)
+            _total_sweep(h, cand, sh, out, block_count(len(cand)), rc, sec, masks)
         else:
             _total_r3(h, cand, sh, out)
+            for i in np.flatnonzero(sec >= 0):
+                cut_sector(out[i], cand[i, 0], cand[i, 1], float(np.asarray(azimuths, dtype=np.float64).ravel()[i]),
+                           fov_deg)
     return out
 
 
-def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int = 256, max_range=None):
+def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int = 256, max_range=None,
+                   azimuths=None, fov_deg: float = 360.0):
     """Stream g for many candidates, ``chunk`` at a time, reusing one float32 buffer
-    (``max_range``: see :func:`viewshed`).
+    (``max_range``, ``azimuths``, ``fov_deg``: see :func:`total_viewshed`).
 
     Yields ``(start, block)`` where ``block[j]`` is g of ``candidates[start + j]``; the buffer is
     overwritten by the next chunk, so reduce or copy it before advancing.
@@ -605,11 +793,15 @@ def iter_viewsheds(heights, candidates, sensor_height: float = 0.0, chunk: int =
         raise ReproError(f"chunk must be >= 1, got {chunk}")
     rc = range_cells(max_range, h.shape)
     shs = sensor_heights(sensor_height, len(cand))
+    sec, masks = sectors_for(azimuths, fov_deg, h.shape, rc)
+    if sec.shape[0] and len(sec) != len(cand):
+        raise ReproError(f"need one azimuth per candidate ({len(cand)}), got {len(sec)}")
     buf = np.empty((min(chunk, max(len(cand), 1)),) + h.shape, dtype=np.float32)
     for start in range(0, len(cand), chunk):
         part = cand[start : start + chunk]
         block = buf[: len(part)]
-        _total_sweep(h, part, shs[start : start + chunk], block, block_count(len(part)), rc)
+        _total_sweep(h, part, shs[start : start + chunk], block, block_count(len(part)), rc,
+                     sec[start : start + chunk] if sec.shape[0] else sec, masks)
         yield start, block
 
 

@@ -114,12 +114,15 @@ def _vector_file(p: Path, what: str):
         layers = [str(n) for n in pyogrio.list_layers(p)[:, 0]]
     except Exception:  # noqa: BLE001 - not a vector file: read_file below says why
         layers = []
-    if len(layers) > 1:
+    layer = None
+    if len(layers) > 1 and set(layers) == {"sensors", "fov"}:  # repro place --fov-deg --gpkg: points and wedges
+        layer = "sensors"
+    elif len(layers) > 1:
         raise ReproError(f"{what} {str(p)!r} has {len(layers)} layers ({', '.join(layers)[:120]}); give a file with "
                          f"one layer, e.g. ogr2ogr out{p.suffix} {p.name} {layers[0]}")
     declared = geojson_crs(p, what)
     try:
-        df, fixed, unreadable = read_quietly(p)
+        df, fixed, unreadable = read_quietly(p, layer)
     except Exception as err:  # noqa: BLE001 - pyogrio raises its own error types
         raise ReproError(f"cannot read {what} {str(p)!r} as a vector file ({_short(err)}); give a GeoJSON, "
                          "GeoPackage or Shapefile") from None
@@ -729,7 +732,8 @@ def _coords_hint(coords, shape, meta) -> str:
     return ""
 
 
-def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", return_index: bool = False):
+def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", return_index: bool = False,
+               keys=None):
     """Read sensors that already stand (fixed sensors), as map cells.
 
     Parameters
@@ -761,12 +765,15 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
         The map's sidecar; needed for coordinates (``x,y``, ``lon,lat``, vector files).
     what : str
         How the error messages name the file (the command-line option).
+    keys : optional (rows,) floats, one per sensor of the file: a sensor is a cell and its key
+        (a directional sensor's azimuth; NaN: none), so one cell may hold several (see
+        :func:`cells_on_map`).
 
     Returns
     -------
     cells : (n, 2) ndarray of int64, C-contiguous
-        [row, col] of each sensor, n >= 1, in the file's order; of cells given more than once
-        only the first is kept.
+        [row, col] of each sensor, n >= 1, in the file's order; of cells (with ``keys``: cells
+        and keys) given more than once only the first is kept.
     dropped : int
         How many repeated cells were dropped (the caller warns about them).
     index : (n,) ndarray of int64, with ``return_index``
@@ -792,18 +799,22 @@ def read_fixed(path, shape, meta: MapMeta | None = None, what: str = "--fixed", 
         raise ReproError(f"{what} {str(p)!r}: cannot tell the sensors' format from its extension ({ext or 'none'}); "
                          f"give one of {', '.join(FIXED_FORMATS)}")
     hint = "" if _all_on(np.asarray(cells).reshape(-1, 2), shape) else _coords_hint(coords, shape, meta)
-    kept, keep = cells_on_map(cells, shape, what, repr(str(p)), coords, hint)
+    if keys is not None and len(np.ravel(keys)) != len(np.asarray(cells).reshape(-1, 2)):
+        keys = None  # not one per sensor (e.g. MultiPoints split): each cell once
+    kept, keep = cells_on_map(cells, shape, what, repr(str(p)), coords, hint, keys)
     dropped = len(np.asarray(cells).reshape(-1, 2)) - len(keep) - repeats
     if return_index:
         return kept, int(max(dropped, 0)), keep
     return kept, int(max(dropped, 0))
 
 
-def cells_on_map(cells, shape, what: str, label: str, coords=None, hint: str = "") -> tuple[np.ndarray, np.ndarray]:
+def cells_on_map(cells, shape, what: str, label: str, coords=None, hint: str = "",
+                 keys=None) -> tuple[np.ndarray, np.ndarray]:
     """Sensors' cells checked: at least one, every one on the map (else a one-line error naming the
     first off it, by its coordinates ``coords`` = (name_x, name_y, xs, ys) when given, and ending
-    with ``hint``), each cell once (its first occurrence). Returns (the cells kept, C-contiguous
-    int64 (k, 2); their rows)."""
+    with ``hint``), each cell once (its first occurrence); with ``keys`` ((n,) floats, NaN alike)
+    each pair of a cell and its key once (a cell may hold cameras looking several ways). Returns
+    (the cells kept, C-contiguous int64 (k, 2); their rows)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(cells) == 0:
         raise ReproError(f"{what} {label} holds no sensor; give at least one [row, col] cell or point")
@@ -822,6 +833,12 @@ def cells_on_map(cells, shape, what: str, label: str, coords=None, hint: str = "
                          f"{f' (and {more} more)' if more else ''}; every {'fixed ' if what == '--fixed' else ''}"
                          f"sensor must stand on the map (rows 0..{m - 1}, columns 0..{n - 1})"
                          f"{' ' + hint if hint else ''}")
-    _, first = np.unique(cells[:, 0] * n + cells[:, 1], return_index=True)
+    ids = cells[:, 0] * n + cells[:, 1]
+    if keys is None:
+        _, first = np.unique(ids, return_index=True)
+    else:
+        kv = np.asarray(keys, dtype=np.float64).ravel()
+        kv = np.where(np.isnan(kv), -np.inf, kv)
+        _, first = np.unique(np.column_stack([ids.astype(np.float64), kv]), axis=0, return_index=True)
     keep = np.sort(first)
     return np.ascontiguousarray(cells[keep]), keep

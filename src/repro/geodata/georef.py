@@ -258,7 +258,40 @@ def _atomic_ext(path, what: str):
                 pass
 
 
-def write_sensors(path, table, meta: MapMeta, fmt: str | None = None) -> Path:
+def fov_wedges(table, meta: MapMeta, range_m: float | None = None, step_deg: float = 2.0):
+    """Each sensor's field of view as a polygon in the map's CRS: a ``geopandas.GeoDataFrame``
+    with the table's ``order``, ``row``, ``col``, ``azimuth_deg``, ``fov_deg`` and ``fixed``.
+
+    A wedge runs from the sensor's cell centre ``(x, y)`` out to ``range_m`` (metres; None: the
+    map's diagonal), from ``azimuth - fov / 2`` to ``azimuth + fov / 2`` clockwise from north
+    (the map is north-up: north is +y), its arc a vertex every ``step_deg`` degrees or less; a
+    sensor with no azimuth (NaN) or a field of view of 360 gets a disc. Every polygon is clipped
+    to the map's extent, so QGIS draws exactly the ground the sensor can look at.
+    """
+    import geopandas as gpd
+    import shapely
+
+    _check_meta(meta, "field-of-view wedges")
+    m, n = (int(v) for v in meta.shape)
+    x0, y_top = float(meta.transform[2]), float(meta.transform[5])
+    cell = float(meta.cell_m)
+    box = shapely.box(x0, y_top - m * cell, x0 + n * cell, y_top)
+    radius = float(range_m) if range_m is not None else math.hypot(m * cell, n * cell)
+    polys = []
+    for x, y, a, f in zip(table["x"], table["y"], table["azimuth_deg"], table["fov_deg"]):
+        f = float(f)
+        if not math.isfinite(float(a)) or f >= 360:
+            polys.append(shapely.Point(x, y).buffer(radius, quad_segs=max(8, int(90 / step_deg))).intersection(box))
+            continue
+        steps = max(2, int(math.ceil(f / step_deg)) + 1)
+        angles = np.radians(float(a) - f / 2 + np.linspace(0.0, f, steps))
+        ring = [(x, y)] + [(x + radius * math.sin(t), y + radius * math.cos(t)) for t in angles] + [(x, y)]
+        polys.append(shapely.Polygon(ring).intersection(box))
+    cols = [c for c in ("order", "row", "col", "azimuth_deg", "fov_deg", "fixed") if c in table.columns]
+    return gpd.GeoDataFrame(table[cols].reset_index(drop=True).copy(), geometry=polys, crs=meta.pyproj_crs())
+
+
+def write_sensors(path, table, meta: MapMeta, fmt: str | None = None, layers: dict | None = None) -> Path:
     """Write a :func:`sensor_table` for GIS; ``fmt`` is ``geojson``, ``gpkg`` or ``csv``, by default
     from the extension (``.geojson`` / ``.json``, ``.gpkg``, ``.csv``).
 
@@ -266,6 +299,8 @@ def write_sensors(path, table, meta: MapMeta, fmt: str | None = None) -> Path:
       (EPSG:4326 with longitude first), coordinates to 7 decimals (about 1 cm); every column a
       property; the collection's ``name`` is ``sensors``;
     - GeoPackage: layer ``sensors``, points at (x, y) in the map's CRS; every column a field;
+      ``layers`` (name -> GeoDataFrame in the map's CRS, e.g. ``{"fov": fov_wedges(...)}``) are
+      written after it as further layers of the same file;
     - CSV: a header line first (no comments), every column of the table plus ``crs`` (the CRS of
       ``x``, ``y``, e.g. ``EPSG:32635``); ``lon``, ``lat`` are WGS84 (EPSG:4326). In QGIS: Add
       Delimited Text Layer, X field ``x``, Y field ``y``, geometry CRS the ``crs`` column's (or
@@ -298,6 +333,8 @@ def write_sensors(path, table, meta: MapMeta, fmt: str | None = None) -> Path:
         else:
             gdf = gpd.GeoDataFrame(df, geometry=gpd.points_from_xy(df["x"], df["y"]), crs=meta.pyproj_crs())
             gdf.to_file(tmp, driver="GPKG", layer="sensors", engine="pyogrio")
+            for name, layer in (layers or {}).items():
+                layer.to_file(tmp, driver="GPKG", layer=name, engine="pyogrio")
     return dest
 
 
@@ -339,7 +376,7 @@ def coverage_bands(heights_units, psi, top, meta: MapMeta | None = None) -> np.n
 
 
 def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, meta: MapMeta | None = None,
-                      chunk: int | None = None, max_range=None) -> np.ndarray:
+                      chunk: int | None = None, max_range=None, azimuths=None, fov_deg: float = 360.0) -> np.ndarray:
     """How many sensors see the point ``above_units`` over each cell's surface (street or roof).
 
     Parameters
@@ -352,6 +389,8 @@ def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, 
     meta : optional MapMeta whose ``shape`` the heights must have
     chunk : sensors swept at a time (default: as many as fit in about 256 MiB, at most 256)
     max_range : the sensors' horizontal range in domain units (None: unlimited)
+    azimuths, fov_deg : directional sensors: (n,) azimuths in degrees (NaN: all around) and the
+        field of view (see :func:`repro.engine.viewsheds.total_viewshed`)
 
     Returns
     -------
@@ -373,9 +412,13 @@ def pedestrian_counts(heights_units, sensors, sensor_height_units, above_units, 
         chunk = int(max(1, min(256, (256 << 20) // (4 * h.size))))
     thresh = h.astype(np.float32).astype(np.float64) + above
     counts = np.zeros(h.shape, dtype=np.int32)
+    az = None if azimuths is None else np.asarray(azimuths, dtype=np.float64).ravel()
+    if az is not None and len(az) != len(s):
+        raise ReproError(f"{what}: {len(az)} azimuths for {len(s)} sensors; give one per sensor")
     for mh in np.unique(mount):
         sel = s[mount == mh]
-        for _, block in iter_viewsheds(h, sel, float(mh), chunk=chunk, max_range=max_range):
+        for _, block in iter_viewsheds(h, sel, float(mh), chunk=chunk, max_range=max_range,
+                                       azimuths=None if az is None else az[mount == mh], fov_deg=fov_deg):
             for g in block:
                 counts += g <= thresh
     return counts

@@ -25,7 +25,7 @@ from repro.city.bundle import MapBundle, import_map
 from repro.city.design import EXPORTS, coverage, place, setup_text, viewshed, volumes_text
 from repro.geodata.metric import sidecar_path
 from repro.interfaces import workflow
-from repro.interfaces.options import (EXPORT_FLAGS, SETUP, Parser, add, bbox_arg, check_map_args, commands, number,
+from repro.interfaces.options import (EXPORT_FLAGS, SETUP, Parser, add, azimuth_arg, bbox_arg, check_map_args, commands, number,
                                       parse_args, positive_int, run, sensor_arg, setup_options, target_arg,
                                       top_m_arg, whole_number)
 from repro.maps.environments import sample_environment, source_files
@@ -129,13 +129,14 @@ def _cmd_viewshed(a) -> int:
     b = MapBundle.read(a.heights)
     if a.raster is not None:
         b.need_georeferenced("--raster")
-    v = viewshed(b, a.sensor, model=a.model, **setup_options(a))
+    v = viewshed(b, a.sensor, model=a.model, azimuth_deg=a.azimuth_deg, fov_deg=a.fov_deg, **setup_options(a))
     with all_or_nothing() as written:
         save_npy(a.out, v.g)
         written.append(a.out)
         if a.raster is not None:
             v.raster().to_geotiff(a.raster)
-    print(f"wrote {a.out}: g of sensor {a.sensor[0]},{a.sensor[1]} ({a.model}); it sees "
+    look = "" if v.fov_deg >= 360 else f", looking {v.azimuth_deg:g} deg with a {v.fov_deg:g} deg field of view"
+    print(f"wrote {a.out}: g of sensor {a.sensor[0]},{a.sensor[1]} ({a.model}{look}); it sees "
           f"{100 * v.seen_fraction:.1f}% of the free volume{volumes_text(b, v.free_volume, v.seen_fraction)} "
           f"({setup_text(b, v.setup)})" + (f"; wrote {a.raster} (metres)" if a.raster else ""))
     return 0
@@ -152,7 +153,7 @@ def _cmd_place(a) -> int:
                  max_sensors=a.max_sensors, seed=a.seed, anywhere=a.anywhere, candidates=a.candidates,
                  region=a.region, fixed=a.fixed, budget=a.budget, sample_eps=a.sample_eps, memory=a.memory,
                  max_memory_gib=a.max_table_gib, model=a.model, gain=a.gain, device=a.device,
-                 progress=_progress(a), **setup_options(a))
+                 progress=_progress(a), fov_deg=a.fov_deg, azimuths=a.azimuths, **setup_options(a))
     with all_or_nothing() as written:
         for fmt, path in exports:
             plan.to_file(path, fmt)
@@ -170,7 +171,7 @@ def _cmd_coverage(a) -> int:
         b.need_georeferenced("--raster")
     prog = _progress(a)
     cov = coverage(b, a.sensors, k=a.k, weights=a.weights, anywhere=a.anywhere, candidates=a.candidates,
-                   region=a.region, progress=prog, **setup_options(a))
+                   region=a.region, progress=prog, fov_deg=a.fov_deg, azimuths=a.azimuths, **setup_options(a))
     out = cov.to_dict()
     if a.raster is not None:
         with prog.phase("raster"):
@@ -334,6 +335,10 @@ def build_parser() -> Parser:
     v.add_argument("--sensor", required=True, type=sensor_arg, help="sensor cell ROW,COL")
     v.add_argument("--model", choices=["sweep", "r3"], default="sweep", help="sweep (GDAL-exact, default) or r3")
     add(v, *SETUP)
+    v.add_argument("--azimuth-deg", type=azimuth_arg, default=None,
+                   help="where a directional sensor looks, degrees clockwise from north (with --fov-deg)")
+    add(v, "--fov-deg", **{"--fov-deg": {"help": "horizontal field of view in degrees about --azimuth-deg (default "
+                                                 "360: all around); a column outside it is not seen"}})
     v.add_argument("--raster", default=None, help="also write g in metres as a GeoTIFF in the map's CRS (metric maps)")
     v.add_argument("--out", required=True, help="output .npy")
     v.set_defaults(func=_cmd_viewshed)
@@ -348,7 +353,7 @@ def build_parser() -> Parser:
     pl.add_argument("--budget", type=whole_number(0, what="--budget (sensors in all, fixed included)"), default=None,
                     help="place this many sensors in all, fixed ones included, for the best order-k coverage "
                          "(instead of the fewest for --target; --max-sensors does not apply)")
-    add(pl, *SETUP, *EXPORT_FLAGS)
+    add(pl, *SETUP, "--fov-deg", "--azimuths", *EXPORT_FLAGS)
     pl.add_argument("--sample-eps", type=number(0, 1, True, True, what="sample eps"), default=0.01,
                     help="stochastic: sample ln(1/eps') n/K candidates")
     pl.add_argument("--memory", choices=["auto", "table", "streamed"], default="auto",
@@ -374,6 +379,11 @@ def build_parser() -> Parser:
         "--sensor-height": {"help": "sensor height, domain units (default: the file's, else 0; plain maps)"},
         "--mount-m": {"help": "sensor mount in metres, or street=4,roof=1.5 (default: the file's, else 4)"},
         "--top-m": {"help": "top of the space to cover in metres (default: the file's, else the sidecar's)"}})
+    add(c, "--fov-deg", "--azimuths", **{
+        "--fov-deg": {"default": None, "help": "the sensors' horizontal field of view in degrees (default: the file's, "
+                                               "else 360); each sensor's azimuth comes from the file (azimuth_deg)"},
+        "--azimuths": {"help": "with --fov-deg: the azimuths the ceiling offers each place (default: the result's, "
+                               "else ceil(360 / fov))"}})
     c.add_argument("--raster", default=None,
                    help="also write a GeoTIFF in the map's CRS: band i = fraction of each column's free space seen by "
                         ">= i sensors (i = 1..k), band k+1 = sensors that see --pedestrian-m above the surface")

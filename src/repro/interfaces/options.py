@@ -186,6 +186,9 @@ top_m_arg = number(0, lo_open=True, what="--top-m (metres above the ground)")
 range_arg = number(0, lo_open=True, what="--max-range (cells)", float32=False)
 range_m_arg = number(0, lo_open=True, what="--max-range-m (metres)", float32=False)
 memory_arg = number(0, what="--max-memory-gib (max table GiB)", float32=False)
+fov_arg = number(0, 360, lo_open=True, what="--fov-deg (degrees)", float32=False)
+azimuth_arg = number(what="--azimuth-deg (degrees clockwise from north)", float32=False)
+azimuths_arg = whole_number(1, 360, what="--azimuths (orientations per place)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -230,8 +233,15 @@ OPTIONS: dict[str, dict] = {
     "--max-memory-gib": dict(dest="max_table_gib", type=memory_arg, default=4.0,
                              help="memory for viewsheds (default 4 GiB): the table if it fits, else as many "
                                   "candidates' windows as fit"),
+    "--fov-deg": dict(type=fov_arg, default=360.0,
+                      help="horizontal field of view in degrees, in (0, 360]: a camera or sector antenna sees a column "
+                           "whose azimuth lies within its azimuth +- fov/2 (default 360: all around)"),
+    "--azimuths": dict(type=azimuths_arg, default=None,
+                       help="with --fov-deg below 360: orientations offered at each place, N azimuths evenly spaced "
+                            "clockwise from north, the first at 0 (default ceil(360 / fov))"),
     "--geojson": dict(default=None, help="also write the sensors as GeoJSON points in lon/lat (metric maps)"),
-    "--gpkg": dict(default=None, help="also write the sensors as a GeoPackage in the map's CRS (metric maps)"),
+    "--gpkg": dict(default=None, help="also write the sensors as a GeoPackage in the map's CRS (metric maps); with "
+                                      "--fov-deg, a second layer 'fov' of field-of-view wedges"),
     "--csv": dict(default=None, help="also write the sensors as CSV: x, y in the map's CRS and lon, lat"),
     "--device": dict(type=device_arg, default="auto", help="torch device: auto (GPU if any), cpu, cuda or cuda:N"),
     "--quiet": dict(action="store_true", help="no progress report (phases, bar, log lines)"),

@@ -38,6 +38,9 @@ def surrogate_greedy(problem: Problem, model=None, eps: float = 0.01, target: fl
         raise ReproError("the networks were trained on one mount for every sensor; use an exact method (lazy) with a "
                          "mount per kind of place")
     net = model if isinstance(model, Surrogate) else load_model(model)
+    if problem.directional:
+        raise ReproError("the network predicts the gains of sensors that see all around; with a field of view "
+                         "below 360 degrees use --method lazy (or greedy, stochastic, parallel, random)")
     if problem.k != net.k:
         raise ReproError(f"the network was trained for order {net.k}; run with --k {net.k}")
     same = len(problem.weights) == len(net.label_weights) and np.allclose(problem.weights, net.label_weights)

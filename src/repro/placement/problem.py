@@ -39,8 +39,8 @@ from repro.engine import objective as cv
 from repro.base.errors import ReproError, ReproWarning
 from repro.base.checks import as_heights
 from repro.base.progress import Progress
-from repro.engine.viewsheds import (as_candidates, candidate_cells, kind_mounts, range_cells, sensor_heights,
-                              table_nbytes, total_viewshed)
+from repro.engine.viewsheds import (as_candidates, azimuth_list, candidate_cells, check_azimuth, check_fov,
+                              kind_mounts, range_cells, sectors_for, sensor_heights, table_nbytes, total_viewshed)
 
 __all__ = ["Problem", "Placement", "METHODS", "CLI_METHODS", "place", "bound_slack", "choice_threshold", "greedy", "lazy_greedy", "stochastic_greedy", "parallel_greedy", "random_placement"]
 
@@ -109,6 +109,21 @@ class Problem:
     fixed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # existing sensors (candidate ids)
     sensor_heights: np.ndarray | None = None  # (n,) each candidate's mount, domain units
     window_cache_gib: float = 0.0  # ranged, streamed: memory for the windows of g (GainState)
+    fov_deg: float = 360.0  # every sensor's horizontal field of view, degrees (360: all around)
+    azimuths: np.ndarray | None = None  # (n,) each candidate's azimuth, degrees from north (NaN: all around)
+    azimuth_set: np.ndarray | None = None  # the azimuths every candidate cell is offered, degrees
+    sectors: tuple | None = None  # (sec, masks) for the kernels (repro.engine.viewsheds.sectors_for)
+
+    @property
+    def directional(self) -> bool:
+        """Do the sensors look one way (a field of view below 360 degrees)?"""
+        return self.azimuths is not None
+
+    def azimuth_of(self, i: int) -> float | None:
+        """Candidate ``i``'s azimuth in degrees clockwise from north (None: it sees all around)."""
+        if self.azimuths is None or np.isnan(self.azimuths[i]):
+            return None
+        return float(self.azimuths[i])
 
     @classmethod
     def build(
@@ -127,6 +142,9 @@ class Problem:
         region=None,
         fixed=None,
         progress=None,
+        fov_deg: float = 360.0,
+        azimuths=None,
+        fixed_azimuths=None,
     ) -> "Problem":
         """Check the inputs, pick candidates, build the table (or not) and the ceiling.
 
@@ -143,6 +161,15 @@ class Problem:
         gains, the ceiling). ``fixed``: (m, 2) cells of existing sensors, each a candidate; every
         method starts from them (Psi includes them) and never places them again.
         ``progress``: a :class:`repro.base.progress.Progress`, told the phases (build, ceiling).
+
+        Directional sensors: ``fov_deg`` below 360 is a horizontal field of view, and a candidate
+        is a cell and an azimuth: every candidate cell is offered ``azimuths`` (a whole number N:
+        N azimuths evenly spaced clockwise from north, the first at 0; or a list of degrees;
+        default ``ceil(360 / fov_deg)``, enough to look every way, at most 360), so every method
+        chooses both.
+        ``fixed_azimuths`` (m,) degrees gives the fixed sensors' azimuths (NaN: that one sees all
+        around; None: all of them do); a fixed sensor whose azimuth is not offered joins the
+        candidates as it is. With ``fov_deg`` 360 nothing changes, bit for bit.
         """
         h = as_heights(heights)
         if int(k) != k or k < 1:
@@ -164,10 +191,17 @@ class Problem:
         if len(cand) == 0:
             raise ReproError("no candidate cell to place a sensor on")
         sh, shs = _mounts(sensor_height, h, cand)
-        mount = sh if shs is None else shs
         reg = None if region is None else cv.check_region(region, h.shape)
-        fixed_ids = _fixed_ids(fixed, cand, h.shape)
+        fov = check_fov(fov_deg)
+        az_set = _azimuth_set(azimuths, fov)
+        if az_set is None:  # all around: a fixed sensor's azimuth means nothing
+            fixed_ids = _fixed_ids(fixed, cand, h.shape)
+            az_c = None
+        else:
+            cand, az_c, shs, fixed_ids = _directional(cand, az_set, sh, shs, fixed, fixed_azimuths, h)
+        mount = sh if shs is None else shs
         max_range = None if range_cells(max_range, h.shape) < 0 else float(max_range)
+        sectors = None if az_c is None else sectors_for(az_c, fov, h.shape, range_cells(max_range, h.shape))
         if max_range is not None and model != "sweep":
             raise ReproError(f"a range goes with the sweep visibility model, not {model!r}")
         timings = {}
@@ -179,13 +213,14 @@ class Problem:
         try:
             if progress is not None:
                 progress.start("build")
-            tab = total_viewshed(h, cand, mount, model=model, max_range=max_range) if use_table else None
+            tab = total_viewshed(h, cand, mount, model=model, max_range=max_range, azimuths=az_c,
+                                 fov_deg=fov) if use_table else None
             timings["viewsheds_s"] = time.perf_counter() - t
             t = time.perf_counter()
             if progress is not None:
                 progress.start("ceiling")
             ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range,
-                                                       region=reg)
+                                                       region=reg, sectors=sectors)
             timings["ceiling_s"] = time.perf_counter() - t
         except BaseException:
             if progress is not None:
@@ -198,10 +233,10 @@ class Problem:
         # streamed: the budget the table would have had, less what the state holds anyway (per-row
         # sums of every candidate, sweep scratch), for a table of windows instead (each candidate's
         # g over its window, the map without a range; as many as fit, the first met first)
-        wc = max(0.0, float(max_table_gib) - cv.streamed_nbytes(h.shape, len(cand), k, max_range) / 2**30) \
-            if tab is None else 0.0
+        held = cv.streamed_nbytes(h.shape, len(cand), k, max_range) + (0 if sectors is None else sectors[1].nbytes)
+        wc = max(0.0, float(max_table_gib) - held / 2**30) if tab is None else 0.0
         return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range, reg,
-                   fixed_ids, shs, wc)
+                   fixed_ids, shs, wc, fov, az_c, az_set, sectors)
 
     def state(self, k: int | None = None, share: int = 1, with_fixed: bool = True) -> cv.GainState:
         """A GainState tracking ``k`` orders (default the problem's) whose set holds the fixed
@@ -211,6 +246,7 @@ class Problem:
             self.heights, self.candidates, self.k if k is None else k, self.top,
             self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
             self.tiles, max_range=self.max_range, region=self.region, window_cache_gib=self.window_cache_gib / share,
+            sectors=self.sectors,
         )
         for x in self.fixed if with_fixed else ():
             st.add(int(x))
@@ -222,7 +258,7 @@ class Problem:
         st = cv.GainState(
             self.heights, self.candidates, self.k, self.top,
             self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
-            max_range=self.max_range, region=self.region,
+            max_range=self.max_range, region=self.region, sectors=self.sectors,
         )
         cov, gains, prev = [], [], np.zeros(self.k)
         for x in self.fixed:
@@ -250,6 +286,10 @@ class Problem:
             out["region_cells"] = int(self.region.sum())
         if len(self.fixed):
             out["n_fixed"] = int(len(self.fixed))
+        if self.directional:  # only for directional sensors: results of all-round ones stay as they were
+            out["fov_deg"] = self.fov_deg
+            out["azimuths"] = int(len(self.azimuth_set))
+            out["azimuth_set_deg"] = [float(a) for a in self.azimuth_set]
         return out
 
 
@@ -269,7 +309,66 @@ def _mounts(sensor_height, h, cand):
     return "per candidate", sensor_heights(sensor_height, len(cand))
 
 
-def _fixed_ids(fixed, cand, shape) -> np.ndarray:
+def _azimuth_set(azimuths, fov: float) -> np.ndarray | None:
+    """The azimuths offered to every candidate cell, degrees: None for sensors that see all
+    around (fov 360, where more than one azimuth is an error: they would be the same sensor)."""
+    if fov >= 360.0:
+        if azimuths is None or (np.ndim(azimuths) == 0 and not isinstance(azimuths, bool) and azimuths == 1):
+            return None
+        raise ReproError("azimuths need a field of view below 360 degrees (--fov-deg): a sensor that sees all "
+                         "around is the same whichever way it looks")
+    if azimuths is None:  # enough to look every way, at most one a degree
+        return azimuth_list(min(360, int(math.ceil(360.0 / fov - 1e-9))))
+    if np.ndim(azimuths) == 0:
+        return azimuth_list(azimuths)
+    vals = sorted({check_azimuth(a) for a in np.asarray(azimuths, dtype=object).ravel()})
+    if not vals:
+        raise ReproError("give at least one azimuth")
+    return np.asarray(vals, dtype=np.float64)
+
+
+def _directional(cells, az_set, sh, shs, fixed, fixed_azimuths, h):
+    """Candidates for directional sensors: each candidate cell once per azimuth of ``az_set``,
+    cell-major (a cell's azimuths consecutive: they share one sweep); the fixed sensors as
+    candidate ids, those with an azimuth not offered (or none: all around) appended as they are.
+    Returns (candidates, azimuths (n,), mounts (n,) or None, fixed ids)."""
+    n_az = len(az_set)
+    cand = np.repeat(cells, n_az, axis=0)
+    az_c = np.tile(az_set, len(cells))
+    shs_c = None if shs is None else np.repeat(shs, n_az)
+    cell_ids = _fixed_ids(fixed, cells, h.shape, unique=False)  # checks each is on a candidate cell
+    if not len(cell_ids):
+        return cand, az_c, shs_c, np.zeros(0, dtype=np.int64)
+    if fixed_azimuths is None:
+        faz = np.full(len(cell_ids), np.nan)
+    else:
+        faz = np.asarray(fixed_azimuths, dtype=np.float64).ravel()
+        if len(faz) != len(cell_ids):
+            raise ReproError(f"need one azimuth per fixed sensor ({len(cell_ids)}), got {len(faz)}")
+        faz = np.array([np.nan if np.isnan(a) else check_azimuth(a) for a in faz])
+    extra_cells, extra_az, extra_sh, ids, seen = [], [], [], [], set()
+    for u, a in zip(cell_ids, faz):
+        key = (int(u), None if np.isnan(a) else float(a))
+        if key in seen:
+            continue
+        seen.add(key)
+        hit = np.flatnonzero(az_set == a) if not np.isnan(a) else []
+        if len(hit):
+            ids.append(int(u) * n_az + int(hit[0]))
+        else:
+            ids.append(len(cand) + len(extra_cells))
+            extra_cells.append(cells[u])
+            extra_az.append(a)
+            extra_sh.append(None if shs is None else shs[u])
+    if extra_cells:
+        cand = np.concatenate([cand, np.asarray(extra_cells, dtype=np.int64).reshape(-1, 2)])
+        az_c = np.concatenate([az_c, np.asarray(extra_az, dtype=np.float64)])
+        if shs_c is not None:
+            shs_c = np.concatenate([shs_c, np.asarray(extra_sh, dtype=np.float64)])
+    return np.ascontiguousarray(cand), az_c, shs_c, np.asarray(ids, dtype=np.int64)
+
+
+def _fixed_ids(fixed, cand, shape, unique: bool = True) -> np.ndarray:
     """Candidate ids of the fixed (existing) sensors ``fixed`` ((m, 2) cells), in their order;
     each must be on the map and a candidate cell; a cell given twice is one sensor."""
     if fixed is None:
@@ -290,7 +389,7 @@ def _fixed_ids(fixed, cand, shape) -> np.ndarray:
         if i < 0:
             raise ReproError(f"fixed sensor {j + 1} at row {r}, col {c} is on a cell the candidates exclude (a building, "
                              "or outside --candidates); allow it with --candidates or --anywhere")
-        if int(i) not in seen:
+        if not unique or int(i) not in seen:
             seen.add(int(i))
             out.append(int(i))
     return np.asarray(out, dtype=np.int64)
@@ -323,6 +422,8 @@ class Placement:
     extra: dict = field(default_factory=dict)
     fixed_sensors: list = field(default_factory=list)  # existing sensors, [[row, col], ...]: not in ``sensors``
     fixed_coverage: list | None = None  # order-1..k coverage of the fixed sensors alone
+    azimuths_deg: list | None = None  # directional sensors: each one's azimuth, placement order (None: all around)
+    fixed_azimuths_deg: list | None = None  # the fixed sensors' azimuths (None for one that sees all around)
 
     @property
     def n_sensors(self) -> int:
@@ -350,6 +451,10 @@ class Placement:
             del d["fixed_sensors"], d["fixed_coverage"]
         else:
             d["n_fixed"] = len(self.fixed_sensors)
+        if self.azimuths_deg is None:  # all-round sensors: a result is what it always was
+            del d["azimuths_deg"]
+        if self.azimuths_deg is None or not self.fixed_sensors:
+            del d["fixed_azimuths_deg"]
         return d
 
 
@@ -360,7 +465,7 @@ class Trace:
         self.problem = problem
         self.method = method
         self.params = params
-        self.sensors, self.coverage, self.gains = [], [], []
+        self.sensors, self.coverage, self.gains, self.azimuths = [], [], [], []
         self.t0 = time.perf_counter()
         self.progress = progress
         self.base = None  # coverage of the fixed sensors, before the first new one
@@ -369,15 +474,17 @@ class Trace:
         """The coverage the fixed sensors give (the state every method starts from)."""
         self.base = [float(v) for v in fractions]
 
-    def record(self, cell, fractions, gain=None):
+    def record(self, cell, fractions, gain=None, azimuth=None):
         """One placed sensor and the order-1..k coverage after it. Its gain is recorded as the
         increase of f_k it made, V_free * w . (fractions - previous fractions), from Psi in float64
         (so the gains sum to f_k of the set; ``gain``, a method's own estimate, is not kept: the
-        (1 - eps) rule may choose below the best G_k, and Algorithm 2 scores by its sequences)."""
+        (1 - eps) rule may choose below the best G_k, and Algorithm 2 scores by its sequences).
+        ``azimuth``: a directional sensor's, in degrees (kept as the result's ``azimuths_deg``)."""
         p = self.problem
         prev = np.asarray(self.coverage[-1] if self.coverage else (self.base or np.zeros(len(fractions))))
         w = np.asarray(p.weights, dtype=np.float64)[: len(fractions)]
         self.sensors.append([int(cell[0]), int(cell[1])])
+        self.azimuths.append(None if azimuth is None else float(azimuth))
         self.coverage.append([float(v) for v in fractions])
         self.gains.append(float(p.free_volume * np.dot(w, np.asarray(fractions, dtype=np.float64) - prev)))
         if self.progress is not None:
@@ -408,6 +515,8 @@ class Trace:
             extra=extra or {},
             fixed_sensors=fixed,
             fixed_coverage=self.base if fixed else None,
+            azimuths_deg=list(self.azimuths) if p.directional else None,
+            fixed_azimuths_deg=[p.azimuth_of(x) for x in p.fixed] if p.directional else None,
         )
 
 
@@ -514,7 +623,7 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
         n_chosen += 1
         st.add(x)
         frac = st.fractions()
-        trace.record(problem.candidates[x], frac, gx)
+        trace.record(problem.candidates[x], frac, gx, problem.azimuth_of(x))
         if frac[-1] >= target:
             reason = "target"
             break
@@ -707,7 +816,7 @@ def parallel_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, ma
                 continue
             in_union[x] = True
             union.add(x, g)
-            trace.record(problem.candidates[x], union.fractions(), gx)
+            trace.record(problem.candidates[x], union.fractions(), gx, problem.azimuth_of(x))
             if stop_at_target and trace.coverage[-1][-1] >= target:
                 reason = "target"
                 break
@@ -750,7 +859,7 @@ def random_placement(problem: Problem, target: float = 0.9, max_sensors: int = 2
         st.add(int(x))
         vol = st.volumes()
         f = float(w @ vol)
-        trace.record(problem.candidates[x], vol / st.free_volume, f - f_prev)
+        trace.record(problem.candidates[x], vol / st.free_volume, f - f_prev, problem.azimuth_of(x))
         f_prev = f
         if vol[-1] / st.free_volume >= target:
             reason = "target"
