@@ -453,7 +453,9 @@ def place(city, *, k: int = 3, target: float | None = None, target_of: str = "fr
     if fixed is not None:
         if fov < 360:  # a sensor is a place and an azimuth: one place may hold several
             fsi = sensors_input(fixed, b, "--fixed")
-            fixed_cells, dup, fixed_az = fsi.cells, fsi.repeats, fsi.azimuths
+            fixed_cells, keep = cells_on_map(fsi.cells, b.shape, "--fixed", fsi.label, keys=fsi.azimuths)
+            dup = fsi.repeats + len(fsi.cells) - len(keep)
+            fixed_az = None if fsi.azimuths is None else fsi.azimuths[keep]
             if fsi.fov_deg is not None and fsi.fov_deg != fov:
                 warn(f"the fixed sensors were exported with a field of view of {fsi.fov_deg:g} degrees; they are "
                      f"counted with --fov-deg {fov:g}")
@@ -925,6 +927,8 @@ def coverage(city, sensors=None, *, k: int | None = None, weights=None, anywhere
             raise ReproError(f"sensor ({r}, {c}) in {si.label} is not inside the {M} x {N} map "
                              f"(rows 0..{M - 1}, columns 0..{N - 1})")
     fov = check_fov(fov_deg if fov_deg is not None else (si.fov_deg or fp.get("fov_deg") or 360.0))
+    if fov >= 360 and azimuth_deg is not None:
+        warn("azimuth_deg is ignored: the sensors see all around (give fov_deg below 360 for cameras)")
     az = None
     if fov < 360:
         if azimuth_deg is not None:

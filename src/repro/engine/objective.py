@@ -361,14 +361,17 @@ def _same_sweep(cand, shs, a, b):
 
 @nb.njit(cache=True, parallel=True)
 def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, rs, slot, out, n_blocks,
-                   tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled, sec, masks, cell_id):
+                   tiles, tile_stamp, last, rc, stamp2, tile, n_tile_cols, wslot, wcache, wfilled, sec, masks, cell_id,
+                   scratch, gbufs):
     """Gains without a table: each candidate's g swept and reduced at once. A candidate whose
     sweep has a slot of the table of windows (``wslot[cell_id[i]] >= 0``; without a range the
     window is the map) keeps its g there after its first sweep (``wfilled``), so a
     re-evaluation sweeps nothing (the same g, so the same bits). A directional candidate
     (``sec[i] >= 0``) is its cell's sweep cut to its sector (:func:`repro.engine.viewsheds.cut_copy`):
     the azimuths of one cell share its slot (filled before any is read, by one thread), and
-    consecutive ones in ``idx`` share one sweep."""
+    consecutive ones in ``idx`` share one sweep. ``scratch`` (>= n_blocks, 6 windows) float64
+    and ``gbufs`` (>= n_blocks, 2 windows) float32: each block's buffers, kept by the caller
+    across calls (a fresh map-sized scratch per block and call cost its page faults every time)."""
     n = idx.shape[0]
     n_rows, n_cols = heights.shape
     lim = rc * rc * (1.0 + RANGE_SLACK) if rc >= 0 else -1.0
@@ -380,7 +383,7 @@ def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, r
         # ``idx``, which holds a cell's candidates next to each other): a slot is never swept while
         # another thread reads it
         for b in nb.prange(n_blocks):
-            ws = scratch_buffers(n_rows, n_cols, rc)
+            ws = scratch[b]
             for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
                 i = idx[q]
                 u = cell_id[i]
@@ -397,9 +400,9 @@ def _eval_streamed(heights, heights_t, cand, shs, idx, psi, top, stamp, since, r
                     sweep_window(heights, heights_t, cand[i, 0], cand[i, 1], shs[i], rc, ws, wcache[wslot[u]])
                     wfilled[u] = True
     for b in nb.prange(n_blocks):
-        ws = scratch_buffers(n_rows, n_cols, rc)
-        gbuf = np.empty(cells, dtype=np.float32)
-        raw = np.empty(cells if directional else 1, dtype=np.float32)
+        ws = scratch[b]
+        gbuf = gbufs[b, :cells]
+        raw = gbufs[b, cells:]
         have = -1  # the candidate whose sweep ``raw`` holds
         for q in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             i = idx[q]
@@ -491,14 +494,16 @@ def _row_volumes(psi, top, region, out, ra, rb):
 
 def streamed_nbytes(shape, n_candidates: int, k: int, max_range=None, threads: int | None = None) -> int:
     """Bytes a streamed :class:`GainState` holds besides its table of windows: per candidate the
-    per-row partial sums over its window's rows (float32) and its last gains, for re-evaluations;
-    the transposed map; the sweep scratch of each parallel block of an evaluation."""
+    per-row partial sums over its window's rows (float32), its last gains, for re-evaluations,
+    and its visible volume per tile (the tile bound); the transposed map; the sweep buffers of
+    each parallel block of an evaluation."""
     m, n = int(shape[0]), int(shape[1])
     rc = range_cells(max_range, shape)
     rows = m if rc < 0 else min(m, 2 * range_window(m, 1, 0, 0, rc)[1] - 1)
-    per_candidate = rows * int(k) * 4 + int(k) * 8 + 8
+    _, n_tr, n_tc = _tile_grid(shape, rc)
+    per_candidate = rows * int(k) * 4 + int(k) * 8 + 8 + 4 * (64 if rc >= 0 else n_tr * n_tc)  # + its tile volumes
     blocks = 8 * (nb.get_num_threads() if threads is None else int(threads))
-    scratch = blocks * window_cells(m, n, rc) * (6 * 8 + 4)
+    scratch = blocks * window_cells(m, n, rc) * (6 * 8 + 2 * 4)
     return int(n_candidates) * per_candidate + m * n * 8 + scratch
 
 
@@ -595,13 +600,45 @@ def _kmin3_row(p0, p1, p2, gr, top):
         p2[j] = min(p2[j], max(b, e))
 
 
+@nb.njit(cache=True)
+def _tile_volumes(g, top, tile, n_tile_cols, out, ra, rb, ca, cb, gr, gc, local):
+    """Add each tile's visible volume sum(top - min(g, top)) (unscaled, float64 over float32
+    row runs) to ``out`` (the candidate's row of the tile volumes): ``local`` (ranged) indexes
+    the 8 x 8 tiles from the window's first (bit order of :func:`_mark_tiles_local`), else the
+    map's tiles. g at (r, c) is ``g[r - gr, c - gc]``."""
+    tr0, tc0 = ra // tile, ca // tile
+    for r in range(ra, rb):
+        trow = r // tile
+        c = ca
+        while c < cb:
+            tcol = c // tile
+            end = min(cb, (tcol + 1) * tile)
+            acc = np.float32(0.0)
+            for cc in range(c, end):
+                acc += top - min(np.float32(g[r - gr, cc - gc]), top)
+            t = (trow - tr0) * 8 + tcol - tc0 if local else trow * n_tile_cols + tcol
+            out[t] += acc
+            c = end
+
+
+@nb.njit(cache=True, inline="always")
+def _round_up(acc, area, out):
+    """out[t] = acc[t] * area as float32 rounded up (a bound stays a bound: float32 rounds to
+    nearest within 2^-24 relative, so scaling by 1 + 2^-22 first lands above), and acc zeroed."""
+    for t in range(acc.shape[0]):
+        v = acc[t] * area
+        out[t] = np.float32(v * (1.0 + 2.0**-22)) if v > 0 else np.float32(0.0)
+        acc[t] = 0.0
+
+
 @nb.njit(cache=True, parallel=True)
-def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region, sec, masks):
+def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc, region, sec, masks, tvis, area):
     n_blocks, k, n_rows, n_cols = acc.shape
     n = cand.shape[0]
     heights_t = transposed(heights)
     directional = sec.shape[0] > 0
     for b in nb.prange(n_blocks):
+        tacc = np.zeros(tvis.shape[1], dtype=np.float64)
         ws = scratch_buffers(n_rows, n_cols, rc)
         cells = window_cells(n_rows, n_cols, rc)
         gbuf = np.empty(cells, dtype=np.float32)
@@ -624,13 +661,17 @@ def _kmin_blocks(heights, cand, shs, top, acc, vis, tile, n_tile_cols, tiles, rc
                 _mark_tiles_local(g, top, tile, tiles[i], ra, rb, ca, cb, ra, ca)
             else:
                 _mark_tiles(g, top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
+            if tvis.shape[0]:
+                _tile_volumes(g, top, tile, n_tile_cols, tacc, ra, rb, ca, cb, ra, ca, rc >= 0)
+                _round_up(tacc, area, tvis[i])
 
 
 @nb.njit(cache=True, parallel=True)
-def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc, region):
+def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc, region, tvis, area):
     n_blocks = acc.shape[0]
     n, n_rows, n_cols = table.shape
     for b in nb.prange(n_blocks):
+        tacc = np.zeros(tvis.shape[1], dtype=np.float64)
         for i in range(b * n // n_blocks, (b + 1) * n // n_blocks):
             if rc < 0:
                 ra, rb, ca, cb = 0, n_rows, 0, n_cols
@@ -641,6 +682,9 @@ def _kmin_table(table, top, acc, vis, tile, n_tile_cols, tiles, cand, rc, region
                 _mark_tiles_local(table[i], top, tile, tiles[i], ra, rb, ca, cb)
             else:
                 _mark_tiles(table[i], top, tile, n_tile_cols, tiles[i], ra, rb, ca, cb)
+            if tvis.shape[0]:
+                _tile_volumes(table[i], top, tile, n_tile_cols, tacc, ra, rb, ca, cb, 0, 0, rc >= 0)
+                _round_up(tacc, area, tvis[i])
 
 
 @nb.njit(cache=True, parallel=True)
@@ -791,8 +835,20 @@ def gains_streamed(heights, candidates, psi: np.ndarray, top: float = 1.0, senso
                        stamp, since, rs,
                        slot, out, n_blocks, *_NO_TILES(rs, psi), range_cells(max_range, h.shape),
                        np.zeros((h.shape[0], 1), dtype=np.int64), side, 1, *_NO_CACHE, *NO_SECTORS,
-                       np.zeros(0, dtype=np.int64))
+                       np.zeros(0, dtype=np.int64), *_block_buffers(n_blocks, h.shape, range_cells(max_range, h.shape)))
     return out * cell_area(h.shape)
+
+
+def _block_buffers(n_blocks, shape, rc):
+    """Each parallel block's sweep buffers for :func:`_eval_streamed`: (n_blocks, 6 windows) float64
+    scratch and (n_blocks, 2 windows) float32 (the g it reduces and a cell's shared sweep)."""
+    return _alloc_blocks(int(n_blocks), window_cells(int(shape[0]), int(shape[1]), rc))
+
+
+@nb.njit(cache=True)
+def _alloc_blocks(n_blocks, cells):
+    # allocated by numba, as the buffers each call made before were (its allocator's alignment)
+    return np.empty((n_blocks, 6 * cells), dtype=np.float64), np.empty((n_blocks, 2 * cells), dtype=np.float32)
 
 
 def _sectors(sectors, azimuths, fov_deg, shape, rc, n):
@@ -806,7 +862,7 @@ def _sectors(sectors, azimuths, fov_deg, shape, rc, n):
 
 
 def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, region=None, azimuths=None,
-          fov_deg=360.0, sectors=None):
+          fov_deg=360.0, sectors=None, tile_volumes=False):
     h = as_heights(heights)
     reg = _NO_REGION if region is None else check_region(region, h.shape)
     cand = as_candidates(h, candidates)
@@ -819,13 +875,15 @@ def _kmin(heights, candidates, k, top, sensor_height, table, max_range=None, reg
     tile, n_tr, n_tc = _tile_grid(h.shape, rc)
     tiles = np.zeros((len(cand), _tile_words(n_tr, n_tc, rc)), dtype=np.uint64)
     sec, masks = _sectors(sectors, azimuths, fov_deg, h.shape, rc, len(cand))
+    tvis = np.zeros((len(cand) if tile_volumes else 0, 64 if rc >= 0 else n_tr * n_tc), dtype=np.float32)
     if len(cand):
         if table is None:
             _kmin_blocks(h, cand, sensor_heights(sensor_height, len(cand)), np.float32(top), acc, vis, tile, n_tc, tiles,
-                         rc, reg, sec, masks)
+                         rc, reg, sec, masks, tvis, cell_area(h.shape))
         else:
-            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, rc, reg)
-    return np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
+            _kmin_table(table, np.float32(top), acc, vis, tile, n_tc, tiles, cand, rc, reg, tvis, cell_area(h.shape))
+    out = np.ascontiguousarray(_merge_blocks(acc)), vis * cell_area(h.shape), tiles
+    return out + (tvis,) if tile_volumes else out
 
 
 def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0,
@@ -835,15 +893,20 @@ def kmin_streamed(heights, candidates, k: int, top: float = 1.0, sensor_height: 
 
 
 def ceiling_pass(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
-                 max_range=None, region=None, azimuths=None, fov_deg: float = 360.0, sectors=None):
+                 max_range=None, region=None, azimuths=None, fov_deg: float = 360.0, sectors=None,
+                 tile_volumes: bool = False):
     """One pass over every candidate's viewshed: (ceiling Psi (k, M, N), visible volume of each
     candidate (n,) = V_1(x, {}), tiles (n, words) uint64 bitmask of the tiles each one sees into).
     A ``table`` must hold the candidates' g for the same ``max_range`` and sectors (which then are
     not used). With a ``region`` (bool (M, N)) the visible volumes count the region only (Psi is
     the same). Directional candidates: ``azimuths`` (n,) degrees (NaN: all around) and
     ``fov_deg``, or ``sectors`` from :func:`repro.engine.viewsheds.sectors_for`; consecutive
-    candidates on one cell share its sweep."""
-    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, region, azimuths, fov_deg, sectors)
+    candidates on one cell share its sweep. ``tile_volumes``: a fourth result, (n, T) float32,
+    each candidate's visible volume per tile (domain units; ranged: the 8 x 8 tiles from its
+    window's first, else the map's T tiles), float32 rounded up, for
+    :meth:`GainState.tile_bound`."""
+    return _kmin(heights, candidates, k, top, sensor_height, table, max_range, region, azimuths, fov_deg, sectors,
+                 tile_volumes)
 
 
 def ceiling_psi(heights, candidates, k: int, top: float = 1.0, sensor_height: float = 0.0, table=None,
@@ -891,6 +954,48 @@ def _cache_slots(idx, wslot, wfilled, owner, hand):
             hand[0] += 1
 
 
+@nb.njit(cache=True, parallel=True)
+def _tile_deficits(psi, h32, tile, n_tile_cols, tdef, tr0, tr1, tc0, tc1):
+    """tdef[i, t] = sum over tile t's cells of Psi_i - max(Psi_{i-1}, h) (Psi_0 = h, float64,
+    unscaled), for the tiles of rows [tr0, tr1) and columns [tc0, tc1): the most any candidate
+    can still add to A_i there (its e >= h)."""
+    k, n_rows, n_cols = psi.shape
+    for q in nb.prange((tr1 - tr0) * (tc1 - tc0)):
+        tr = tr0 + q // (tc1 - tc0)
+        tc = tc0 + q % (tc1 - tc0)
+        t = tr * n_tile_cols + tc
+        for l in range(k):
+            acc = 0.0
+            for r in range(tr * tile, min((tr + 1) * tile, n_rows)):
+                for c in range(tc * tile, min((tc + 1) * tile, n_cols)):
+                    lo = h32[r, c] if l == 0 else max(psi[l - 1, r, c], h32[r, c])
+                    d = np.float64(psi[l, r, c]) - np.float64(lo)
+                    if d > 0:
+                        acc += d
+            tdef[l, t] = acc
+
+
+@nb.njit(cache=True, parallel=True)
+def _tile_bounds(idx, tvis, tdef, w, cand, rc, tile, n_tile_cols, n_rows, n_cols, area, out):
+    """out[q] = sum over the tiles t of candidate idx[q] of sum_i w_i min(vis_t, tdef[i, t] * area):
+    an upper bound on its G_k now (per cell V_i <= min(top - e, Psi_i - max(Psi_{i-1}, h)))."""
+    k = tdef.shape[0]
+    for q in nb.prange(idx.shape[0]):
+        i = idx[q]
+        if rc >= 0:
+            ra, rb, ca, cb = range_window(n_rows, n_cols, cand[i, 0], cand[i, 1], rc)
+            tr0, tc0 = ra // tile, ca // tile
+        tot = 0.0
+        for b in range(tvis.shape[1]):
+            v = np.float64(tvis[i, b])
+            if v <= 0:
+                continue
+            t = (tr0 + b // 8) * n_tile_cols + tc0 + b % 8 if rc >= 0 else b
+            for l in range(k):
+                tot += w[l] * min(v, tdef[l, t] * area)
+        out[q] = tot
+
+
 class GainState:
     """Psi of a growing sensor set P, and exact gains V_i(x, P) of candidates on demand.
 
@@ -923,6 +1028,8 @@ class GainState:
     window_cache_gib : ranged and streamed: memory for a table of windows, each candidate's g
         over its window kept after its first sweep (as many candidates as fit, the first met
         first), so that re-evaluating it sweeps nothing. The same bits with or without.
+    tile_volumes : optional (n, T) float32 from :func:`ceiling_pass` (``tile_volumes=True``):
+        each candidate's visible volume per tile, for :meth:`tile_bound`.
     azimuths, fov_deg, sectors : optional directional candidates: ``azimuths`` (n,) degrees, one
         per candidate (NaN: all around), with the field of view ``fov_deg``, or ``sectors`` from
         :func:`repro.engine.viewsheds.sectors_for`; a candidate's g is its cell's cut to its
@@ -932,7 +1039,7 @@ class GainState:
 
     def __init__(self, heights, candidates, k, top=1.0, sensor_height=0.0, table=None, tiles=None,
                  cache_rows=True, max_range=None, region=None, window_cache_gib: float = 0.0, azimuths=None,
-                 fov_deg: float = 360.0, sectors=None):
+                 fov_deg: float = 360.0, sectors=None, tile_volumes=None):
         self.heights = as_heights(heights)
         self.candidates = as_candidates(self.heights, candidates)
         self.k = int(k)
@@ -983,6 +1090,17 @@ class GainState:
         else:
             self.stamp2 = np.zeros((m, 1), dtype=np.int64)
         self.heights_t = transposed(self.heights) if table is None else None
+        self._bufs = None
+        self.slot_on_second = True
+        self.tile_volumes = None
+        if tile_volumes is not None:
+            T = 64 if self.rc >= 0 else n_tr * self.n_tile_cols
+            if tile_volumes.dtype != np.float32 or tile_volumes.shape != (n, T):
+                raise ReproError("tile_volumes must come from ceiling_pass(tile_volumes=True) for these candidates")
+            self.tile_volumes = tile_volumes
+            self._h32 = self.heights.astype(np.float32)
+            self._tdef = np.zeros((self.k, n_tr * self.n_tile_cols), dtype=np.float64)
+            _tile_deficits(self.psi, self._h32, self.tile, self.n_tile_cols, self._tdef, 0, n_tr, 0, self.n_tile_cols)
         self._sec, self._masks = _sectors(sectors, azimuths, fov_deg, self.heights.shape, self.rc, n)
         self.directional = bool(self._sec.shape[0])
         if self.directional:  # one sweep per cell and mount, shared by its azimuths
@@ -1046,7 +1164,7 @@ class GainState:
                 self.heights, self.heights_t, self.candidates, self.sensor_heights, idx, self.psi, self.top,
                 stamp, since, rs, slot, out, n_blocks, tiles, tile_stamp, last, self.rc,
                 self.stamp2, self.tile if self.rc >= 0 else max(self.heights.shape), self.n_tile_cols,
-                *self._window_cache(idx), self._sec, self._masks, self._cell_id,
+                *self._window_cache(idx), self._sec, self._masks, self._cell_id, *self._buffers(n_blocks),
             )
         if self.cache_rows:
             self.since[idx] = self.step
@@ -1067,6 +1185,14 @@ class GainState:
         pad = n_tr * t - self._changed_tiles.shape[0]
         ct = np.pad(self._changed_tiles, ((0, pad), (0, 0))).reshape(n_tr, t, self.n_tile_cols).any(axis=1)
         self.tile_stamp[ct.ravel()] = self.step
+        if self.tile_volumes is not None:
+            _tile_deficits(self.psi, self._h32, self.tile, self.n_tile_cols, self._tdef, 0, n_tr, 0, self.n_tile_cols)
+
+    def _buffers(self, n_blocks: int):
+        """The blocks' sweep buffers, kept across evaluations (:func:`_block_buffers`)."""
+        if self._bufs is None or self._bufs[0].shape[0] < n_blocks:
+            self._bufs = _block_buffers(max(n_blocks, 8 * nb.get_num_threads()), self.heights.shape, self.rc)
+        return self._bufs
 
     def _window_cache(self, idx):
         """(slot of each candidate, the cache, filled flags) for :func:`_eval_streamed`: the
@@ -1076,6 +1202,10 @@ class GainState:
         live = idx if not self.tiles.shape[0] else idx[_stale_of(
             idx, self.since[idx], self.tiles, self.tile_stamp, self.rc, self.tile, self.n_tile_cols, self.candidates,
             self.heights.shape[0], self.heights.shape[1])]
+        if self.slot_on_second:
+            # a slot for a candidate met the second time: most are evaluated once and never again,
+            # and a slot's first touch costs its pages (on this VM 2.5 s per GiB, more than the sweep)
+            live = live[self.since[live] >= 0]
         _cache_slots(self._cell_id[live] if self.directional else live, self._wslot, self._wfilled, self._owner,
                      self._hand)
         return self._wslot, self._wcache, self._wfilled
@@ -1106,6 +1236,28 @@ class GainState:
             hit = ct[lo - ra : hi - ra].any(axis=0)
             self.tile_stamp[tr * self.n_tile_cols + np.flatnonzero(hit)] = self.step
         _row_volumes(self.psi, self.top, _NO_REGION if self.region is None else self.region, self._row_vol, ra, rb)
+        if self.tile_volumes is not None:
+            _tile_deficits(self.psi, self._h32, t, self.n_tile_cols, self._tdef, ra // t, (rb - 1) // t + 1, ca // t,
+                           (cb - 1) // t + 1)
+
+    def tile_bound(self, idx, weights) -> np.ndarray | None:
+        """An upper bound on G_k(x, P) = weights . V(x, P) for candidates ``idx``, cheap (no sweep, no
+        row): over the tiles x sees into, sum_i w_i min(x's visible volume there, what order i can
+        still gain there), from each candidate's tile volumes (``tile_volumes``) and the tiles'
+        deficits, kept as P grows. It holds in exact arithmetic for every cell (V_i <= top - e and
+        V_i <= Psi_i - max(Psi_{i-1}, h)); computed sums are within the float32 row-sum rounding
+        that :func:`repro.placement.problem.bound_slack` covers. None without tile volumes."""
+        if self.tile_volumes is None:
+            return None
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        w = np.ascontiguousarray(weights, dtype=np.float64)
+        if len(w) != self.k:
+            raise ReproError(f"need {self.k} weights for a bound on G_{self.k}, got {len(w)}")
+        out = np.empty(len(idx), dtype=np.float64)
+        if len(idx):
+            _tile_bounds(idx, self.tile_volumes, self._tdef, w, self.candidates, self.rc, self.tile, self.n_tile_cols,
+                         self.heights.shape[0], self.heights.shape[1], self.area, out)
+        return out
 
     def volumes(self) -> np.ndarray:
         """A_1..A_k of P (within the region, if any). Ranged: the sum of per-row volumes, each row

@@ -113,6 +113,7 @@ class Problem:
     azimuths: np.ndarray | None = None  # (n,) each candidate's azimuth, degrees from north (NaN: all around)
     azimuth_set: np.ndarray | None = None  # the azimuths every candidate cell is offered, degrees
     sectors: tuple | None = None  # (sec, masks) for the kernels (repro.engine.viewsheds.sectors_for)
+    tile_volumes: np.ndarray | None = None  # (n, T) float32: each candidate's visible volume per tile (lazy's tile bound)
 
     @property
     def directional(self) -> bool:
@@ -219,8 +220,8 @@ class Problem:
             t = time.perf_counter()
             if progress is not None:
                 progress.start("ceiling")
-            ceil_psi, visible, tiles = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range,
-                                                       region=reg, sectors=sectors)
+            ceil_psi, visible, tiles, tvol = cv.ceiling_pass(h, cand, k, top, mount, table=tab, max_range=max_range,
+                                                             region=reg, sectors=sectors, tile_volumes=True)
             timings["ceiling_s"] = time.perf_counter() - t
         except BaseException:
             if progress is not None:
@@ -236,7 +237,7 @@ class Problem:
         held = cv.streamed_nbytes(h.shape, len(cand), k, max_range) + (0 if sectors is None else sectors[1].nbytes)
         wc = max(0.0, float(max_table_gib) - held / 2**30) if tab is None else 0.0
         return cls(h, cand, k, w, float(top), sh, where, tab, ceiling, fv, visible, tiles, timings, max_range, reg,
-                   fixed_ids, shs, wc, fov, az_c, az_set, sectors)
+                   fixed_ids, shs, wc, fov, az_c, az_set, sectors, tvol)
 
     def state(self, k: int | None = None, share: int = 1, with_fixed: bool = True) -> cv.GainState:
         """A GainState tracking ``k`` orders (default the problem's) whose set holds the fixed
@@ -246,7 +247,7 @@ class Problem:
             self.heights, self.candidates, self.k if k is None else k, self.top,
             self.sensor_height if self.sensor_heights is None else self.sensor_heights, self.table,
             self.tiles, max_range=self.max_range, region=self.region, window_cache_gib=self.window_cache_gib / share,
-            sectors=self.sectors,
+            sectors=self.sectors, tile_volumes=self.tile_volumes,
         )
         for x in self.fixed if with_fixed else ():
             st.add(int(x))
@@ -589,7 +590,7 @@ def _greedy(problem, eps, target, max_sensors, seed, mode, progress, batch=None,
     # lazy: the last computed G_k bounds the current one; before any, G_k(x, {}) = w_1 V_1(x, {})
     # (with fixed sensors too: a gain only shrinks as the set grows)
     bound = problem.visible * w[0]
-    batch = batch or max(64, 32 * _threads())
+    batch = batch or _batch(n)
     reason = "max_sensors"
     if start_fixed(problem, st, trace, chosen, target):
         return trace.done("target", st.n_evaluations)
@@ -711,20 +712,32 @@ def _lazy_choice_set(st: cv.GainState, w, bound, pool, eps, batch, shortlist=Non
             want *= 8  # the prefix ran out before the bar: a longer prefix of the same order
             order = order_of(want)
         nxt = order[pos : pos + batch]
+        n_kept = len(nxt)  # of this batch, those whose bound reaches the bar (the later ones' do not when short)
         if fresh_ids:
             # bounds are sorted, so once one falls short of the bar every later one does too
-            keep = bound[nxt] * (1 + slack) >= choice_threshold(best, eps)
+            bar = choice_threshold(best, eps)
+            keep = bound[nxt] * (1 + slack) >= bar
             if best <= 0:  # a zero bound stays zero (monotone): it cannot lift the best above 0
                 keep &= bound[nxt] > 0
             nxt = nxt[keep]
+            n_kept = len(nxt)
             if len(nxt) == 0:
                 break
-        G = st.evaluate(nxt) @ w
-        bound[nxt] = G
-        fresh_ids.append(nxt)
-        fresh_G.append(G)
-        best = max(best, float(G.max()))
-        if len(nxt) < batch:
+            tb = st.tile_bound(nxt, w)
+            if tb is not None:  # a second bound, from what each tile can still gain: no sweep needed
+                np.minimum(bound[nxt], tb, out=tb)
+                bound[nxt] = tb
+                live = tb * (1 + slack) >= bar
+                if best <= 0:
+                    live &= tb > 0
+                nxt = nxt[live]
+        if len(nxt):
+            G = st.evaluate(nxt) @ w
+            bound[nxt] = G
+            fresh_ids.append(nxt)
+            fresh_G.append(G)
+            best = max(best, float(G.max()))
+        if n_kept < batch:
             break
     if not fresh_ids:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -775,7 +788,7 @@ def parallel_greedy(problem: Problem, eps: float = 0.01, target: float = 0.9, ma
     running = [True] * k
     seq_sensors = [[] for _ in range(k)]
     seq_stop = [None] * k
-    batch = batch or max(64, 32 * _threads())
+    batch = batch or _batch(n)
     union = problem.state(share=k + 1)
     in_union = np.zeros(n, dtype=bool)
     params = {"method": "parallel", "eps": float(eps), "target": float(target), "max_sensors": int(max_sensors),
@@ -871,6 +884,14 @@ def random_placement(problem: Problem, target: float = 0.9, max_sensors: int = 2
 
 
 # --------------------------------------------------------------------------------------------
+
+
+def _batch(n_candidates: int) -> int:
+    """Lazy greedy's batch: candidates evaluated in one parallel call. At least 64 (32 a thread);
+    on large maps up to 1024 (n / 256): a step there re-evaluates thousands, and batches that
+    small leave the threads idle between calls (512^2 with a range of 50 cells: 41 s with 64,
+    30 s with 1024, 12% more evaluations; the same sensors, as any batch gives)."""
+    return int(min(1024, max(64, 32 * _threads(), int(n_candidates) // 256)))
 
 
 def _threads() -> int:
