@@ -103,6 +103,7 @@ def test_a_state_keeps_its_sweep_buffers_and_slots_on_the_second_meeting():
     p = Problem.build(h, 3, table=False, max_range=0.25)
     p.window_cache_gib = 0.01
     st = p.state()
+    assert st.slot_on_second  # the table holds fewer windows than there are cells
     idx = np.arange(0, len(p.candidates), 3)
     st.evaluate(idx)
     bufs = st._bufs
@@ -113,3 +114,5 @@ def test_a_state_keeps_its_sweep_buffers_and_slots_on_the_second_meeting():
     assert st._hand[0] > 0  # met again (and stale): slots taken
     again = st.evaluate(idx, full=True)
     assert np.array_equal(first, again)
+    p.window_cache_gib = 4.0
+    assert not p.state().slot_on_second  # every cell fits: a slot at the first meeting, as before

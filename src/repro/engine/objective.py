@@ -1091,7 +1091,7 @@ class GainState:
             self.stamp2 = np.zeros((m, 1), dtype=np.int64)
         self.heights_t = transposed(self.heights) if table is None else None
         self._bufs = None
-        self.slot_on_second = True
+        self.slot_on_second = False
         self.tile_volumes = None
         if tile_volumes is not None:
             T = 64 if self.rc >= 0 else n_tr * self.n_tile_cols
@@ -1121,6 +1121,7 @@ class GainState:
                 self._wfilled = np.zeros(n_cells, dtype=np.bool_)
                 self._owner = np.full(n_slots, -1, dtype=np.int64)
                 self._hand = np.zeros(1, dtype=np.int64)
+                self.slot_on_second = n_slots < n_cells
 
     def g(self, i: int) -> np.ndarray:
         """g of candidate ``i`` (a table row, or swept now)."""
@@ -1203,8 +1204,9 @@ class GainState:
             idx, self.since[idx], self.tiles, self.tile_stamp, self.rc, self.tile, self.n_tile_cols, self.candidates,
             self.heights.shape[0], self.heights.shape[1])]
         if self.slot_on_second:
-            # a slot for a candidate met the second time: most are evaluated once and never again,
-            # and a slot's first touch costs its pages (on this VM 2.5 s per GiB, more than the sweep)
+            # when the table cannot hold every cell, a slot for a candidate met the second time: most
+            # are evaluated once and never again, and a slot's first touch costs its pages (on this
+            # VM 2.5 s per GiB, more than the sweep it saves once)
             live = live[self.since[live] >= 0]
         _cache_slots(self._cell_id[live] if self.directional else live, self._wslot, self._wfilled, self._owner,
                      self._hand)
