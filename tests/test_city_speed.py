@@ -101,7 +101,7 @@ def test_the_batch_grows_with_the_map_within_its_bounds():
 def test_a_state_keeps_its_sweep_buffers_and_slots_on_the_second_meeting():
     h = blocky_map(40, seed=6)
     p = Problem.build(h, 3, table=False, max_range=0.25)
-    p.window_cache_gib = 0.01
+    p.window_cache_gib = 1e-5  # a few windows of 21 x 21 cells
     st = p.state()
     assert st.slot_on_second  # the table holds fewer windows than there are cells
     idx = np.arange(0, len(p.candidates), 3)
