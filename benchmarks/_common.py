@@ -25,13 +25,19 @@ def timeit(fn, repeats: int) -> tuple[float, list[float]]:
     return statistics.median(times), times
 
 
-def machine() -> str:
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), else what platform knows."""
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
+    return cpu
+
+
+def machine() -> str:
+    cpu = cpu_model()
     return f"{cpu}, {os.cpu_count()} cores, numba {numba.__version__} with {numba.get_num_threads()} threads"
 
 

@@ -48,6 +48,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model  # noqa: E402
+
 HERE = Path(__file__).resolve()
 ROOT = HERE.parents[1]
 CELL_M = 2.0  # metres per cell of the synthetic maps (footprints drawn at 1 m, crop of 2 N px)
@@ -214,12 +217,7 @@ def baseline_src(ref: str) -> tuple[Path, str]:
 def machine_info() -> dict:
     import numba
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_model()
     mem = float("nan")
     try:
         with open("/proc/meminfo") as f:
