@@ -137,6 +137,7 @@ resources:                    # what each rule's job asks a cluster for (profile
                               # profile's measured jobs (benchmarks/cluster_hours.py) with room to spare;
                               # params/paper.yaml scales them.
   default: {mem_mb: 2000, runtime: 20, gpu: 0}    # every rule not named below (reports, index, small steps)
+  retry_factor: 2               # a retry (profiles/slurm: retries) asks this many times the memory and the time
   study_batch: {mem_mb: 3000, runtime: 30}
   real_study_batch: {mem_mb: 3000, runtime: 30}
   calib_batch: {mem_mb: 3000, runtime: 30}

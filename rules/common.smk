@@ -1,6 +1,7 @@
 # Shared definitions: paths, the stamp's commit, notebook parameters from config.
 
 import json
+import math
 import shlex
 
 from repro.analyses import REGISTRY
@@ -57,8 +58,18 @@ def threads_env(threads, torch_threads=None):
 
 def rule_resources(name):
     """What rule ``name``'s job asks a cluster for (profiles/slurm): ``resources.default`` of the
-    profile with ``resources.<name>`` over it: mem_mb (MB), runtime (minutes), gpu (count). A local
-    run schedules only by threads."""
+    profile with ``resources.<name>`` over it: mem_mb (MB), runtime (minutes), gpu (count). A retry
+    (the profile's ``retries``) asks ``resources.retry_factor`` times the memory and the time of the
+    attempt before: a job the scheduler killed for its memory or its time limit comes back with
+    room. A local run schedules only by threads."""
     res = dict(config["resources"]["default"])
     res.update(config["resources"].get(name, {}))
+    factor = config["resources"]["retry_factor"]
+    for key in ("mem_mb", "runtime"):
+        res[key] = _scaled(res[key], factor)
     return res
+
+
+def _scaled(base, factor):
+    """A resource callable: ``base`` on the first attempt, times ``factor`` on each retry."""
+    return lambda wildcards, attempt: int(math.ceil(base * factor ** (attempt - 1)))

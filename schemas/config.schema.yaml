@@ -81,10 +81,11 @@ properties:
   resources:
     type: object
     additionalProperties: false
-    required: [default]
+    required: [default, retry_factor]
     description: "per rule: what its job asks a cluster for"
     properties:
       default: {$ref: "#/definitions/job", required: [mem_mb, runtime, gpu]}
+      retry_factor: {type: number, minimum: 1, description: "a retry asks this many times the memory and the runtime of the attempt before"}
     patternProperties:
       "^(calibration|study_batch|real_study_batch|calib_batch|surrogate_data|surrogate_train|surrogate_study|analysis|city_example|city_tile|city_merge|city_coverage|city_import|city_plan|surrogate_plus|example_map|render|plotly_js|index)$":
         {$ref: "#/definitions/job"}

@@ -16,8 +16,16 @@ latency-wait: 60              # a shared file system can show a job's outputs la
 rerun-incomplete: true        # a job killed with its node reruns; every step resumes (see the README)
 retries: 1                    # once more on a failure (a lost node), not forever
 printshellcmds: true
-cores: 16                     # for the local rules only (cluster jobs get their own threads); a dry run (-n)
-                              # caps each job's threads at it too, so 16 shows the paper profile's as they are
+# the job states come from squeue, not sacct: the executor (2.8.0) reads sacct's state of a cancelled
+# job ("CANCELLED by 1234") as still running and waits for it for ever (tests/test_real_slurm.py found
+# it); squeue says "CANCELLED". squeue keeps a finished job MinJobAge seconds (300 by default): the
+# executor polls every 180 s at most, and falls back to sacct itself where MinJobAge is below 120 s
+slurm-status-command: squeue
+cores: 16                     # the cores of one node of your partition: a group job (below) runs its jobs side
+                              # by side up to this many threads, then one after another, and asks for that
+                              # width (more than a node has waits in the queue for ever: PartitionConfig);
+                              # also the local rules' cores, and a dry run (-n) caps each job's threads at
+                              # it, so 16 shows the paper profile's as they are. One node: --cores $(nproc)
 # default-resources:
 #   slurm_account: ACCOUNT
 #   slurm_partition: PARTITION
@@ -26,8 +34,11 @@ cores: 16                     # for the local rules only (cluster jobs get their
 #   surrogate_train:
 #     slurm_partition: gpu
 #     gpu_model: a100
-# small per-map jobs go to SLURM ten at a time (one submission, run one after the other on the
-# cores it asks for), the city's tiles four at a time
+# small per-map jobs go to SLURM ten at a time (one submission: its jobs side by side up to `cores`
+# threads, in layers one after another beyond; it asks the layer's memory and the layers' runtimes
+# summed), the city's tiles four at a time. A retry asks resources.retry_factor (2) times the memory
+# and the time of the attempt before: a job killed for its memory (OverMemoryKill, cgroups) or its
+# time limit, or scancelled, comes back once with room (retries: 1)
 groups:
   study_batch: per_map
   real_study_batch: per_map
