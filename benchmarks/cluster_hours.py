@@ -71,7 +71,20 @@ def main() -> None:
     ap.add_argument("--step-paper-s", type=float, default=0.72, help="paper network, s per step of 8 (CPU, 2 threads)")
     ap.add_argument("--step-reduced-s", type=float, default=0.075, help="reduced network, s per step of 8")
     ap.add_argument("--step-gpu-s", type=float, default=None, help="paper network, s per step of 8 on the GPU")
+    ap.add_argument("--slurm", default=None, help="benchmarks/slurm_hours.py --json of a run through profiles/slurm: "
+                                                  "its measured columns beside the extrapolated ones")
     a = ap.parse_args()
+    slurm = json.loads(Path(a.slurm).read_text())["rules"] if a.slurm else None
+
+    def measured(rule):
+        """The scheduler's columns of ``rule``: jobs, elapsed s and CPU s summed (sacct)."""
+        if slurm is None:
+            return ""
+        s = slurm.get(rule)
+        if not s:
+            return " | not run | |"
+        return f" | {s['steps'] - s['not_completed']} | {s['elapsed_s']:.0f} | {s['cpu_s']:.0f}"
+
     d, p = _config("default"), _config("paper")
     jobs = measured_jobs(a.results)
     if not jobs:
@@ -80,8 +93,11 @@ def main() -> None:
     jobs = {rule: v for rule, v in jobs.items() if not rule.startswith("city_") or rule == "city_example"}  # the study
     f = factors(d, p, a.step_paper_s, a.step_reduced_s)
     print(f"measured: {a.results} (wall time x threads per job, the last run of each); extrapolated to params/paper.yaml")
-    print("| rule | jobs (default) | CPU-h measured (default) | factor | paper CPU-h | paper GPU-h | why |")
-    print("|---|---|---|---|---|---|---|")
+    head = "| rule | jobs (default) | CPU-h measured (default) | factor | paper CPU-h | paper GPU-h | why |"
+    if slurm is not None:
+        head += " SLURM jobs (measured) | SLURM elapsed s (measured) | SLURM CPU s (measured) |"
+    print(head)
+    print("|---" * head.count(" | ") + "|---|")
     tot_d = tot_p = 0.0
     for rule in sorted(jobs):
         if rule in ("surrogate_train",):
@@ -90,7 +106,7 @@ def main() -> None:
         fac, why = f.get(rule, (1.0, "the same work"))
         tot_d += cpu
         tot_p += cpu * fac
-        print(f"| {rule} | {len(jobs[rule])} | {cpu:.2f} | {fac:.2f} | {cpu * fac:.1f} | 0 | {why} |")
+        print(f"| {rule} | {len(jobs[rule])} | {cpu:.2f} | {fac:.2f} | {cpu * fac:.1f} | 0 | {why}{measured(rule)} |")
     # training: samples x epochs x the network's step time (CPU measured here; GPU when given)
     train_d = sum(t for _, t in jobs.get("surrogate_train", [])) * d["threads"] / 3600
     tr = p["surrogate"]["train"]
@@ -110,8 +126,13 @@ def main() -> None:
           f"({cpu_p / 2:.0f} h on 2 threads) | {gpu} | {steps:,.0f} steps of {tr['batch_size']} (the paper's "
           f"{sum(PAPER_SAMPLES.values()):,} samples less validation, {tr['epochs']} epochs, 3 networks) x "
           f"{step:.2f} s per step on 2 CPU threads (the default run's {measured:.2f} s, the reduced network's "
-          f"{a.step_reduced_s:g} s swapped for the paper network's {a.step_paper_s:g} s){'' if not a.step_gpu_s else f'; {a.step_gpu_s:g} s on the GPU'} |")
-    print(f"| total, training aside | | {tot_d:.1f} | | {tot_p:.0f} | | |")
+          f"{a.step_reduced_s:g} s swapped for the paper network's {a.step_paper_s:g} s){'' if not a.step_gpu_s else f'; {a.step_gpu_s:g} s on the GPU'}{measured('surrogate_train')} |")
+    tot = ""
+    if slurm is not None:
+        rest = [v for k, v in slurm.items() if k != "surrogate_train"]
+        tot = (f" | {sum(v['steps'] - v['not_completed'] for v in rest)} | {sum(v['elapsed_s'] for v in rest):.0f} | "
+               f"{sum(v['cpu_s'] for v in rest):.0f}")
+    print(f"| total, training aside | | {tot_d:.1f} | | {tot_p:.0f} | | {tot} |")
 
 
 if __name__ == "__main__":

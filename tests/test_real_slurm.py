@@ -64,6 +64,14 @@ def slurm(tmp_path_factory):
         if os.environ.get("REPRO_REQUIRE_SLURM") == "1":
             pytest.fail(f"REPRO_REQUIRE_SLURM=1 but SLURM cannot start here: {e}")
         pytest.skip(f"SLURM cannot start here: {e}")
+    # the largest ask of the run: the training's retry (twice its memory) and the coverage raster
+    need = max(2 * _want(CANCEL_RULE)["mem_mb"], _want("city_coverage")["mem_mb"])
+    if cluster.mem_mb < need:
+        single_node.down(cluster.root)
+        msg = f"the node has {cluster.mem_mb} MB, the run asks up to {need} MB in one job"
+        if os.environ.get("REPRO_REQUIRE_SLURM") == "1":
+            pytest.fail(f"REPRO_REQUIRE_SLURM=1 but {msg}")
+        pytest.skip(msg)
     yield cluster
     single_node.down(cluster.root)
 
@@ -109,12 +117,20 @@ class _Queue(threading.Thread):
         self.cluster, self.work = cluster, work
         self.seen: set[str] = set()
         self.cancelled: dict = {}
+        self.error: Exception | None = None
         self.stop = threading.Event()
 
     def run(self):
+        try:
+            self._watch()
+        except Exception as e:  # noqa: BLE001 - re-raised by the fixture
+            self.error = e
+
+    def _watch(self):
         log = self.work / "results" / "ci" / "logs" / "surrogate_train_d0.log"
         while not self.stop.is_set():
-            r = self.cluster.run("squeue", "-h", "-o", "%i|%T|%k", check=False, timeout=20)
+            # every state: a job that started and ended between two polls is still listed (MinJobAge)
+            r = self.cluster.run("squeue", "-h", "-t", "all", "-o", "%i|%T|%k", check=False, timeout=30)
             for line in r.stdout.splitlines():
                 jid, state, comment = line.split("|", 2)
                 self.seen.add(jid)
@@ -122,8 +138,8 @@ class _Queue(threading.Thread):
                         and log.exists():
                     time.sleep(1.0)  # into the training
                     ckpt = (self.work / "results" / "ci" / "surrogate" / "nets" / "d0" / "checkpoint.pt").exists()
-                    self.cluster.run("scancel", jid)
-                    self.cancelled = {"job": jid, "checkpoint_before": ckpt}
+                    if self.cluster.run("scancel", jid, check=False).returncode == 0:
+                        self.cancelled = {"job": jid, "checkpoint_before": ckpt}
             time.sleep(0.3)
 
 
@@ -147,10 +163,17 @@ def slurm_run(slurm, bundle, tmp_path_factory):
         queue.stop.set()
         queue.join(timeout=30)
     wall = time.monotonic() - t0
+    assert queue.error is None, f"the queue watcher failed: {queue.error!r}"
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-4000:]
     slurm.wait_idle(60)
     fields = ("JobID", "State", "ReqMem", "Timelimit", "AllocCPUS", "Elapsed", "TotalCPU", "Comment", "ExitCode")
-    jobs = slurm.jobs(*fields)
+    end = time.monotonic() + 60  # slurmctld hands each job's end to slurmdbd on its own time
+    while True:
+        jobs = slurm.jobs(*fields)
+        if not any(j["State"] in ("PENDING", "RUNNING", "COMPLETING") for j in _allocations(jobs)) \
+                or time.monotonic() > end:
+            break
+        time.sleep(1)
     return {"work": work, "out": r.stdout + r.stderr, "queue": queue, "jobs": jobs, "wall_s": wall}
 
 
@@ -292,9 +315,16 @@ def test_real_slurm_a_wrong_account_or_partition_fails_fast_with_its_error(slurm
     assert r.stdout.strip() == ""  # nothing left waiting in the queue
 
 
-def test_real_slurm_down_stops_every_daemon(slurm):
+def test_real_slurm_down_stops_every_daemon_and_job(slurm):
     pids = dict(slurm.pids)
     assert pids and all(single_node._alive(p) for p in pids.values())
+    # a job still running when the cluster goes down: cancelled, its processes gone with it
+    jid = slurm.run("sbatch", "--parsable", "-A", slurm.account, "-t", "5", "--mem", "100", "--wrap",
+                    "sleep 300", "-o", "/dev/null").stdout.strip()
+    end = time.monotonic() + 60
+    while slurm.run("squeue", "-h", "-j", jid, "-o", "%T").stdout.strip() != "RUNNING":
+        assert time.monotonic() < end, "the sleep job never ran"
+        time.sleep(0.5)
     single_node.down(slurm.root)
     assert not [n for n, p in pids.items() if single_node._alive(p)]
     assert not single_node.ETC_CONF.is_symlink() or Path(os.readlink(single_node.ETC_CONF)) != slurm.conf
@@ -304,6 +334,11 @@ def test_real_slurm_down_stops_every_daemon(slurm):
             cmd = (proc / "cmdline").read_bytes()
         except OSError:
             continue
-        if str(slurm.root).encode() in cmd and b"\0" in cmd and single_node._alive(int(proc.name)):
+        try:
+            environ = (proc / "environ").read_bytes()
+        except OSError:
+            environ = b""
+        if (str(slurm.root).encode() in cmd + environ or cmd.startswith(b"sleep\0300")) \
+                and single_node._alive(int(proc.name)):
             left.append(cmd.replace(b"\0", b" ").decode(errors="replace"))
     assert not left, left

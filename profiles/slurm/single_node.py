@@ -36,6 +36,7 @@ ACCOUNT = "repro"
 CLUSTER = "repro"
 MUNGE_SOCKET = Path("/run/munge/munge.socket.2")
 ETC_CONF = Path("/etc/slurm/slurm.conf")
+HEADER = "# written by profiles/slurm/single_node.py"
 PROGRAMS = ("munge", "unmunge", "munged", "mungekey", "mariadb-install-db", "mariadbd", "slurmdbd", "slurmctld", "slurmd",
             "sbatch", "squeue", "sacct", "sacctmgr", "scontrol", "sinfo", "scancel")
 
@@ -54,10 +55,25 @@ def _which(name: str) -> str:
                            "(apt-get install slurm-wlm slurmdbd munge mariadb-server)")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _free_ports(n: int) -> list[int]:
+    """``n`` distinct free TCP ports on 127.0.0.1 (all held open until all are chosen)."""
+    socks = []
+    try:
+        for _ in range(n):
+            s = socket.socket()
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _user() -> str:
+    """The name of the user this runs as (its uid, not $USER: su keeps USER)."""
+    import pwd
+
+    return pwd.getpwuid(os.geteuid()).pw_name
 
 
 def _munge_answers(prog: dict) -> bool:
@@ -96,7 +112,8 @@ class Cluster:
     @property
     def env(self) -> dict:
         """os.environ with SLURM_CONF pointing at this cluster (sbatch, squeue, sacct... read it)."""
-        return dict(os.environ, SLURM_CONF=str(self.conf))
+        user = _user()
+        return dict(os.environ, SLURM_CONF=str(self.conf), USER=user, LOGNAME=user)
 
     def run(self, *args: str, check: bool = True, timeout: float = 60) -> subprocess.CompletedProcess:
         """A SLURM client command against this cluster; its stdout and stderr as text."""
@@ -138,7 +155,7 @@ def _configure(root: Path, cpus: int, mem_mb: int, ports: dict) -> None:
     (d["spool"] / "d").mkdir(exist_ok=True)
     d["munge"].chmod(0o700)
     _write(d["etc"] / "slurm.conf", f"""\
-# written by profiles/slurm/single_node.py: one node, one partition, accounting in slurmdbd
+{HEADER}: one node, one partition, accounting in slurmdbd
 ClusterName={CLUSTER}
 SlurmctldHost={host}(127.0.0.1)
 SlurmctldPort={ports['ctld']}
@@ -207,6 +224,11 @@ def _link_conf(cluster: Cluster) -> None:
     a link left by a cluster that is no longer running is replaced."""
     if ETC_CONF.is_symlink():
         target = Path(os.readlink(ETC_CONF))
+        if target.exists() and not target.read_text(errors="replace").startswith(HEADER):
+            raise SlurmUnavailable(f"{ETC_CONF} links to {target}, a SLURM configured already; run the profile on it, "
+                                   "or move the link away to try the single-node cluster")
+        if not target.exists() and not (target.name == "slurm.conf" and target.parent.name == "etc"):
+            raise SlurmUnavailable(f"{ETC_CONF} links to {target}, which is missing: remove the link first")
         state = target.parent.parent / "state.json"
         running = state.exists() and any(_alive(p) for p in json.loads(state.read_text())["pids"].values())
         if target != cluster.conf and running:
@@ -246,8 +268,11 @@ def _alive(pid: int) -> bool:
 def _wait(what: str, ok, timeout: float, cluster: Cluster, name: str | None = None, log: Path | None = None):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        if ok():
-            return
+        try:
+            if ok():
+                return
+        except (OSError, subprocess.SubprocessError):
+            pass  # not answering yet
         if name and not _alive(cluster.pids[name]):
             break
         time.sleep(0.25)
@@ -276,8 +301,8 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
         raise SlurmUnavailable("a single-node SLURM needs root here (slurmd starts the jobs as their users)")
     prog = {name: _which(name) for name in PROGRAMS}
     root.mkdir(parents=True, exist_ok=True)
-    cluster = Cluster(root=root, cpus=os.cpu_count() or 1, mem_mb=int(_mem_mb() * 0.9))
-    ports = {"ctld": _free_port(), "d": _free_port(), "dbd": _free_port(), "db": _free_port()}
+    cluster = Cluster(root=root, cpus=len(os.sched_getaffinity(0)), mem_mb=int(_mem_mb() * 0.9))
+    ports = dict(zip(("ctld", "d", "dbd", "db"), _free_ports(4)))
     _configure(root, cluster.cpus, cluster.mem_mb, ports)
     log = root / "log"
     try:
@@ -303,7 +328,8 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
                                 "--auth-root-authentication-method=normal", "--skip-test-db"],
                                capture_output=True, text=True)
             if r.returncode != 0:
-                raise SlurmUnavailable(f"mariadb-install-db failed: {r.stderr.strip().splitlines()[-1:]}")
+                tail = " | ".join((r.stdout + r.stderr).strip().splitlines()[-3:])
+                raise SlurmUnavailable(f"mariadb-install-db failed: {tail}")
         _spawn(cluster, "mariadbd", [prog["mariadbd"], "--no-defaults", f"--datadir={db}", "--user=root",
                                      f"--socket={root / 'run' / 'mysql.sock'}", f"--port={ports['db']}",
                                      "--bind-address=127.0.0.1", f"--pid-file={root / 'run' / 'mariadbd.pid'}",
@@ -321,7 +347,7 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
         _wait("slurmdbd", lambda: _port_open(ports["dbd"]), 90, cluster, "slurmdbd", log / "slurmdbd.log")
         for args in (("add", "cluster", CLUSTER), ("add", "account", cluster.account, "Description=single node",
                                                     "Organization=repro"),
-                     ("add", "user", os.environ.get("USER", "root"), f"Account={cluster.account}",
+                     ("add", "user", _user(), f"Account={cluster.account}",
                       f"DefaultAccount={cluster.account}")):
             r = cluster.run("sacctmgr", "-i", *args, check=False)
             if r.returncode != 0 and "already exists" not in (r.stdout + r.stderr).lower() \
@@ -334,6 +360,9 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
         _spawn(cluster, "slurmd", [prog["slurmd"], "-D", "-f", str(cluster.conf)], log / "slurmd.out")
         _wait("the node (sinfo: idle)", lambda: cluster.node_state() == "idle", 90, cluster, "slurmd",
               log / "slurmd.log")
+    except (OSError, subprocess.SubprocessError) as e:
+        down(root)
+        raise SlurmUnavailable(f"a SLURM daemon could not start here: {e}") from e
     except BaseException:
         down(root)
         raise
@@ -341,8 +370,11 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
 
 
 def down(root: str | Path, timeout: float = 30) -> list[str]:
-    """Stop every daemon ``up`` started in ``root`` (jobs still running are cancelled first) and wait
-    until each has exited; returns the names of those that had to be killed."""
+    """Stop every daemon ``up`` started in ``root`` and wait until each has exited: jobs still
+    running are cancelled first (and their processes killed, should they outlive slurmd), then
+    slurmd, slurmctld, slurmdbd, MariaDB and munged (when it started it) in turn, whatever fails on
+    the way; the link at /etc/slurm/slurm.conf is removed. Returns the names of the daemons that had
+    to be killed."""
     root = Path(root).resolve()
     state_file = root / "state.json"
     if not state_file.exists():
@@ -351,8 +383,16 @@ def down(root: str | Path, timeout: float = 30) -> list[str]:
     pids = state["pids"]
     env = dict(os.environ, SLURM_CONF=str(root / "etc" / "slurm.conf"))
     if "slurmctld" in pids and _alive(pids["slurmctld"]):
-        subprocess.run(["scancel", "--full", "-u", os.environ.get("USER", "root")], env=env, capture_output=True,
-                       timeout=30)
+        try:
+            subprocess.run(["scancel", "--full", "-u", _user()], env=env, capture_output=True, timeout=30)
+            end = time.monotonic() + 20  # KillWait is 5 s
+            while time.monotonic() < end:
+                r = subprocess.run(["squeue", "-h", "-o", "%i"], env=env, capture_output=True, text=True, timeout=20)
+                if r.returncode != 0 or not r.stdout.strip():
+                    break
+                time.sleep(0.5)
+        except (OSError, subprocess.SubprocessError):
+            pass  # a controller that does not answer: its jobs' processes are killed below
     killed = []
     for name in ("slurmd", "slurmctld", "slurmdbd", "mariadbd", "munged"):
         pid = pids.get(name)
@@ -360,38 +400,58 @@ def down(root: str | Path, timeout: float = 30) -> list[str]:
             continue
         try:
             os.killpg(pid, signal.SIGTERM)
-        except ProcessLookupError:
-            continue
-        end = time.monotonic() + timeout
-        while _alive(pid) and time.monotonic() < end:
-            time.sleep(0.1)
-            try:
-                os.waitpid(pid, os.WNOHANG)
-            except ChildProcessError:
-                pass
-        if _alive(pid):
-            os.killpg(pid, signal.SIGKILL)
-            killed.append(name)
-        try:
-            os.waitpid(pid, os.WNOHANG)
-        except ChildProcessError:
+            end = time.monotonic() + timeout
+            while _alive(pid) and time.monotonic() < end:
+                time.sleep(0.1)
+                _reap(pid)
+            if _alive(pid):
+                os.killpg(pid, signal.SIGKILL)
+                killed.append(name)
+        except (ProcessLookupError, PermissionError):
             pass
-    # slurmstepd of a job that outlived its slurmd
-    for proc in Path("/proc").glob("[0-9]*"):
-        try:
-            cmd = (proc / "cmdline").read_bytes().split(b"\0")
-            environ = (proc / "environ").read_bytes()
-        except OSError:
-            continue
-        if cmd and cmd[0].endswith(b"slurmstepd") and str(root).encode() in environ:
-            try:
-                os.kill(int(proc.name), signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        _reap(pid)
+    _kill_jobs(root)
     if state.get("linked") and ETC_CONF.is_symlink() and Path(os.readlink(ETC_CONF)) == root / "etc" / "slurm.conf":
         ETC_CONF.unlink()
     state_file.unlink()
     return killed
+
+
+def _reap(pid: int) -> None:
+    try:
+        os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        pass
+
+
+def _kill_jobs(root: Path) -> None:
+    """SIGKILL every process of a job of this cluster still there (slurmstepd, which renames itself
+    ``slurmstepd: [1.batch]``, and the job's tasks: their environment names this cluster's
+    slurm.conf and a SLURM_JOB_ID), until none is left."""
+    conf = f"SLURM_CONF={root / 'etc' / 'slurm.conf'}".encode()
+    me = os.getpid()
+    for _ in range(5):
+        found = False
+        for proc in Path("/proc").glob("[0-9]*"):
+            pid = int(proc.name)
+            if pid == me:
+                continue
+            try:
+                comm = (proc / "comm").read_bytes().strip()
+                environ = (proc / "environ").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            ours = conf in environ
+            if ours and (comm.startswith(b"slurmstepd") or any(v.startswith(b"SLURM_JOB_ID=") for v in environ)) \
+                    and _alive(pid):
+                found = True
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        if not found:
+            return
+        time.sleep(0.5)
 
 
 def main(argv: list[str]) -> int:
