@@ -15,7 +15,6 @@ import argparse
 import json
 import re
 import subprocess
-from collections import defaultdict
 
 FIELDS = ("JobID", "Comment", "State", "Elapsed", "TotalCPU", "ReqMem", "Timelimit", "AllocCPUS", "MaxRSS",
           "SubmitLine")

@@ -137,9 +137,8 @@ class _Queue(threading.Thread):
                 if not self.cancelled and comment.startswith(f"rule_{CANCEL_RULE}") and state == "RUNNING" \
                         and log.exists():
                     time.sleep(1.0)  # into the training
-                    ckpt = (self.work / "results" / "ci" / "surrogate" / "nets" / "d0" / "checkpoint.pt").exists()
                     if self.cluster.run("scancel", jid, check=False).returncode == 0:
-                        self.cancelled = {"job": jid, "checkpoint_before": ckpt}
+                        self.cancelled = {"job": jid}
             time.sleep(0.3)
 
 
@@ -150,7 +149,6 @@ def slurm_run(slurm, bundle, tmp_path_factory):
     work = tmp_path_factory.mktemp("slurm_run")
     queue = _Queue(slurm, work)
     queue.start()
-    t0 = time.monotonic()
     try:
         r = subprocess.run(_cmd(work, bundle, *_slurm_args(slurm),
                                 config=f"resources={{{OOM_RULE}: {{mem_mb: {OOM_MB}}}}}"),
@@ -162,7 +160,6 @@ def slurm_run(slurm, bundle, tmp_path_factory):
     finally:
         queue.stop.set()
         queue.join(timeout=30)
-    wall = time.monotonic() - t0
     assert queue.error is None, f"the queue watcher failed: {queue.error!r}"
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-4000:]
     slurm.wait_idle(60)
@@ -174,7 +171,7 @@ def slurm_run(slurm, bundle, tmp_path_factory):
                 or time.monotonic() > end:
             break
         time.sleep(1)
-    return {"work": work, "out": r.stdout + r.stderr, "queue": queue, "jobs": jobs, "wall_s": wall}
+    return {"work": work, "out": r.stdout + r.stderr, "queue": queue, "jobs": jobs}
 
 
 def _allocations(jobs: list[dict]) -> list[dict]:

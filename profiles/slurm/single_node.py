@@ -4,17 +4,21 @@
 
     python profiles/slurm/single_node.py up /tmp/slurm      # prints the line to export, then returns
     export SLURM_CONF=/tmp/slurm/etc/slurm.conf
-    snakemake --profile profiles/slurm --default-resources slurm_account=repro slurm_partition=repro
+    snakemake --workflow-profile profiles/slurm --cores $(nproc) \
+        --default-resources slurm_account=repro slurm_partition=repro
     python profiles/slurm/single_node.py down /tmp/slurm    # stops every daemon it started
 
-Everything lives in the one folder it is given: a munge key and socket, a MariaDB database for the
-accounting (``sacct``: the executor plugin's status queries and the jobs' recorded times), and the
-configuration, state and logs of slurmdbd, slurmctld and slurmd. One node (this machine's cores and
+Everything lives in the one folder it is given: a munge key, a MariaDB database for the accounting
+(``sacct``: the jobs' recorded times), and the configuration, state and logs of slurmdbd, slurmctld
+and slurmd. Two things stand at their standard places while it runs, because SLURM's clients look
+there whatever the environment says: munged's socket (/run/munge; the machine's own munged is used
+where one answers) and a link /etc/slurm/slurm.conf to the folder's (refused where another SLURM is
+configured); ``down`` removes the link. One node (this machine's cores and
 90% of its memory, memory a consumable: a job waits for what it asks), one partition, an account
 every job must name (``AccountingStorageEnforce=associations``: a wrong account is refused at
 ``sbatch``), and a job over its ``--mem`` is killed by the scheduler (``OverMemoryKill``, polled
-every second) and recorded ``OUT_OF_MEMORY``. Nothing is installed or written outside the folder; no
-system service is touched. Needs root (slurmd starts the jobs) and Debian's ``slurm-wlm``,
+every second; its state is FAILED, its log says "exceeded memory limit"). No system service is
+touched. Needs root (slurmd starts the jobs) and Debian's ``slurm-wlm``,
 ``slurmdbd``, ``munge`` and ``mariadb-server`` packages (``.ci/run`` installs them).
 """
 
@@ -22,7 +26,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -289,7 +292,7 @@ def _port_open(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-def up(root: str | Path, timeout: float = 180) -> Cluster:
+def up(root: str | Path) -> Cluster:
     """Start munge, MariaDB, slurmdbd, slurmctld and slurmd in ``root`` (created; must hold no
     running cluster), register the cluster, its account and this user in it, and wait until
     ``sinfo`` shows the node idle. Returns the Cluster; :func:`down` stops it. Raises
@@ -337,13 +340,8 @@ def up(root: str | Path, timeout: float = 180) -> Cluster:
                                      "--innodb-buffer-pool-size=128M", "--innodb-lock-wait-timeout=900", "--skip-log-bin"], log / "mariadbd.out")
         _wait("MariaDB", lambda: _port_open(ports["db"]), 60, cluster, "mariadbd", log / "mariadb.log")
 
-        dbd_env = dict(cluster.env, SLURM_CONF=str(root / "etc" / "slurm.conf"))
-        with open(log / "slurmdbd.out", "ab") as out:
-            p = subprocess.Popen([prog["slurmdbd"], "-D"], stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-                                 stdin=subprocess.DEVNULL, env=dict(dbd_env, SLURM_CONF=str(root / "etc" / "slurm.conf")),
-                                 cwd=root)
-        cluster.pids["slurmdbd"] = p.pid
-        _save(cluster)
+        # slurmdbd reads slurmdbd.conf beside SLURM_CONF
+        _spawn(cluster, "slurmdbd", [prog["slurmdbd"], "-D"], log / "slurmdbd.out")
         _wait("slurmdbd", lambda: _port_open(ports["dbd"]), 90, cluster, "slurmdbd", log / "slurmdbd.log")
         for args in (("add", "cluster", CLUSTER), ("add", "account", cluster.account, "Description=single node",
                                                     "Organization=repro"),
