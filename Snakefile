@@ -45,7 +45,7 @@ include: "rules/city.smk"
 include: "rules/tiles.smk"
 
 # tiny steps run where snakemake runs, not as cluster jobs
-localrules: calibration, plotly_js, city
+localrules: calibration, plotly_js, city, surrogate_full
 
 
 rule all:

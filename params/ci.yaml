@@ -29,6 +29,11 @@ surrogate:
             out_chans_first_conv: 8}
     max_train: null
     channels_last: false
+  full:                       # surrogate_full at toy size: the tiny network, two epochs at most
+    model: {down_blocks: [1, 1, 1, 1, 1, 1], up_blocks: [1, 1, 1, 1, 1, 1], bottleneck_layers: 1, growth_rate: 4,
+            out_chans_first_conv: 8}
+    max_epochs: 2
+    patience: 1
   study_batches: 1
 notebooks:
   visibility: {size_2d: 48, map_size: 48, n_maps: 2, sensors_per_map: 3}
@@ -42,3 +47,4 @@ notebooks:
     min_candidates: 12
     milp_time_limit: 60
   geometry: {n_samples: 40, n_boot: 50}
+  examples: {spacing_maps: 6, spacing_sensors: 8}

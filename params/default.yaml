@@ -50,9 +50,11 @@ study:                        # every method on the same sampled maps (its own m
   eps: 0.01
   max_sensors: 200
   real:                       # the same exact methods on real footprints, side by side (null: off)
-    source: osm:helsinki,kotka  # non-overlapping squares of the extracts (88 of 256 m); or masks:DIR, osm:FILE,...
+    source: osm:helsinki,kotka,bubenec  # non-overlapping squares of every bundled extract (89 of 256 m); or masks:DIR,...
     n_maps: 50
     map_seed: 3000            # orders the squares and draws the heights
+    select: paper             # paper: the squares whose building statistics are the paper's maps' (repro.maps.selection;
+                              # 50 of the 89 match, repro.maps.statistics.matches_paper); all: the first n_maps squares
     n_batches: 4              # per placement rule
 calibration:                  # `snakemake -j2 calibration`: the map scale against the paper's numbers
   crops: [128, 256, 384, 512]    # crop_px candidates (1 m source pixels per side), multiples of map_size
@@ -90,6 +92,20 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     max_train: 1200           # training samples per network, evenly spaced over the split (CPU budget)
     channels_last: true
     bf16: false
+  full:                       # the heavier target, not part of `all`: snakemake -j2 surrogate_full (hours on this
+                              # machine's CPU; the GPU where there is one). Each network on all its training
+                              # samples until the held-out hit rate (argmax in the (1 - val_eps) choice set of
+                              # G_3) stops improving; the best epoch's weights. Batch size, lr, seed, val_eps, norm,
+                              # channels_last and bf16 are surrogate.train's. When its three models exist, the
+                              # network study and the reports use them (rules/surrogate.smk, surrogate_models)
+    model: reduced            # 'paper', 'reduced' or a dict of TiramisuConfig fields
+    max_train: null           # training samples per network (null: all of the split)
+    max_epochs: 60            # at most
+    patience: 5               # epochs without a better held-out hit rate before it stops
+    device: auto              # auto (the GPU when there is one), cpu, cuda or cuda:N
+    torch_threads: 1          # the rule's threads (CPU; the networks' bits depend on it): two side by side at -j2
+    runtime: 1440             # minutes a cluster job asks for (resources otherwise surrogate_train's)
+    gpu: 0                    # GPUs a cluster job asks for
   torch_threads: 1            # torch threads of training (the rule's threads), fixed whatever -j gives
                               # it: the networks' bits depend on it (see repro.learned.train); two
                               # networks train side by side at -j2 (1.37 s per step of 8 on 1 thread
@@ -123,8 +139,8 @@ notebooks:
     target: 0.9
     max_sensors: 200
     place_seed: 0
-  study:
-    alpha: 0.05
+    spacing_maps: 10            # spaced-out sensors (Section 3.1): the first study maps with a building
+    spacing_sensors: 20         # Algorithm 1's sensors a run, with each weighting (about 1 min of the report)
   calibration:
     alpha: 0.05
   geometry:
@@ -132,6 +148,19 @@ notebooks:
     n_boot: 200                 # bootstrap resamples for the intervals
     seed: 0
     labels_view: true
+plan:                         # the analysis plan's numbers (docs/analysis-plan.md): fixed before the data, read by
+                              # every rule and by the plan's text; never tuned to a result
+  alpha: 0.05                 # every test's level, after Holm within its family
+  equivalence_ratio: 1.25     # "as good as": the paired location of the count ratio within [1/1.25, 1.25]
+                              # (the examples' 25% rule for a count of sensors)
+  chance_factor: 2            # a network counts when its hit rate's 95% lower bound is over 2x a random pick's
+  min_untied: 6               # 2^(1-6) = 0.031 < 0.05: fewer untied maps cannot reach alpha two-sided
+  stall_margin: 0.05          # a map can stall when its street ceiling is below the target + 5 points
+  majority: 0.5               # "most of the time": more than half the maps (one-sided exact binomial)
+  under_limit: 100            # "less than 100 sensors"
+  timing_factor: 18           # the paper's 1.44 s / 0.08 s
+  spacing_ratio: 1            # "spaced out": non-increasing weights' median nearest-neighbour distance over
+                              # constant weights' above 1
 resources:                    # what each rule's job asks a cluster for (profiles/slurm; a local run uses only the
                               # rules' threads): memory in MB, runtime in minutes, GPUs. Sized from the default
                               # profile's measured jobs (benchmarks/cluster_hours.py) with room to spare;

@@ -55,6 +55,7 @@ rule real_study_batch:
     params:
         s=S,
         r=R,
+        select=R.get("select", "all") if R else "all",
         methods=",".join(S["methods"]),
         env=lambda wildcards, threads: threads_env(threads),
     threads: 1
@@ -67,7 +68,8 @@ rule real_study_batch:
     shell:
         "{params.env} repro study batch --batch {wildcards.batch} --n-batches {params.r[n_batches]} "
         "--n-maps {params.r[n_maps]} --map-seed {params.r[map_seed]} --size {params.s[map_size]} "
-        "--crop-px {params.s[crop_px]} --source {params.r[source]:q} --crops grid --methods {params.methods} "
+        "--crop-px {params.s[crop_px]} --source {params.r[source]:q} --crops grid --select {params.select} "
+        "--methods {params.methods} "
         "--where {wildcards.where} --k {params.s[k]} --eps {params.s[eps]} --max-sensors {params.s[max_sensors]} "
         "--summary {output.summary} --traces {output.traces} > {log} 2>&1"
 

@@ -84,7 +84,69 @@ rule surrogate_train:
         "> {log} 2>&1"
 
 
+# The heavier target (not part of `all`): `snakemake -j2 surrogate_full` trains the three networks on
+# all their training samples (surrogate.full.max_train: null) until the held-out hit rate stops
+# improving (surrogate.full.patience epochs without a better one, at most surrogate.full.max_epochs),
+# keeping the best epoch's weights (repro.learned.train.early_stop); the GPU when there is one
+# (surrogate.full.device: auto). It resumes from its checkpoint like surrogate_train. Its own folder
+# (surrogate/full/): the default run's networks are untouched.
+FULL = N["full"]
+FULL_TRAIN = {**N["train"], **{key: FULL[key] for key in ("model", "max_train")}}
+
+
+rule surrogate_full_train:
+    input:
+        f"{RES}/surrogate/data/{{ds}}.done",
+    output:
+        f"{RES}/surrogate/full/{{ds}}/model.pt",
+    wildcard_constraints:
+        ds="|".join(NETS),
+    params:
+        t=FULL_TRAIN,
+        f=FULL,
+        config=shlex.quote(json.dumps(FULL_TRAIN["model"]) if isinstance(FULL_TRAIN["model"], dict)
+                           else FULL_TRAIN["model"]),
+        max_train=f" --max-train {FULL_TRAIN['max_train']}" if FULL_TRAIN.get("max_train") else "",
+        flags=(" --channels-last" if FULL_TRAIN.get("channels_last") else "")
+              + (" --bf16" if FULL_TRAIN.get("bf16") else ""),
+        data=lambda wildcards: f"{RES}/surrogate/data/{wildcards.ds}",
+        folder=lambda wildcards: f"{RES}/surrogate/full/{wildcards.ds}",
+        env=lambda wildcards, threads: threads_env(threads, FULL["torch_threads"]),
+    threads: FULL["torch_threads"]  # torch's own count: the rule never runs more
+    benchmark:
+        f"{RES}/benchmarks/surrogate_full_train_{{ds}}.tsv",
+    log:
+        f"{RES}/logs/surrogate_full_train_{{ds}}.log",
+    resources:
+        **{**rule_resources("surrogate_train"), "gpu": FULL["gpu"],
+           "runtime": _scaled(FULL["runtime"], config["resources"]["retry_factor"])},
+    shell:
+        "{params.env} python -m repro.learned.train --data {params.data} --out {params.folder} "
+        "--config {params.config} --max-epochs {params.f[max_epochs]} --patience {params.f[patience]} "
+        "--batch-size {params.t[batch_size]} --lr {params.t[lr]} --seed {params.t[seed]} "
+        "--val-eps {params.t[val_eps]} --norm {params.t[norm]} --device {params.f[device]} --restart-if-changed"
+        "{params.max_train}{params.flags} > {log} 2>&1"
+
+
+rule surrogate_full:
+    input:
+        expand(f"{RES}/surrogate/full/{{ds}}/model.pt", ds=NETS),
+
+
+def full_models():
+    """The heavier target's networks (rule surrogate_full_train)."""
+    return expand(f"{RES}/surrogate/full/{{ds}}/model.pt", ds=NETS)
+
+
 def surrogate_models():
+    """The networks every consumer uses (the network study's greedy runs, and through the input
+    group surrogate_models the surrogate and geometry reports), so that the study's tables and the
+    reports' network rows come from the same networks: the heavier target's when all three of its
+    models exist when the DAG is built (snakemake -j2 surrogate_full, run before), else the default
+    run's (rule surrogate_train)."""
+    full = full_models()
+    if all(os.path.exists(p) for p in full):
+        return full
     return expand(f"{RES}/surrogate/nets/{{ds}}/model.pt", ds=NETS)
 
 

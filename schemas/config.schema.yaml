@@ -28,8 +28,23 @@ definitions:
       n_maps: {type: integer, minimum: 2}
       map_seed: {$ref: "#/definitions/seed"}
 required: [profile, reports_dir, timeout, threads, cpu_isa, map_scale_m, map, city, city_tiles, study, calibration, surrogate, notebooks,
-           resources]
+           resources, plan]
 properties:
+  plan:
+    type: object
+    additionalProperties: false
+    description: the analysis plan's numbers (docs/analysis-plan.md, repro.analyses.plan.PLAN_KEYS); fixed before the data
+    required: [alpha, equivalence_ratio, chance_factor, min_untied, stall_margin, majority, under_limit, timing_factor, spacing_ratio]
+    properties:
+      alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      equivalence_ratio: {type: number, exclusiveMinimum: 1}
+      chance_factor: {type: number, minimum: 1}
+      min_untied: {type: integer, minimum: 1}
+      stall_margin: {type: number, minimum: 0, maximum: 1}
+      majority: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      under_limit: {type: integer, minimum: 1}
+      timing_factor: {type: number, exclusiveMinimum: 0}
+      spacing_ratio: {type: number, exclusiveMinimum: 0}
   profile: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: "name; results go to results/<profile>"}
   reports_dir: {type: string, description: "where rendered reports go"}
   timeout: {type: integer, minimum: 1, description: "papermill --execution-timeout per cell, seconds"}
@@ -119,6 +134,8 @@ properties:
               n_maps: {$ref: "#/definitions/count"}
               map_seed: {$ref: "#/definitions/seed"}
               n_batches: {$ref: "#/definitions/count"}
+              select: {type: string, enum: [all, paper], default: all,
+                       description: "which squares: all (the first n_maps of the seeded order) or paper (those whose building statistics are the paper's maps', repro.maps.selection)"}
   calibration:
     type: object
     additionalProperties: false
@@ -141,7 +158,7 @@ properties:
     type: object
     additionalProperties: false
     required: [map_size, source, target, max_sensors, val_fraction, split_seed, datasets, plus_seed, train,
-               study_batches, example_eps, torch_threads, infer_threads]
+               full, study_batches, example_eps, torch_threads, infer_threads]
     properties:
       map_size: {$ref: "#/definitions/count"}
       source: {$ref: "#/definitions/source"}
@@ -159,6 +176,33 @@ properties:
           d0: {$ref: "#/definitions/dataset"}
           deps: {$ref: "#/definitions/dataset"}
       plus_seed: {$ref: "#/definitions/seed"}
+      full:
+        type: object
+        additionalProperties: false
+        description: the heavier target surrogate_full (early stopping on the held-out hit rate; not part of all)
+        required: [model, max_train, max_epochs, patience, device, torch_threads, runtime, gpu]
+        properties:
+          model:
+            oneOf:
+              - {type: string, enum: [paper, reduced]}
+              - type: object
+                additionalProperties: false
+                properties:
+                  in_channels: {$ref: "#/definitions/count"}
+                  n_classes: {$ref: "#/definitions/count"}
+                  down_blocks: {type: array, items: {$ref: "#/definitions/count"}}
+                  up_blocks: {type: array, items: {$ref: "#/definitions/count"}}
+                  bottleneck_layers: {$ref: "#/definitions/count"}
+                  growth_rate: {$ref: "#/definitions/count"}
+                  out_chans_first_conv: {$ref: "#/definitions/count"}
+                  dropout: {type: number, minimum: 0, exclusiveMaximum: 1}
+          max_train: {oneOf: [{type: "null"}, {type: integer, minimum: 2}], description: "training samples per network; null: all"}
+          max_epochs: {$ref: "#/definitions/count"}
+          patience: {$ref: "#/definitions/count", description: "epochs without a better held-out hit rate before it stops"}
+          device: {type: string, pattern: "^(auto|cpu|cuda(:[0-9]+)?)$"}
+          torch_threads: {$ref: "#/definitions/count"}
+          runtime: {$ref: "#/definitions/count", description: "minutes a cluster job asks for"}
+          gpu: {type: integer, minimum: 0}
       train:
         type: object
         additionalProperties: false
@@ -226,6 +270,8 @@ properties:
           target: {$ref: "#/definitions/fraction"}
           max_sensors: {$ref: "#/definitions/count"}
           place_seed: {$ref: "#/definitions/seed"}
+          spacing_maps: {$ref: "#/definitions/count"}
+          spacing_sensors: {type: integer, minimum: 2}
       study:
         type: object
         additionalProperties: false

@@ -22,10 +22,14 @@ def _notebook_claim_ids(name):
     """The claim ids written by an analysis: in its module (repro.analyses.<name>) and its notebook."""
     nb = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
     src = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
-    module = ROOT / "src" / "repro" / "analyses" / f"{name}.py"
-    if module.exists():
-        src += "\n" + module.read_text()
-    return set(re.findall(r'(?<![A-Za-z_])claim\(\s*"([a-z0-9-]+)"', src))
+    for module in (ROOT / "src" / "repro" / "analyses" / f"{name}.py",
+                   ROOT / "src" / "repro" / "analyses" / f"{name}_claims.py"):  # its verdicts, when apart
+        if module.exists():
+            src += "\n" + module.read_text()
+    ids = set(re.findall(r'(?<![A-Za-z_])claim\(\s*"([a-z0-9-]+)"', src))
+    for m in re.finditer(r"^[A-Z_]+_IDS = \(([^)]*)\)", src, re.M):  # a tuple of the ids it writes in a loop
+        ids |= set(re.findall(r'"([a-z0-9-]+)"', m.group(1)))
+    return ids
 
 
 @pytest.mark.parametrize("name", list(REGISTRY))
@@ -111,7 +115,7 @@ def test_index_counts_classes_explains_statuses_and_marks_stale_reports(tmp_path
 def test_the_registry_class_wins_over_an_older_row_and_the_banner_states_the_scale(tmp_path):
     st = {"profile": "ci", "commit": "abc123", "date": "2026-12-15 00:00 UTC"}
     old = {"id": "synthetic-vs-real", "claim": "w", "paper": "p", "reproduced": "r", "status": "differs",
-           "report": "calibration.html", "note": "", "class": "assumption", "criterion": "none"}
+           "report": "calibration.html", "note": "", "class": "statistics over maps", "criterion": "none"}
     facts = {"study": {"synthetic": "50 maps from the generator", "real": "50 squares of Kotka", "heights": "U(0, 1)"},
              "surrogate": {"samples_trained": 1200, "paper_samples": 25202, "trained_ratio": 1200 / 25202,
                            "data_ratio": 0.09, "parameters": 780000, "param_ratio": 0.062, "epochs": 2,
@@ -119,7 +123,7 @@ def test_the_registry_class_wins_over_an_older_row_and_the_banner_states_the_sca
              "bounds": {"map": "32 x 32"}}
     lines = report.banner(facts, "Some CPU, 2 cores")
     text = " ".join(lines)
-    for words in ("50 maps from the generator", "50 squares of Kotka", "1,200 samples each (0.048", "0.062",
+    for words in ("50 maps from the generator", "50 squares of Kotka", "1,200 samples each (at most 0.048", "0.062",
                   "32 x 32", "U(0, 1)", "Some CPU, 2 cores", "avx2"):
         assert words in text, words
     assert report.banner({}, None) == []  # no facts, no sentence
@@ -128,7 +132,8 @@ def test_the_registry_class_wins_over_an_older_row_and_the_banner_states_the_sca
     page = out.read_text()
     assert page.index("class=banner") < page.index("<table class=counts>")
     row = page[page.index("id=synthetic-vs-real"):]
-    assert "<td>statistics over maps</td>" in row[:row.index("</tr>")]
+    row = row[:row.index("</tr>")]  # the registry now classes it an assumption: its old verdict goes to the note
+    assert "<td>assumption</td>" in row and "written as &#x27;differs&#x27; when this row was judged" in row
     d = tmp_path / "claims"
     d.mkdir()
     report.write_claims(d / "study.json", [], st, facts=facts["study"])
@@ -243,7 +248,8 @@ def test_fmt_rounds_half_away_from_zero():
 def test_scale_verdict_reaches_every_status():
     from repro.analyses.claims import HALF_SCALE, STATUS_MEANING, scale_verdict
 
-    assert scale_verdict(True, False, 0.01) == "reproduced"
+    assert scale_verdict(True, False, 0.01) == "reproduced at reduced scale"
+    assert scale_verdict(True, False, HALF_SCALE) == "reproduced"
     assert scale_verdict(False, True, HALF_SCALE - 1e-9) == "contrary at reduced scale"
     assert scale_verdict(False, True, HALF_SCALE) == "not reproduced"
     assert scale_verdict(False, False, 0.1) == "inconclusive"

@@ -1,12 +1,14 @@
 """repro.analyses.bounds: the verdicts flip with the evidence (synthetic inputs), and on a tiny map
 the exact optima and minima agree with brute force over all subsets."""
 
+import importlib
 import itertools
 
 import numpy as np
 import pytest
 
-from repro.analyses import REGISTRY
+from repro.analyses import REGISTRY, claim_spec
+from repro.analyses.plan import plan_keys_of
 from repro.analyses import bounds as A
 from repro.engine.objective import objective, order_volumes, psi_of
 from repro.base.errors import ReproError
@@ -42,7 +44,7 @@ def test_submodular_status_counts_only_non_increasing_weights():
         A.submodular_status({"increasing": _viol()["increasing"]})
 
 
-@pytest.mark.parametrize("const, inc, status", [(0, 3, "reproduced"), (0, 0, "not reproduced"),
+@pytest.mark.parametrize("const, inc, status", [(0, 3, "reproduced"), (0, 0, "inconclusive"),
                                                 (2, 3, "not reproduced"), (2, 0, "not reproduced")])
 def test_other_weights_status(const, inc, status):
     assert A.other_weights_status(_viol(const=const, inc=inc)) == status
@@ -58,7 +60,7 @@ def test_table_status_flips_when_a_value_differs():
 
 
 @pytest.mark.parametrize("holds, status", [([True, True], "reproduced"), ([True, False], "not reproduced"),
-                                           ([None, None], "not yet"), ([None, True], "reproduced"),
+                                           ([None, None], "inconclusive"), ([None, True], "reproduced"),
                                            ([None, False], "not reproduced")])
 def test_theorem_status(holds, status):
     assert A.theorem_status({(0.0, i): {"holds": h} for i, h in enumerate(holds)}) == status
@@ -142,7 +144,7 @@ def test_theorem_optima_equal_brute_force_and_greedy_starts_optimal(tiny):
     assert theorem_row["status"] == "reproduced" and "l in {1, 2}" in theorem_row["reproduced"]
 
 
-def test_theorem_without_a_proven_optimum_is_not_yet(tiny):
+def test_theorem_without_a_proven_optimum_is_inconclusive(tiny):
     t = A.theorem(tiny, 1, 2, [0.0], 30, seeds=(0,))
     t.optima = {1: {"optimal": False, "f": 0.1, "message": "not proven optimal within the time limit"}}
     from repro.placement import theory as bd
@@ -150,7 +152,7 @@ def test_theorem_without_a_proven_optimum_is_not_yet(tiny):
     t.checks = {(0.0, 0): bd.check_bound(np.array([0.1, 0.2]), t.optima, 0.0)}
     t.proven_l, t.excluded = [], {1: "not proven optimal within the time limit"}
     row = next(r for r in A.claims(tiny, _viol(), A.paper_table(), t) if r["id"] == "bound-theorem")
-    assert row["status"] == "not yet" and "not checked" in row["reproduced"] and "excluded" in row["note"]
+    assert row["status"] == "inconclusive" and "not checked" in row["reproduced"] and "excluded" in row["note"]
     fig = A.figure_theorem(t)
     assert len(fig.axes) == 1 and "no l <= 1 proven optimal" in fig.axes[0].texts[0].get_text()
 
@@ -182,6 +184,51 @@ def test_claims_cover_the_registry_and_flip_with_the_evidence(tiny):
     st = {r["id"]: r["status"] for r in A.claims(tiny, _viol(const=1), A.paper_table(), t)}
     assert st["other-weights"] == st["prop-submodular"] == "not reproduced" and st["prop-monotone"] == "reproduced"
     st = {r["id"]: r["status"] for r in A.claims(tiny, _viol(inc=0), A.paper_table(), t)}
-    assert st["other-weights"] == "not reproduced" and st["prop-submodular"] == "reproduced"
+    assert st["other-weights"] == "inconclusive" and st["prop-submodular"] == "reproduced"
     row = next(r for r in A.claims(tiny, _viol(inc=7), A.paper_table(), t) if r["id"] == "other-weights")
     assert "(1, 1, 1): 0 violations in 10" in row["reproduced"] and "(1/4, 1/2, 1): 7 of 10" in row["reproduced"]
+
+
+def test_facts_state_the_theorem_checks_real_extent(tiny):
+    t = A.theorem(tiny, 2, 3, [0.0], 30, seeds=(0,))
+    f = A.facts(tiny, t)
+    assert f["map"] == "16 x 16"
+    assert f["extent"] == (f"one 16 x 16 map (seed {tiny.env.meta['seed']}), 8 of its {len(tiny.cells)} street cells "
+                           "as candidates, n <= 3, l <= 2")
+    t.proven_l = [1]  # one of the two not proven: said so
+    assert A.extent(tiny, t).endswith("l <= 2 (1 proven optimal)")
+
+
+# --------------------------------------------------------------------------------------------
+# The plan's rules: one case for every status of each decision table
+# --------------------------------------------------------------------------------------------
+
+RULE_CASES = {
+    "prop-monotone": [("reproduced", dict(viol=_viol())), ("not reproduced", dict(viol=_viol(mono=1)))],
+    "prop-submodular": [("reproduced", dict(viol=_viol())), ("not reproduced", dict(viol=_viol(dec=1)))],
+    "bound-table": [("reproduced", dict(tab={0.0: 0.63212, 0.01: 0.62843, 0.05: 0.61326})),
+                    ("differs", dict(tab={0.0: 0.63212, 0.01: 0.62843, 0.05: 0.6139}))],
+    "bound-theorem": [("reproduced", dict(checks={(0.0, 0): {"holds": True}, (0.0, 1): {"holds": None}})),
+                      ("not reproduced", dict(checks={(0.0, 0): {"holds": True}, (0.0, 1): {"holds": False}})),
+                      ("inconclusive", dict(checks={(0.0, 0): {"holds": None}}))],
+    "other-weights": [("reproduced", dict(viol=_viol(const=0, inc=4))),
+                      ("not reproduced", dict(viol=_viol(const=1, inc=4))),
+                      ("inconclusive", dict(viol=_viol(const=0, inc=0)))],
+}
+
+
+def _rule(cid):
+    module, _, name = claim_spec(cid).plan.rule.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@pytest.mark.parametrize("cid, status, kwargs", [(c, s, kw) for c, cases in RULE_CASES.items() for s, kw in cases])
+def test_each_plan_rule_reaches_each_status_of_its_table(cid, status, kwargs):
+    assert _rule(cid)(**kwargs) == status
+
+
+def test_every_bounds_claim_has_a_plan_and_its_cases_cover_its_decision_table():
+    for c in REGISTRY["bounds"].claims:
+        assert c.plan is not None, c.id
+        plan_keys_of(c.plan)
+        assert {s for s, _ in RULE_CASES[c.id]} == set(c.plan.statuses()), c.id

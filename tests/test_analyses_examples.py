@@ -2,7 +2,9 @@
 read at the paper's snapshot counts, the street ceiling, the verdicts (which flip with the
 evidence), the figures' axes and marks, and the interactive 3D view's traces and size."""
 
+import importlib
 import json
+from types import SimpleNamespace
 
 import matplotlib
 import numpy as np
@@ -11,8 +13,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from conftest import blocky_map
-from repro.analyses import REGISTRY, method_label
+from repro.analyses import REGISTRY, claim_spec, method_label
 from repro.analyses import examples as A
+from repro.analyses.plan import plan_keys_of
 from repro.maps.environments import sample_environment
 from repro.placement.problem import Problem, place
 from repro.analyses.plots import order_at_height
@@ -91,6 +94,30 @@ def test_hidden_fraction_is_one_minus_the_street_ceiling(ex):
     assert ex.hidden.shape == ex.map.heights.shape and ex.hidden.min() >= 0
     assert ex.hidden_fraction == pytest.approx(1 - ex.ceiling[0], abs=1e-9)
     assert ex.hidden_fraction > 0  # a blocky map has rooftops no street cell sees
+    assert ex.hidden_r3.shape == ex.map.heights.shape and ex.hidden_r3.min() >= 0 and ex.hidden_fraction_r3 > 0
+    assert (ex.hidden_r3[ex.map.heights == 0] == 0).all()  # a street column holds a sensor: seen from its floor
+    assert f"{100 * ex.hidden_fraction_r3:.3f}%" in A.rooftop_text(ex) and "R3" in A.rooftop_text(ex)
+
+
+@pytest.mark.parametrize("sensor_height, every", [(0.0, 1), (0.05, 3)])
+def test_r3_ceiling_equals_the_minimum_of_every_candidates_r3_viewshed(sensor_height, every):
+    h = blocky_map(20, seed=4)
+    cand = np.argwhere(h == 0)[::every]  # every third street cell: some street columns hold no sensor
+    ref = np.min([np.minimum(viewshed(h, c, sensor_height, model="r3"), 1.0) for c in cand], axis=0)
+    got = A.r3_ceiling_psi1(h, cand, sensor_height)
+    assert got.dtype == np.float64 and got.shape == h.shape
+    np.testing.assert_array_equal(got, ref)
+    # both models hide some roof space from these sensors
+    sweep = np.min([np.minimum(viewshed(h, c, sensor_height), 1.0) for c in cand], axis=0)
+    assert ((got - h) > 0).any() and ((sweep - h) > 0).any()
+
+
+def test_r3_ceiling_without_candidates_sees_nothing_and_an_open_map_is_all_seen():
+    h = np.zeros((6, 6))
+    assert (A.r3_ceiling_psi1(h, np.argwhere(h == 0)) == 0).all()
+    h[2:4, 2:4] = 0.5
+    out = A.r3_ceiling_psi1(h, np.zeros((0, 2), dtype=np.int64))
+    assert (out == 1.0).all()
 
 
 def test_order_of_points_counts_the_sensors_that_see_each_free_point_brute_force():
@@ -168,35 +195,68 @@ def test_verdicts_flip_at_the_rule_boundaries():
     assert A.count_verdict(30, 24) == "reproduced" and A.count_verdict(31, 24) == "differs"
     assert A.count_verdict(18, 24) == "reproduced" and A.count_verdict(17, 24) == "differs"
     assert A.count_verdict(None, 24) == "not reproduced"
-    assert A.rooftop_verdict(1e-6) == "reproduced" and A.rooftop_verdict(0.0) == "not reproduced"
+    assert A.rooftop_status(1e-6, 1e-6) == "reproduced" and A.rooftop_status(0.0, 0.0) == "not reproduced"
+    assert A.rooftop_status(1e-6, 0.0) == A.rooftop_status(0.0, 1e-6) == "inconclusive"
 
 
-def _numbers(cov1=45.0, n1=24, cov2=43.0, n2=18):
-    return {"lazy": A.RunNumbers(10, cov1, n1, 92.0, n1 or 200),
-            "parallel": A.RunNumbers(9, cov2, n2, 91.0, n2 or 200)}
+def test_order1_rules_flip_at_their_bars():
+    assert A.majority_order1_status(50.1, 45.0) == "reproduced"
+    assert A.majority_order1_status(50.1, 50.0) == "reproduced"  # order 3 at 50% is not a majority
+    assert A.majority_order1_status(50.1, 50.1) == "differs"  # order 3 a majority too: not "only order 1"
+    assert A.majority_order1_status(50.0, 10.0) == "differs"  # exactly half is not a majority
+    assert A.majority_order1_status(40.1, 10.0) == "differs" and A.majority_order1_status(40.0, 10.0) == "not reproduced"
+    assert A.covered_order1_status(90.0) == "reproduced" and A.covered_order1_status(89.9) == "differs"
+    assert A.covered_order1_status(80.0) == "differs" and A.covered_order1_status(79.9) == "not reproduced"
+
+
+def _numbers(cov1=45.0, n1=24, cov2=43.0, n2=18, o1=60.0, o2=95.0):
+    return {"lazy": A.RunNumbers(10, cov1, n1, 92.0, n1 or 200, o1),
+            "parallel": A.RunNumbers(9, cov2, n2, 91.0, n2 or 200, o2)}
+
+
+_MAP_IDS = [c.id for c in REGISTRY["examples"].claims if c.id != "spaced-out"]
 
 
 def test_claim_rows_are_the_registered_ones_and_follow_the_evidence():
-    rows = A.claim_rows(_numbers(), 0.001, "synthetic, seed 7", (128, 128))
-    assert [r["id"] for r in rows] == [c.id for c in REGISTRY["examples"].claims]
+    rows = A.claim_rows(_numbers(), 0.001, "synthetic, seed 7", (128, 128), hidden_r3=0.002)
+    assert [r["id"] for r in rows] == _MAP_IDS
     assert all(r["status"] == "reproduced" for r in rows)
     assert all(r["maps"] == "synthetic, seed 7" and r["report"] == "examples.html" for r in rows)
-    by = {r["id"]: r for r in A.claim_rows(_numbers(cov1=74.0, n2=None), 0.0, "synthetic, seed 7", (128, 128))}
+    by = {r["id"]: r for r in A.claim_rows(_numbers(cov1=74.0, n2=None, o1=45.0, o2=85.0), 0.0, "synthetic, seed 7",
+                                           (128, 128), hidden_r3=0.0)}
     assert by["example-alg1-10"]["status"] == "differs" and by["example-alg1-10"]["reproduced"] == "74.0% at 10"
     assert by["example-alg2-90"]["status"] == "not reproduced"
     assert by["example-alg2-90"]["reproduced"] == "not reached (91.0% at 200)"
-    assert by["rooftop"]["status"] == "not reproduced"
+    assert by["rooftop"]["status"] == "not reproduced" and "R3: 0.000%" in by["rooftop"]["reproduced"]
     assert by["example-alg1-90"]["status"] == by["example-alg2-9"]["status"] == "reproduced"
-    sat = A.claim_rows({**_numbers(), "lazy": A.RunNumbers(6, 50.0, None, 50.0, 6)}, 0.001, "m", (8, 8))
+    assert by["example-alg1-10-order1"]["status"] == "differs"
+    assert by["example-alg1-10-order1"]["reproduced"] == "order 1 45.0%, order 3 74.0% at 10"
+    assert by["example-alg2-9-order1"]["status"] == "differs"
+    sat = A.claim_rows({**_numbers(), "lazy": A.RunNumbers(6, 50.0, None, 50.0, 6, 70.0)}, 0.001, "m", (8, 8))
     assert "saturated before 10" in sat[0]["reproduced"]
+    by = {r["id"]: r for r in sat}
+    assert by["rooftop"]["status"] == "not yet" and "R3 not measured" in by["rooftop"]["reproduced"]
+    assert by["example-alg1-10-order1"]["status"] == "reproduced"
+    disagree = {r["id"]: r for r in A.claim_rows(_numbers(), 0.001, "m", (8, 8), hidden_r3=0.0)}
+    assert disagree["rooftop"]["status"] == "inconclusive"
+    shared = {r["id"]: r for r in A.claim_rows(_numbers(), 0.001, "m", (8, 8), hidden_r3=0.002,
+                                               shares={"example-alg1-10-order1": (3, 4)})}
+    assert "Over the study's 4 maps: 3 (75%) satisfy it" in shared["example-alg1-10-order1"]["note"]
 
 
 def test_claims_of_a_run_use_its_numbers(ex):
     rows = {r["id"]: r for r in A.claims(ex)}
-    r1 = ex.runs["lazy"]
+    assert list(rows) == _MAP_IDS
+    r1, r2 = ex.runs["lazy"], ex.runs["parallel"]
     assert rows["example-alg1-10"]["status"] == A.coverage_verdict(100 * r1.coverage_early, 45.0)
     assert rows["example-alg1-90"]["status"] == A.count_verdict(r1.needed(), 24)
     assert rows["rooftop"]["status"] == "reproduced" and rows["rooftop"]["maps"] == "synthetic, seed 3"
+    o1 = 100 * r1.early.coverage[r1.n_early - 1][0]
+    assert rows["example-alg1-10-order1"]["status"] == A.majority_order1_status(o1, 100 * r1.coverage_early)
+    assert rows["example-alg2-9-order1"]["status"] == \
+        A.covered_order1_status(100 * r2.early.coverage[r2.n_early - 1][0])
+    with pytest.raises(ValueError, match="plan"):
+        A.claims(ex, spacing_result=object())
     low = A.Examples(**{**ex.__dict__, "target": 0.7})
     with pytest.raises(ValueError, match="90%"):
         A.claims(low)
@@ -328,3 +388,161 @@ def test_the_paper_numbers_fall_at_a_percentile_of_the_study_maps():
     assert t.loc["example-alg1-10", "paper's percentile"] == 0 and t.loc["example-alg1-10", "study median"] == 100
     assert "the paper's coverage is at percentile 0 of our maps, its count at percentile 25" in A.scale_conflict_text(t)
     assert A.scale_conflict_text(t.iloc[0:0]) == "no study maps to compare with"
+
+
+
+# ------------------------------------------------------------------------------------------
+# Order 1 over the study's maps
+# ------------------------------------------------------------------------------------------
+
+
+def test_order1_shares_count_the_study_maps_that_meet_each_criterion():
+    import pandas as pd
+
+    summary = pd.DataFrame({"map": list(range(3)) * 2, "method": ["lazy"] * 3 + ["parallel"] * 3, "where": "street",
+                            "seed": 0, "n90": pd.array([20, 30, 40] * 2, dtype="Int64")})
+    # order 1 after step s on map m: 0.06 * s * (m + 1), capped at 1
+    traces = pd.DataFrame([{"map": m, "method": meth, "where": "street", "seed": 0, "step": s,
+                            "order1": min(1.0, 0.06 * s * (m + 1)), "order3": 0.0}
+                           for meth in ("lazy", "parallel") for m in range(3) for s in range(1, 13)])
+    sh = A.order1_shares(summary, traces, 200)
+    # at 10 sensors: 60%, 100%, 100% (all > 50%); at 9: 54%, 100%, 100% (two >= 90%)
+    assert sh == {"example-alg1-10-order1": (3, 3), "example-alg2-9-order1": (2, 3)}
+
+
+# ------------------------------------------------------------------------------------------
+# Spaced-out sensors (Section 3.1)
+# ------------------------------------------------------------------------------------------
+
+
+def test_nearest_neighbour_median_by_hand():
+    # (0,0)-(0,1): 1; (0,5): nearest (0,1) at 4; (3,5): nearest (0,5) at 3 -> distances 1, 1, 4, 3: median 2
+    assert A.nearest_neighbour_median([(0, 0), (0, 1), (0, 5), (3, 5)]) == 2.0
+    assert A.nearest_neighbour_median([(0, 0), (3, 4)]) == 5.0
+    with pytest.raises(ValueError, match="at least 2"):
+        A.nearest_neighbour_median([(1, 1)])
+
+
+def _mapset(seeds):
+    hs = [blocky_map(20, seed=s) for s in seeds]
+    return SimpleNamespace(heights=tuple(hs), seeds=np.asarray(seeds), size=20, crop_px=40, source="synthetic",
+                           building_fraction=np.array([float(np.mean(h > 0)) for h in hs]))
+
+
+@pytest.fixture(scope="module")
+def sp():
+    ms = _mapset([1, 2, 3])
+    ms.heights = (np.zeros((20, 20)),) + ms.heights  # a map without any building comes first: left out
+    ms.seeds = np.concatenate([[0], ms.seeds])
+    ms.building_fraction = np.concatenate([[0.0], ms.building_fraction])
+    return A.spacing(ms, n_maps=2, n_sensors=5, eps=0.0)
+
+
+def test_spacing_runs_both_weightings_on_the_first_maps_with_a_building(sp):
+    assert list(sp.table.index) == [1, 2] and sp.excluded == {0: "no building"}
+    assert sp.n_maps == 2 and list(sp.table["map_seed"]) == [1, 2]
+    ms = _mapset([1])
+    pr = Problem.build(ms.heights[0], 3, weights=(1, 1, 1))
+    run = place(pr, "lazy", eps=0.0, target=1.0, max_sensors=5, seed=0)
+    assert sp.table.loc[1, "nn constant"] == A.nearest_neighbour_median(run.sensors)
+    pr = Problem.build(ms.heights[0], 3)
+    run = place(pr, "lazy", eps=0.0, target=1.0, max_sensors=5, seed=0)
+    assert sp.table.loc[1, "nn non-increasing"] == A.nearest_neighbour_median(run.sensors)
+    np.testing.assert_allclose(sp.table["ratio"], sp.table["nn non-increasing"] / sp.table["nn constant"])
+    np.testing.assert_allclose(sp.table["log ratio"], np.log(sp.table["ratio"]))
+    assert sp.maps == "synthetic, seeds 1-2 (2 study maps, 20^2 at 2 m per cell)"
+    again = A.spacing(_mapset([1, 2]), n_maps=2, n_sensors=5, eps=0.0)
+    # same maps, same seed: the same result (the map indices shift by the empty map left out above)
+    assert again.table.reset_index(drop=True).equals(sp.table.reset_index(drop=True))
+
+
+def test_spacing_leaves_out_a_map_whose_run_saturates():
+    h = np.zeros((12, 12))
+    h[5:7, 5:7] = 0.3  # one small building: a few sensors see everything
+    ms = SimpleNamespace(heights=(h,), seeds=np.array([9]), size=12, crop_px=24, source="synthetic",
+                         building_fraction=np.array([float(np.mean(h > 0))]))
+    out = A.spacing(ms, n_maps=1, n_sensors=30)
+    assert out.n_maps == 0 and "saturated" in out.excluded[0]
+
+
+def test_spacing_rule_and_row_follow_the_evidence(sp):
+    plan = {"alpha": 0.05, "min_untied": 6, "spacing_ratio": 1}
+    wide = np.log(np.linspace(1.5, 3.0, 8))
+    assert A.spacing_status(wide, 1, 0.05, 6) == "reproduced"
+    assert A.spacing_status(-wide, 1, 0.05, 6) == "not reproduced"
+    assert A.spacing_status(wide, 4.0, 0.05, 6) == "not reproduced"  # a bar above every ratio
+    assert A.spacing_status(wide[:5], 1, 0.05, 6) == "inconclusive"  # too few untied maps
+    row = A.spacing_claim(sp, plan)
+    assert row["id"] == "spaced-out" and row["status"] == "inconclusive" and "fewer than 6 untied" in row["note"]
+    assert row["maps"] == sp.maps and f"{sp.table['ratio'].median():.2f}" in row["reproduced"]
+    many = A.Spacing(pd_table(wide), {}, 20, 0.01, 0, 3, "m")
+    assert A.spacing_claim(many, plan)["status"] == "reproduced"
+    assert A.spacing_claim(many, {**plan, "spacing_ratio": 4.0})["status"] == "not reproduced"
+    assert "8 of 8 untied maps" in A.spacing_text(many, plan)
+    fig = A.spacing_figure(many)
+    ax = fig.axes[0]
+    assert "(cells)" in ax.get_xlabel() and "(cells)" in ax.get_ylabel()
+    assert len(ax.collections[0].get_offsets()) == 8
+
+
+def pd_table(log_ratios):
+    import pandas as pd
+
+    r = np.exp(log_ratios)
+    return pd.DataFrame({"map_seed": range(len(r)), "building_fraction": 0.2, "nn non-increasing": 2.0 * r,
+                         "nn constant": 2.0, "ratio": r, "log ratio": log_ratios},
+                        index=pd.RangeIndex(len(r), name="map"))
+
+
+def test_claims_with_spacing_follow_the_registry(ex, sp):
+    rows = A.claims(ex, spacing_result=sp, plan={"alpha": 0.05, "min_untied": 6, "spacing_ratio": 1})
+    assert [r["id"] for r in rows] == [c.id for c in REGISTRY["examples"].claims]
+
+
+# ------------------------------------------------------------------------------------------
+# The plan's rules: one case for every status of each decision table
+# ------------------------------------------------------------------------------------------
+
+_WIDE = [float(x) for x in np.log(np.linspace(1.5, 3.0, 8))]
+
+RULE_CASES = {
+    "example-alg1-10": [("reproduced", dict(reproduced=50.0, paper=45.0, kind="coverage")),
+                        ("differs", dict(reproduced=60.0, paper=45.0, kind="coverage"))],
+    "example-alg1-90": [("reproduced", dict(reproduced=28, paper=24, kind="count")),
+                        ("differs", dict(reproduced=40, paper=24, kind="count")),
+                        ("not reproduced", dict(reproduced=None, paper=24, kind="count"))],
+    "example-alg2-9": [("reproduced", dict(reproduced=38.0, paper=43.0, kind="coverage")),
+                       ("differs", dict(reproduced=20.0, paper=43.0, kind="coverage"))],
+    "example-alg2-90": [("reproduced", dict(reproduced=18, paper=18, kind="count")),
+                        ("differs", dict(reproduced=13, paper=18, kind="count")),
+                        ("not reproduced", dict(reproduced=None, paper=18, kind="count"))],
+    "example-alg1-10-order1": [("reproduced", dict(order1_pct=60.0, order3_pct=45.0)),
+                               ("differs", dict(order1_pct=60.0, order3_pct=55.0)),
+                               ("differs", dict(order1_pct=45.0, order3_pct=30.0)),
+                               ("not reproduced", dict(order1_pct=30.0, order3_pct=20.0))],
+    "example-alg2-9-order1": [("reproduced", dict(order1_pct=95.0)), ("differs", dict(order1_pct=85.0)),
+                              ("not reproduced", dict(order1_pct=70.0))],
+    "rooftop": [("reproduced", dict(sweep_unseen=0.01, r3_unseen=0.02)),
+                ("not reproduced", dict(sweep_unseen=0.0, r3_unseen=0.0)),
+                ("inconclusive", dict(sweep_unseen=0.01, r3_unseen=0.0))],
+    "spaced-out": [("reproduced", dict(log_ratios=_WIDE, spacing_ratio=1, alpha=0.05, min_untied=6)),
+                   ("not reproduced", dict(log_ratios=[-x for x in _WIDE], spacing_ratio=1, alpha=0.05, min_untied=6)),
+                   ("inconclusive", dict(log_ratios=_WIDE[:4], spacing_ratio=1, alpha=0.05, min_untied=6))],
+}
+
+
+def _rule(cid):
+    module, _, name = claim_spec(cid).plan.rule.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@pytest.mark.parametrize("cid, status, kwargs", [(c, s, kw) for c, cases in RULE_CASES.items() for s, kw in cases])
+def test_each_plan_rule_reaches_each_status_of_its_table(cid, status, kwargs):
+    assert _rule(cid)(**kwargs) == status
+
+
+def test_every_examples_claim_has_a_plan_and_its_cases_cover_its_decision_table():
+    for c in REGISTRY["examples"].claims:
+        assert c.plan is not None, c.id
+        plan_keys_of(c.plan)  # names known plan keys only
+        assert {s for s, _ in RULE_CASES[c.id]} == set(c.plan.statuses()), c.id

@@ -82,29 +82,80 @@ def test_draw_is_uniform_without_replacement_and_honours_exclusions(tmp_path):
     assert len(A.draw(refs, 99, np.random.default_rng(1))) == 10
 
 
-def test_verdict_flips_with_the_evidence(tmp_path):
+def test_verdict_flips_with_the_evidence_on_the_held_out_view(tmp_path):
     (tmp_path / "a").mkdir()
     full = A.analyse(_sets(tmp_path / "a"), 20, 40, 0, False, SHAPE[1:])
-    assert A.fuller_than(full.views[A.PAPER_VIEW]) == (True, True)
+    assert A.JUDGED_VIEW == A.HELD_VIEW
+    assert A.fuller_than(full.views[A.HELD_VIEW]) == (True, True)
     row = A.claims(full, pd.DataFrame())[0]
-    assert row["id"] == "geometry" and row["status"] == "reproduced" and row["report"] == "geometry.html"
+    assert row["id"] == "geometry" and row["status"] == "reproduced at reduced scale"  # 60 of 24,697 samples
+    assert row["report"] == "geometry.html" and "judged on the held-out view" in row["note"]
+    assert row["reproduced"].startswith("held-out view") and "paper's view (descriptive" in row["reproduced"]
     (tmp_path / "b").mkdir()
     thin = A.analyse(_sets(tmp_path / "b", dplus_full=False), 20, 40, 0, False, SHAPE[1:])
-    assert A.fuller_than(thin.views[A.PAPER_VIEW]) == (False, False)
+    assert A.fuller_than(thin.views[A.HELD_VIEW]) == (False, False)
+    assert A.fuller_than(thin.views[A.HELD_VIEW], "d0", "dplus") != (False, False)  # D_0 fuller: contrary
     row = A.claims(thin, pd.DataFrame(), maps="synthetic generator, map seeds 1-2")[0]
-    assert A.fuller_than(thin.views[A.PAPER_VIEW], "d0", "dplus") != (False, False)  # D_0 fuller: contrary
-    assert row["status"] == "contrary at reduced scale" and "below the half" in row["note"]  # 60 of 24,697 samples
+    assert row["status"] == "contrary at reduced scale" and "below the half" in row["note"]
     assert row["maps"] == "synthetic generator, map seeds 1-2"
     big = dataclasses.replace(thin, sizes={**thin.sizes, "dplus": 20000})
     assert A.claims(big, pd.DataFrame())[0]["status"] == "not reproduced"
-    # the rule itself
-    assert A.geometry_status(True, True, 0.01) == "reproduced"
-    assert A.geometry_status(True, False, 0.49) == "inconclusive"  # overlapping on one measure, reduced scale
-    assert A.geometry_status(False, True, 0.5) == "not reproduced"
-    assert A.geometry_status(False, False, 0.1, less_tail=True) == "contrary at reduced scale"
-    assert A.geometry_status(False, False, 0.6, less_tail=True, less_rank=True) == "not reproduced"
-    assert A.geometry_status(True, False, 0.1, less_rank=True) == "inconclusive"  # one way and the other
-    assert A.geometry_status(False, False, 0.1) == "inconclusive"
+    assert A.claims(dataclasses.replace(full, sizes={**full.sizes, "dplus": 20000}), pd.DataFrame())[0]["status"] \
+        == "reproduced"
+
+
+def test_the_verdict_reads_the_held_out_view_not_the_papers(tmp_path):
+    g = A.analyse(_sets(tmp_path), 20, 40, 0, False, SHAPE[1:])
+    args = A.status_inputs(g)
+    hv = g.views[A.HELD_VIEW].stats
+    assert args["dplus_rank"] == tuple(hv["dplus"]["effective_rank_ci"]) and args["drawn"] == 20
+    # the paper's view swapped for its opposite changes nothing; the held-out view's does
+    pv = g.views[A.PAPER_VIEW]
+    flipped = {"dplus": pv.stats["d0"], "d0": pv.stats["dplus"], "deps": pv.stats["deps"]}
+    g2 = dataclasses.replace(g, views={**g.views, A.PAPER_VIEW: dataclasses.replace(pv, stats=flipped)})
+    assert A.claims(g2, pd.DataFrame())[0]["status"] == A.claims(g, pd.DataFrame())[0]["status"]
+    hvv = g.views[A.HELD_VIEW]
+    flipped = {"dplus": hvv.stats["d0"], "d0": hvv.stats["dplus"], "deps": hvv.stats["deps"]}
+    g3 = dataclasses.replace(g, views={**g.views, A.HELD_VIEW: dataclasses.replace(hvv, stats=flipped)})
+    assert A.claims(g3, pd.DataFrame())[0]["status"] == "contrary at reduced scale"
+
+
+# The plan's rule (repro.analyses.geometry:geometry_status): one case per status of its decision table.
+_HI, _LO = (0.30, 0.40), (0.10, 0.20)  # disjoint: _HI above _LO
+_MID = (0.15, 0.35)  # overlaps both
+_R = dict(dplus_rank=(30.0, 32.0), d0_rank=(20.0, 22.0))  # D_+ above on the effective rank
+RULE_CASES = {"geometry": [
+    ("reproduced", dict(dplus_tail=_HI, d0_tail=_LO, **_R, ratio=0.6, drawn=40)),
+    ("reproduced at reduced scale", dict(dplus_tail=_HI, d0_tail=_LO, **_R, ratio=0.01, drawn=40)),
+    ("not reproduced", dict(dplus_tail=_LO, d0_tail=_HI, dplus_rank=_LO, d0_rank=_MID, ratio=0.5, drawn=40)),
+    # overlapping intervals at the paper's scale: the effect did not show
+    ("not reproduced", dict(dplus_tail=_MID, d0_tail=_LO, dplus_rank=_MID, d0_rank=_HI, ratio=1.0, drawn=40)),
+    ("contrary at reduced scale", dict(dplus_tail=_LO, d0_tail=_HI, dplus_rank=_MID, d0_rank=_LO, ratio=0.49,
+                                       drawn=40)),
+    ("inconclusive", dict(dplus_tail=_MID, d0_tail=_LO, dplus_rank=_MID, d0_rank=_HI, ratio=0.1, drawn=40)),
+    ("inconclusive", dict(dplus_tail=_HI, d0_tail=_LO, dplus_rank=_LO, d0_rank=_HI, ratio=0.1, drawn=40)),  # mixed
+    ("inconclusive", dict(dplus_tail=_HI, d0_tail=_LO, **_R, ratio=0.9, drawn=1)),  # the validity check
+]}
+
+
+@pytest.mark.parametrize("claim_id, status, kwargs",
+                         [(c, s, k) for c, cases in RULE_CASES.items() for s, k in cases])
+def test_rule_cases(claim_id, status, kwargs):
+    from importlib import import_module
+
+    from repro.analyses import claim_spec
+
+    plan = claim_spec(claim_id).plan
+    mod, fn = plan.rule.split(":")
+    assert getattr(import_module(mod), fn)(**kwargs) == status
+    assert status in plan.statuses()
+
+
+def test_rule_cases_cover_every_status_of_the_plan():
+    from repro.analyses import claim_spec
+
+    for claim_id, cases in RULE_CASES.items():
+        assert {s for s, _ in cases} == set(claim_spec(claim_id).plan.statuses())
 
 
 def _view(stats):
@@ -131,7 +182,7 @@ def test_network_table_and_the_explanation(tmp_path):
     assert side.loc["D_+", "greedy: median sensors for 90%"] == 6.0
     assert np.isnan(side.loc["D_eps", "greedy: median sensors for 90%"])
     assert side.loc["D_eps", "validation loss"] == 2.0  # the last epoch
-    assert side.loc["D_+", "effective rank (paper view)"] == g.views[A.PAPER_VIEW].stats["dplus"]["effective_rank"]
+    assert side.loc["D_+", "effective rank (held-out view)"] == g.views[A.HELD_VIEW].stats["dplus"]["effective_rank"]
     assert A.explanation_of(g, side).startswith("yes")  # fuller here, and fewer sensors
     worse = summary.assign(n90=pd.array([1, 1, 1, 5, 6, 7], dtype="Int64"))
     assert A.explanation_of(g, A.network_table(g, hist, worse, 200)).startswith("no: D_+ is fuller but")

@@ -15,6 +15,10 @@ from scipy.stats import wilcoxon
 from repro.analyses import batches as runner
 from repro.analyses import REGISTRY, method_label
 from repro.analyses import study as A
+from repro.analyses import study_claims as C
+
+PLAN = {"alpha": 0.05, "equivalence_ratio": 1.25, "chance_factor": 2, "min_untied": 6, "stall_margin": 0.05,
+        "majority": 0.5, "under_limit": 100, "timing_factor": 18, "spacing_ratio": 1}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,59 +164,6 @@ def test_min_p_is_the_exact_tests_floor():
     assert wilcoxon(np.arange(1, 7), alternative="greater").pvalue == pytest.approx(A.min_p(6, "one"))
 
 
-def test_margin_tests_flip_with_the_evidence():
-    ref = np.array([20, 22, 25, 18, 30, 21, 24, 26, 19, 23], float)
-    counts = pd.DataFrame({"lazy": ref, "parallel": ref + 6})
-    assert A.beyond_margin(counts, "lazy", "parallel", 2.0)["p"] < 0.01
-    counts = pd.DataFrame({"lazy": ref, "parallel": ref})
-    assert A.beyond_margin(counts, "lazy", "parallel", 2.0)["p"] > 0.5
-    assert A.beyond_margin(counts, "lazy", "parallel", 0.0) == {"p": 1.0, "untied": 0}
-
-
-def test_street_vs_anywhere_one_sided_and_ratio_of_medians():
-    street = np.array([10, 12, 20, 8, 16, 14, 3, 3], float)
-    anyw = np.array([6, 7, 11, 5, 9, 8, 3, 3], float)
-    t = A.street_vs_anywhere(street, anyw)
-    assert t["untied"] == 6 and t["p"] == pytest.approx(2.0 ** -6)
-    assert t["ratio"] == pytest.approx(np.median(anyw) / np.median(street))
-    assert (t["anywhere fewer on"], t["street fewer on"]) == (6, 0)
-    assert A.street_vs_anywhere(anyw, street)["p"] > 0.9  # the other direction is not evidence
-
-
-# ---------------------------------------------------------------------------------------------
-# Verdicts flip when the evidence flips
-# ---------------------------------------------------------------------------------------------
-
-
-def test_verdicts_of_the_paired_tests():
-    ok = pd.DataFrame({"p": [0.3, 0.6], "min_p": [0.001, 0.001]})
-    assert A.status_no_gap(ok, 0.05) == "reproduced"
-    assert A.status_no_gap(ok.assign(p=[0.01, 0.6]), 0.05) == "not reproduced"
-    assert A.status_no_gap(ok.assign(min_p=[0.125, 0.001]), 0.05) == "inconclusive"  # could not have differed
-    assert A.status_no_gap(ok.iloc[0:0], 0.05) == "inconclusive"
-    worse = [{"p": 1e-4, "median a - b": -8, "min_p": 1e-6}, {"p": 0.01, "median a - b": -3, "min_p": 1e-6}]
-    assert A.status_random_worse(worse, 0.05) == "reproduced"
-    assert A.status_random_worse([worse[0], dict(worse[1], p=0.2)], 0.05) == "not reproduced"
-    assert A.status_random_worse([worse[0], dict(worse[1], **{"median a - b": 3})], 0.05) == "not reproduced"
-    assert A.status_random_worse([worse[0], dict(worse[1], p=0.2, min_p=0.25)], 0.05) == "inconclusive"
-    assert A.status_under_100(0.6) == "reproduced" and A.status_under_100(0.5) == "not reproduced"
-    assert A.status_under_100(0.9, 0.4) == "not reproduced" and A.status_under_100(0.9, 0.7) == "reproduced"
-    assert A.status_alg2(0.01, 0.9, 0.05) == "reproduced"
-    assert A.status_alg2(0.4, 0.01, 0.05) == "not reproduced"
-    assert A.status_alg2(0.4, 0.3, 0.05) == "inconclusive"
-
-
-def test_verdicts_of_the_street_restriction():
-    assert A.status_saturation(3, 2, True) == "reproduced"
-    assert A.status_saturation(0, 0, True) == "not reproduced"
-    assert A.status_saturation(2, 0, True) == "differs"
-    assert A.status_saturation(2, 2, False) == "not yet"
-    assert A.status_street(0.001, 0.05, 30, True) == "reproduced"
-    assert A.status_street(0.4, 0.05, 30, True) == "not reproduced"
-    assert A.status_street(0.0625, 0.05, 4, True) == "inconclusive"
-    assert A.status_street(0.001, 0.05, 30, False) == "not yet"
-
-
 # ---------------------------------------------------------------------------------------------
 # The whole analysis on synthetic tables
 # ---------------------------------------------------------------------------------------------
@@ -259,52 +210,49 @@ def test_analysis_gives_all_and_non_empty_maps_side_by_side():
     assert sp.loc[method_label("lazy"), ("all maps", "max")] == 1.0  # map 2: 8 vs 9, map 9: 16 vs 17
 
 
-def test_claims_are_the_registered_ones_with_test_alpha_and_subsets_stated():
+def test_claims_are_the_registered_ones_with_test_alpha_and_population_stated():
     _, res = _study(saturate=False)
-    rows = A.claims(res)
-    real = A.claims(res, real=True)  # the same evidence as if from real footprints: the "-real" rows
+    rows = C.claims(res, PLAN)
+    real = C.claims(res, PLAN, real=True)  # the same evidence as if from real footprints: the "-real" rows
     assert {r["id"] for r in rows + real} == {c.id for c in REGISTRY["study"].claims}
     assert [r["id"] for r in real] == [r["id"] + "-real" for r in rows]
     assert [r["status"] for r in real] == [r["status"] for r in rows]
-    side = A.side_by_side(rows + real)
+    side = C.side_by_side(rows + real)
     assert list(side.index) == [r["id"] for r in rows] and (side["synthetic"] == side["real footprints"]).all()
-    assert (A.side_by_side(rows)["real footprints"] == "not run").all()
+    assert (C.side_by_side(rows)["real footprints"] == "not run").all()
     by = {r["id"]: r for r in rows}
     for cid in ("study-70", "study-90-random", "study-alg2", "street-restriction"):
-        text = by[cid]["reproduced"] + by[cid]["note"]
-        assert "Wilcoxon signed-rank" in text and "alpha 0.05" in text and "n untied =" in text, cid
+        assert "Holm" in by[cid]["reproduced"], cid
     for r in rows:
-        assert "non-empty maps (8)" in r["note"] and "seeds 100-109" in r["maps"], r["id"]
+        assert "10 maps, 8 of them with buildings" in r["note"] and "seeds 100-109" in r["maps"], r["id"]
     assert by["study-90-random"]["status"] == "reproduced"
-    assert by["study-70"]["status"] == "not reproduced"  # random needs more at 70% too in these tables
-    assert by["study-under-100"]["status"] == "reproduced"
-    assert by["study-alg2"]["status"] == "reproduced"  # within a margin of 1.2 sensors on every map
-    assert by["premature-saturation"]["status"] == "not reproduced"
-    assert by["street-restriction"]["status"] == "reproduced" and "ratio of medians 0.57" in \
-        by["street-restriction"]["reproduced"]
-    assert A.claims(res) == rows  # a pure function of the result
+    # random needs far more at 70% too, but on 8 maps the smallest beyond-the-margin p (2^-8 x 2 sides x 3 pairs =
+    # 0.023) does not survive Holm over the population's family: the measurement cannot decide
+    assert by["study-70"]["status"] == "inconclusive"
+    assert by["study-alg2"]["status"] == "reproduced"  # within one sensor on every map
+    assert by["premature-saturation"]["status"] == "inconclusive"  # every street ceiling 100%: no map can stall
+    assert by["street-restriction"]["status"] == "reproduced"
+    assert C.claims(res, PLAN) == rows  # a pure function of the result
 
 
 def test_claims_flip_when_the_evidence_flips():
     _, res = _study(saturate=True, random_worse=False)
-    by = {r["id"]: r for r in A.claims(res)}
+    by = {r["id"]: r for r in C.claims(res, PLAN)}
     assert by["premature-saturation"]["status"] == "reproduced"
-    assert "on 1 of 10 maps" in by["premature-saturation"]["reproduced"]
-    assert "1 'max_sensors'" in by["premature-saturation"]["note"]
-    # each run short of 90% is examined in the note: its stop reason, its ceiling, why
-    assert "Algorithm 1 (G_k) (street) on map 9: stop 'max_sensors'" in by["premature-saturation"]["note"]
+    assert "on 1 of 10 maps, lifted by sensors anywhere on 1" in by["premature-saturation"]["reproduced"]
     un = A.unreached_table(res.summary, 200)
     assert list(un["map"]) == [9] and un["why"].iloc[0] == A.unreached_kind("max_sensors", un["final (%)"].iloc[0] / 100,
                                                                            un["ceiling (%)"].iloc[0] / 100)
+    _, worse = _study(saturate=False, alg2_worse=True)
+    # 6 sensors worse on 8 maps: never 'as competitive' (too few maps to show it beyond the margin after Holm; the
+    # 30-map case in test_analyses_study_claims.py does)
+    assert {r["id"]: r for r in C.claims(worse, PLAN)}["study-alg2"]["status"] == "inconclusive"
     assert by["study-90-random"]["status"] in ("not reproduced", "inconclusive")
     assert res.saturation.loc[9, "saturated"] and res.saturation.loc[9, "lifted"]
-    _, worse = _study(saturate=False, alg2_worse=True)
-    alg2 = {r["id"]: r for r in A.claims(worse)}["study-alg2"]
-    assert alg2["status"] == "not reproduced" and "median Algorithm 2 - Algorithm 1 = +6" in alg2["reproduced"]
     # without the anywhere runs the street claims cannot be judged
     summary = res.summary[res.summary["where"] == "street"]
     res2 = A.analyse(summary, res.traces, res.maps, max_sensors=200, alpha=0.05)
-    by2 = {r["id"]: r for r in A.claims(res2)}
+    by2 = {r["id"]: r for r in C.claims(res2, PLAN)}
     assert by2["premature-saturation"]["status"] == "not yet" and by2["street-restriction"]["status"] == "not yet"
 
 
@@ -340,9 +288,9 @@ def test_a_tiny_study_in_place_runs_both_placement_rules(tiny_maps):
     summary, traces = A.study_tables(None, None, tiny_maps, max_sensors=40, spread_seeds=(1,))
     assert set(summary["where"]) == {"street", "anywhere"} and set(traces["where"]) == {"street", "anywhere"}
     res = A.analyse(summary, traces, tiny_maps, max_sensors=40, alpha=0.05)
-    rows = A.claims(res)
-    assert len(rows) == 6 and all(r["status"] in ("reproduced", "not reproduced", "inconclusive", "differs")
-                                  for r in rows)
+    rows = C.claims(res, PLAN)
+    assert len(rows) == len(C.STUDY_IDS) and all(r["status"] in ("reproduced", "not reproduced", "inconclusive")
+                                                 for r in rows)
     lazy = summary[(summary["method"] == "lazy") & (summary["seed"] == 0)]
     assert lazy.groupby("where")["map"].nunique().to_dict() == {"anywhere": 4, "street": 4}
     assert res.saturation["ran"].all() and res.saturation["anywhere ceiling"].notna().all()

@@ -127,9 +127,15 @@ def _scale(ratio):
     return A.Scale(pd.DataFrame(), ratio, ratio, ratio, "stub scale")
 
 
-def _val():
-    t = pd.DataFrame({"argmax_in_set_G": [0.5, 0.4]}, index=["D_+", "D_0"])
-    return A.Validation(t, 10, 2)
+def _val(rates=(0.5, 0.4, 0.45), chance=0.01, n=200):
+    """A validation table: D_+, D_0, D_eps hit rates on ``n`` samples, a random pick's ``chance``."""
+    t = pd.DataFrame({"argmax_in_set_G": list(rates) + [chance], "n_scored": [n] * len(rates) + [n]},
+                     index=["D_+", "D_0", "D_ε"][:len(rates)] + [A.RANDOM_ROW])
+    return A.Validation(t, n, 2)
+
+
+PLAN = {"alpha": 0.05, "equivalence_ratio": 1.25, "chance_factor": 2, "min_untied": 6, "stall_margin": 0.05,
+        "majority": 0.5, "under_limit": 100, "timing_factor": 18, "spacing_ratio": 1}
 
 
 def test_compare_counts_censors_and_orients_the_pairs():
@@ -147,21 +153,68 @@ def test_compare_counts_censors_and_orients_the_pairs():
     assert set(A.pairs_table(comp)["a"]) <= set(METHOD_LABELS.values())
 
 
-def test_dplus_verdict_flips_with_the_evidence_and_the_scale():
-    assert A.dplus_status(0.01, 30, 10, 0.05, 1.0, 1.0) == "reproduced"
-    assert A.dplus_status(0.01, 30, 10, 0.05, 0.1, 0.1) == "reproduced"  # a significant result at any scale
-    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 1.0) == "not reproduced"
-    assert A.dplus_status(0.01, 10, 30, 0.05, 1.0, 1.0) == "not reproduced"  # significant the other way
-    assert A.dplus_status(0.01, 10, 30, 0.05, 0.4, 1.0) == "contrary at reduced scale"  # decided, the other way
-    assert A.dplus_status(0.20, 30, 10, 0.05, 1.0, 0.49) == "inconclusive"  # undecided, at reduced scale
-    better = A.dplus_claim(A.compare(_summary(-5), 200), _val(), _scale(1.0), 0.05)
-    worse = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(1.0), 0.05)
-    small = A.dplus_claim(A.compare(_summary(+5), 200), _val(), _scale(0.1), 0.05)
-    assert (better["status"], worse["status"], small["status"]) == ("reproduced", "not reproduced",
-                                                                    "contrary at reduced scale")
+def test_dplus_verdict_flips_with_the_evidence_the_scale_and_the_networks():
+    st = A.dplus_status
+    assert st(0.01, 0.99, 8, 0.05, 6, 1.0) == "reproduced"
+    assert st(0.01, 0.99, 8, 0.05, 6, 0.1) == "reproduced at reduced scale"
+    assert st(0.20, 0.80, 8, 0.05, 6, 1.0) == "not reproduced"  # no effect at the paper's scale
+    assert st(0.99, 0.01, 8, 0.05, 6, 1.0) == "not reproduced"  # significant the other way
+    assert st(0.99, 0.01, 8, 0.05, 6, 0.4) == "contrary at reduced scale"
+    assert st(0.20, 0.80, 8, 0.05, 6, 0.49) == "inconclusive"  # undecided, at reduced scale
+    assert st(0.01, 0.99, 5, 0.05, 6, 1.0) == "inconclusive"  # too few untied maps
+    assert st(0.01, 0.99, 8, 0.05, 6, 1.0, dplus_valid=False) == "inconclusive"
+    assert st(0.01, 0.99, 8, 0.05, 6, 1.0, d0_valid=False) == "inconclusive"
+    ok = A.hit_rates(_val(), 2)
+    better = A.dplus_claim(A.compare(_summary(-5), 200), _scale(1.0), PLAN, ok)
+    worse = A.dplus_claim(A.compare(_summary(+5), 200), _scale(1.0), PLAN, ok)
+    small = A.dplus_claim(A.compare(_summary(+5), 200), _scale(0.1), PLAN, ok)
+    few = A.dplus_claim(A.compare(_summary(-5, n_maps=5), 200), _scale(1.0), PLAN, ok)
+    assert (better["status"], worse["status"], small["status"], few["status"]) == (
+        "reproduced", "not reproduced", "contrary at reduced scale", "inconclusive")
     assert "Wilcoxon" in better["reproduced"] and "alpha = 0.05" in better["reproduced"]
     assert "median 18.5 (" in better["reproduced"] and " vs 23.5 (" in better["reproduced"]  # not "18 vs 24"
+    assert "p = 0.0039 for fewer" in better["reproduced"]  # one-sided exact: 2^-8
     assert "significantly better" in worse["note"] and "cannot refute" in small["note"]
+    assert "5 untied maps" in few["note"]
+    # a D_0 network at chance: the same maps are inconclusive, with the reason
+    bad = A.hit_rates(_val(rates=(0.5, 0.012, 0.45), chance=0.0085, n=1000), 2)
+    row = A.dplus_claim(A.compare(_summary(-5), 200), _scale(1.0), PLAN, bad)
+    assert row["status"] == "inconclusive" and "did not learn" in row["note"] and "D_0's argmax" in row["note"]
+    assert "D_+'s argmax" not in row["note"]
+
+
+def test_dplus_tests_are_one_sided_on_the_per_map_differences():
+    comp = A.compare(_summary(-5, missing=[("surrogate:d0", 0)]), max_sensors=200)
+    t = A.dplus_tests(comp)
+    assert t["untied"] == 8 and t["dplus_fewer"] == 8 and t["d0_fewer"] == 0 and t["maps"] == 8
+    assert t["p_for"] == pytest.approx(2 ** -8) and t["p_against"] == pytest.approx(1.0)
+    assert t["location"] < 0
+
+
+# ---------------------------------------------------------------------------------------------
+# the check before a verdict: hit rate against chance
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_network_is_valid_only_clearly_above_a_random_pick():
+    from scipy.stats import beta
+
+    assert A.network_valid(100, 200, 0.01, 2)  # 0.5 against 0.02
+    # the referee's numbers: 0.016 of 1,000 samples against 0.0085 x 2 = 0.017 is not clearly above
+    assert not A.network_valid(16, 1000, 0.0085, 2)
+    assert not A.network_valid(0, 0, 0.01, 2) and not A.network_valid(5, 10, float("nan"), 2)
+    # the bar is the Clopper-Pearson one-sided 95% lower bound, not the rate itself
+    lb = beta.ppf(0.05, 30, 1000 - 30 + 1)
+    assert A.network_valid(30, 1000, lb / 2 * 0.999, 2) and not A.network_valid(30, 1000, lb / 2 * 1.001, 2)
+    h = A.hit_rates(_val(rates=(0.5, 0.012, 0.45), chance=0.0085, n=1000), 2)
+    assert set(h) == set(A.DATASETS)
+    assert h["dplus"]["valid"] and not h["d0"]["valid"] and h["d0"]["hits"] == 12
+    assert h["d0"]["lower"] == pytest.approx(beta.ppf(0.05, 12, 989)) and h["d0"]["chance"] == 0.0085
+    t = A.hit_rate_table(h, 2)
+    assert list(t.index) == ["D_0", "D_ε", "D_+"] and t.loc["D_0", "valid for a verdict"] is False
+    assert A.invalid_reason(h, ("dplus",)) == "" and A.invalid_reason(None, ("d0",)) == ""
+    assert "12 of 1000" in A.invalid_reason(h, ("dplus", "d0"))
+    assert A.val_eps({"train": {"val_eps": 0.05}}) == 0.05 and A.val_eps(None) == 0.01
 
 
 def test_box_figure_has_labelled_axes():
@@ -234,6 +287,16 @@ class _Run:
 def _example(c20, n90):
     runs = {m: _Run(n90) for m in A.EXAMPLE_METHODS}
     return A.Example(np.zeros((16, 16)), runs, {}, {m: 20 for m in runs}, {m: c20 for m in runs})
+
+
+def test_example_verdict_needs_a_valid_network_and_states_the_scale():
+    ok = A.hit_rates(_val(), 2)
+    bad = A.hit_rates(_val(rates=(0.012, 0.4, 0.45), chance=0.0085, n=1000), 2)
+    assert A.example_claim(_example(0.57, 47), sc=_scale(0.1), hits=ok)["status"] == "reproduced at reduced scale"
+    assert A.example_claim(_example(0.57, 47), sc=_scale(0.9), hits=ok)["status"] == "reproduced"
+    assert A.example_claim(_example(0.57, None), sc=_scale(0.1), hits=ok)["status"] == "contrary at reduced scale"
+    row = A.example_claim(_example(0.57, 47), sc=_scale(0.1), hits=bad)
+    assert row["status"] == "inconclusive" and "did not learn" in row["note"]
 
 
 def test_example_verdict_is_the_one_rule():
@@ -331,53 +394,168 @@ def test_scale_ratios():
     assert row["status"] == "assumption" and row["class"] == "assumption"
 
 
-def test_timing_verdict_and_row():
-    def t(net_s):
-        ex = {"exact_streamed_s": 2.0, "exact_table_s": 0.4, "table_build_s": 3.0, "candidates": 10}
-        return A.Timing(ex, {("cpu", "paper network"): {"fp32_s": 2 * net_s, "cl_bf16_s": net_s},
-                             ("cpu", "trained here"): {"fp32_s": 0.01, "cl_bf16_s": 0.001}}, 128, "stub", None)
+def _timing(net_s, brute_s=2.0, gpu=None):
+    ex = {"brute_s": brute_s, "streamed_s": 0.8, "table_s": 0.05, "table_build_s": 3.0, "table_total_s": 3.05,
+          "candidates": 10}
+    fw = {("cpu", "paper network"): {"fp32_s": 2 * net_s, "cl_bf16_s": net_s},
+          ("cpu", "trained here"): {"fp32_s": 0.05, "cl_bf16_s": 0.04}}
+    return A.Timing(ex, fw, 128, "stub", gpu, hardware="Some CPU, 2 cores, Linux x86_64; no GPU")
 
-    assert t(0.5).ratios == pytest.approx((4.0, 0.8))  # the trained network's time does not count
-    # judged against the 18x the claim quotes, on the best exact path: 10x, 4x, 0.8x
-    rows = [A.timing_claim(t(s)) for s in (0.04, 0.1, 0.5)]
-    assert [r["status"] for r in rows] == ["reproduced", "differs", "not reproduced"]
-    assert all(r["varies"] for r in rows) and "18x" in rows[0]["paper"]
-    assert A.timing_status(20, 1.5) == "not reproduced"  # beating only the streamed brute force is not the claim
-    assert A.timing_status(2, 9.0) == "reproduced" and A.timing_status(2, 8.9) == "differs"
-    assert A.timing_status(2, 2.0) == "differs" and A.timing_status(0.5, 0.2) == "not reproduced"
-    assert t(0.5).table.loc["exact G_3, streamed (viewsheds swept)", "seconds"] == 2.0
-    # rounds of measurements: the median round's band; about 1x in every round is not the paper's 18x
-    tm = t(0.5)
-    tm.rounds = [(4.0, 0.8), (3.0, 1.2), (4.1, 0.9)]
-    row = A.timing_claim(tm)
-    assert row["status"] == "not reproduced" and "1.2x" in row["note"] and "inconclusive" not in row["note"]
-    tm.rounds = [(40.0, 10.0), (3.0, 1.2), (41.0, 12.0)]  # the load decided: both sides of the bands
-    row = A.timing_claim(tm)
+
+def test_timing_verdict_is_on_the_paper_network_against_the_brute_force():
+    st = A.timing_status
+    assert st([9.0], 18) == "reproduced" and st([8.9], 18) == "differs"
+    assert st([2.0], 18) == "differs" and st([1.9], 18) == "not reproduced"
+    assert st([20.0, 3.0, 21.0], 18) == "reproduced"  # the median round
+    assert st([10.0, 1.2, 12.0], 18) == "inconclusive"  # the load decided: both sides of the bands
+    assert st([], 18) == "inconclusive" and st([4.0], 8) == "reproduced"  # the bar is timing_factor / 2
+    t = _timing(0.1)
+    assert t.speedup == pytest.approx(20.0) and t.network_s("trained here") == 0.04
+    m = t.matrix  # rows: networks, columns: exact paths; entries: exact / network's best
+    assert list(m.index) == ["network trained here", "the paper's size"] and list(m.columns) == list(
+        A.EXACT_PATHS.values())
+    assert m.loc["network trained here", A.EXACT_PATHS["streamed_s"]] == pytest.approx(20.0)  # the referee's pair
+    assert m.loc["the paper's size", A.EXACT_PATHS["table_total_s"]] == pytest.approx(30.5)
+    # the trained network is 20x faster than the streamed path, but the claim's pair is not that one
+    slow = _timing(1.35)
+    row = A.timing_claim(slow, PLAN)
+    assert slow.speedup == pytest.approx(2.0 / 1.35) and row["status"] == "not reproduced"
+    assert "Some CPU, 2 cores" in row["note"] and "no GPU" in row["note"] and row["varies"]
+    assert "18x" in row["paper"] and "brute-force" in row["reproduced"]
+    assert A.timing_claim(_timing(0.1), PLAN)["status"] == "reproduced"
+    tm = _timing(0.1)
+    tm.rounds = [20.0, 1.5, 22.0]
+    row = A.timing_claim(tm, PLAN)
     assert row["status"] == "inconclusive" and "both sides" in row["note"]
-    assert A.timing_status(2, 1.5, [(2, 1.5), (3, 2.5), (3, 3)]) == "differs"
+    assert t.table.loc[f"exact G_3, {A.EXACT_PATHS['brute_s']}", "seconds"] == 2.0
+
+
+def test_brute_force_is_the_definition_and_matches_the_kernels():
+    from repro.placement.problem import Problem
+
+    h = blocky_map(16, seed=2)
+    pr, psi = A.exact_setup(h, n_sensors=2, seed=1)
+    g = A.brute_force_gains(pr.heights, pr.candidates, psi, pr.weights, pr.top, pr.sensor_height)
+    v = cv.gains_streamed(pr.heights, pr.candidates, psi, pr.top)
+    assert np.allclose(g, v @ pr.weights, rtol=1e-6, atol=1e-9)
+    assert np.allclose(cv.gains_from_table(pr.table, psi, pr.top) @ pr.weights, g, rtol=1e-6, atol=1e-9)
+    assert isinstance(pr, Problem) and (g >= -1e-12).all() and g.max() > 0
+    ex = A.exact_times(pr, psi, repeats=1)
+    assert set(A.EXACT_PATHS) <= set(ex) and ex["table_total_s"] == pytest.approx(ex["table_s"] + ex["table_build_s"])
+    assert ex["candidates"] == len(pr.candidates)
 
 
 def test_measure_timing_runs_rounds_and_keeps_the_median_one():
-    from repro.learned.model import TiramisuConfig
-
-    tiny = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
-                          out_chans_first_conv=8)
-    from repro.maps.environments import sample_environment
-
-    tm = A.measure_timing(sample_environment(32, 1, crop_px=64).heights, tiny, repeats=1, rounds=3)
-    assert len(tm.rounds) == 3 and tm.ratios[1] == sorted(r[1] for r in tm.rounds)[1]
-    assert ("cpu", "trained here") in tm.forward and A.timing_claim(tm)["status"] in (
+    tm = A.measure_timing(sample_environment(32, 1, crop_px=64).heights, TINY, repeats=1, rounds=3)
+    assert len(tm.rounds) == 3 and tm.speedup == pytest.approx(sorted(tm.rounds)[1])
+    assert ("cpu", "trained here") in tm.forward and A.timing_claim(tm, PLAN)["status"] in (
         "reproduced", "differs", "not reproduced", "inconclusive")
+    assert tm.matrix.shape == (2, 4) and "cores" in tm.hardware and len(tm.round_times) == 3
+    assert ("GPU" in tm.hardware) == torch.cuda.is_available() or "no GPU" in tm.hardware
 
 
 def test_the_module_writes_exactly_the_registered_claims(dataset):
     wc = A.check_label_weights({"d0": dataset}, n_samples=1, n_cells=4, datasets=("d0",))
-    ex = {"exact_streamed_s": 2.0, "exact_table_s": 0.4, "table_build_s": 3.0, "candidates": 10}
-    tm = A.Timing(ex, {("cpu", "paper network"): {"fp32_s": 1.0, "cl_bf16_s": 1.0}}, 16, "stub", None)
-    rows = A.claims(A.compare(_summary(-5), 200), _val(), _example(0.57, 47), _scale(1.0), wc, tm, 0.05,
+    rows = A.claims(A.compare(_summary(-5), 200), _val(), _example(0.57, 47), _scale(1.0), wc, _timing(0.1), PLAN,
                     other_weights=_other_weights(40, 37))
     assert [r["id"] for r in rows] == [c.id for c in REGISTRY["surrogate"].claims]
     assert all(r["report"] == A.REPORT for r in rows)
+    # every row's status is one its plan's decision table names
+    for r, c in zip(rows, REGISTRY["surrogate"].claims):
+        assert c.plan is not None and r["status"] in c.plan.statuses(), (r["id"], r["status"])
+    # networks at chance: every row that judges through one is inconclusive, the others are not
+    bad = A.claims(A.compare(_summary(-5), 200), _val(rates=(0.012, 0.012, 0.012), chance=0.0085, n=1000),
+                   _example(0.57, 47), _scale(1.0), wc, _timing(0.1), PLAN, other_weights=_other_weights(40, 37))
+    st = {r["id"]: r["status"] for r in bad}
+    assert st["surrogate-dplus"] == st["surrogate-example"] == st["surrogate-weights-net"] == "inconclusive"
+    assert st["timing"] == "reproduced" and st["surrogate-scale"] == "assumption"
+
+
+def test_facts_for_the_banner():
+    meta = lambda n: {"setup": {"n_train": n, "epochs": 2}, "n_parameters": 783140, "environment": {}}  # noqa: E731
+    nets = {k: SimpleNamespace(meta=meta(n)) for k, n in zip(A.DATASETS, (1200, 907, 1200))}
+    inputs = SimpleNamespace(nets=nets, model_paths={k: f"results/surrogate/nets/{k}/model.pt" for k in nets},
+                             built_here=False)
+    hits = A.hit_rates(_val(rates=(0.5, 0.012, 0.45), chance=0.0085, n=1000), 2)
+    f = A.facts(inputs, _scale(0.05), hits, _timing(0.1))
+    assert f["samples_per_network"] == {"d0": 1200, "deps": 907, "dplus": 1200} and f["samples_trained"] == 1200
+    assert set(f["hit_rate"]) == set(A.DATASETS) and set(f["hit_rate"]["d0"]) == {"rate", "lower", "chance", "valid"}
+    assert f["hit_rate"]["d0"]["valid"] is False and f["hit_rate"]["dplus"]["valid"] is True
+    assert f["timing_hardware"] == "Some CPU, 2 cores, Linux x86_64; no GPU" and f["networks_from"] == "default"
+    assert A.networks_from({"d0": "results/surrogate/nets_full/d0/model.pt"}) == "full"
+    assert A.networks_from({"d0": "x/model.pt"}, built_here=True) == "built here"
+    assert "hit_rate" not in A.facts(inputs, _scale(0.05))
+
+
+# ---------------------------------------------------------------------------------------------
+# the plan's rules: one case for every status of each decision table
+# ---------------------------------------------------------------------------------------------
+
+_DP = {"alpha": 0.05, "min_untied": 6, "untied": 8}
+RULE_CASES = {
+    "surrogate-dplus": [
+        ("inconclusive", {**_DP, "p_for": 0.001, "p_against": 0.99, "ratio": 1.0, "d0_valid": False}),
+        ("inconclusive", {**_DP, "p_for": 0.001, "p_against": 0.99, "ratio": 1.0, "untied": 5}),
+        ("reproduced", {**_DP, "p_for": 0.001, "p_against": 0.99, "ratio": 1.0}),
+        ("reproduced at reduced scale", {**_DP, "p_for": 0.001, "p_against": 0.99, "ratio": 0.06}),
+        ("not reproduced", {**_DP, "p_for": 0.99, "p_against": 0.001, "ratio": 1.0}),
+        ("contrary at reduced scale", {**_DP, "p_for": 0.99, "p_against": 0.001, "ratio": 0.06}),
+        ("not reproduced", {**_DP, "p_for": 0.3, "p_against": 0.7, "ratio": 0.5}),
+        ("inconclusive", {**_DP, "p_for": 0.3, "p_against": 0.7, "ratio": 0.49}),
+    ],
+    "surrogate-example": [
+        ("inconclusive", {"coverage_early_pct": 57.0, "n_target": 47, "ratio": 1.0, "valid": False}),
+        ("reproduced", {"coverage_early_pct": 60.0, "n_target": 40, "ratio": 1.0, "valid": True}),
+        ("reproduced at reduced scale", {"coverage_early_pct": 60.0, "n_target": 40, "ratio": 0.06, "valid": True}),
+        ("not reproduced", {"coverage_early_pct": 40.0, "n_target": None, "ratio": 1.0, "valid": True}),
+        ("contrary at reduced scale", {"coverage_early_pct": 40.0, "n_target": None, "ratio": 0.06, "valid": True}),
+        ("differs", {"coverage_early_pct": 70.0, "n_target": 47, "ratio": 0.06, "valid": True}),
+    ],
+    "surrogate-scale": [("assumption", {})],
+    "surrogate-weights": [
+        ("inconclusive", {"errors": [], "bounds": []}),
+        ("reproduced", {"errors": [1e-10, 0.0], "bounds": [1e-9, 1e-9], "consistent": True}),
+        ("not reproduced", {"errors": [2e-9], "bounds": [1e-9], "consistent": True}),
+        ("not reproduced", {"errors": [0.0], "bounds": [1e-9], "consistent": False}),
+    ],
+    "surrogate-weights-net": [
+        ("inconclusive", {"counts": [(40, 37)], "ratio": 1.0, "valid": False}),
+        ("inconclusive", {"counts": [(40, None)], "ratio": 1.0, "valid": True}),
+        ("reproduced", {"counts": [(40, 37), (30, 28)], "ratio": 1.0, "valid": True}),
+        ("reproduced at reduced scale", {"counts": [(40, 37)], "ratio": 0.06, "valid": True}),
+        ("not reproduced", {"counts": [(113, 37)], "ratio": 1.0, "valid": True}),
+        ("contrary at reduced scale", {"counts": [(None, 37)], "ratio": 0.06, "valid": True}),
+        ("differs", {"counts": [(60, 37)], "ratio": 0.06, "valid": True}),
+    ],
+    "timing": [
+        ("inconclusive", {"speedups": [20.0, 1.5, 20.0], "timing_factor": 18}),
+        ("inconclusive", {"speedups": [], "timing_factor": 18}),
+        ("reproduced", {"speedups": [9.5, 12.0, 10.0], "timing_factor": 18}),
+        ("differs", {"speedups": [3.0, 4.0, 8.0], "timing_factor": 18}),
+        ("not reproduced", {"speedups": [1.1, 1.5, 1.2], "timing_factor": 18}),
+    ],
+}
+
+
+def _rule(claim_id):
+    import importlib
+
+    from repro.analyses import claim_spec
+
+    module, _, name = claim_spec(claim_id).plan.rule.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@pytest.mark.parametrize("claim_id,status,kwargs", [(c, s, kw) for c, cases in RULE_CASES.items()
+                                                   for s, kw in cases])
+def test_each_plan_rule_reaches_its_status(claim_id, status, kwargs):
+    assert _rule(claim_id)(**kwargs) == status
+
+
+def test_rule_cases_cover_every_status_of_every_surrogate_plan():
+    for c in REGISTRY["surrogate"].claims:
+        assert c.plan is not None, c.id
+        assert set(c.plan.statuses()) == {s for s, _ in RULE_CASES[c.id]}, c.id
 
 
 def _other_weights(net, exact):
@@ -389,7 +567,9 @@ def _other_weights(net, exact):
 
 def test_other_weights_on_the_network_reach_every_status():
     st = A.weights_net_status
-    assert st([(40, 37), (30, 28)], 0.06) == "reproduced"           # within 25% for every weight
+    assert st([(40, 37), (30, 28)], 0.06) == "reproduced at reduced scale"  # within 25% for every weight
+    assert st([(40, 37), (30, 28)], 0.6) == "reproduced"
+    assert st([(40, 37)], 0.6, valid=False) == "inconclusive"        # the network at chance
     assert st([(113, 37), (30, 28)], 0.06) == "contrary at reduced scale"  # more than twice the exact count
     assert st([(113, 37)], 0.9) == "not reproduced"                  # ... at the paper's scale
     assert st([(None, 37)], 0.06) == "contrary at reduced scale"     # 90% never reached
@@ -405,3 +585,6 @@ def test_other_weights_on_the_network_reach_every_status():
     row = A.weights_net_claim(t, sc)
     assert row["id"] == "surrogate-weights-net" and row["status"] == "contrary at reduced scale"
     assert "w = (1.0, 0.0, 0.0): network 113, exact 37" in row["reproduced"]
+    bad = A.hit_rates(_val(rates=(0.012, 0.4, 0.45), chance=0.0085, n=1000), 2)
+    row = A.weights_net_claim(t, sc, hits=bad)
+    assert row["status"] == "inconclusive" and "D_+'s argmax" in row["note"]

@@ -152,12 +152,20 @@ def test_imports_sit_at_the_top_but_torch():
 
 def test_every_module_is_imported_by_something():
     """No unused module: each is imported by another module, or is an entry point (the command
-    tree, ``python -m repro``, a report's module, which its notebook imports) or a package."""
+    tree, ``python -m repro``, a report's module or another its notebook imports) or a package."""
+    import json
+    import re
+
     from repro.analyses import REGISTRY
 
     g = import_graph()
     used = set().union(*g.values())
     entry = {"repro.interfaces.cli", "repro.__main__"} | {f"repro.analyses.{name}" for name in REGISTRY}
+    for name in REGISTRY:  # what each notebook imports: `from repro.analyses import study_claims as C`
+        nb = json.loads((ROOT.parents[1] / "notebooks" / f"{name}.ipynb").read_text())
+        code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+        for pkg, names in re.findall(r"^from (repro[\w.]*) import ([\w, ]+)", code, re.M):
+            entry |= {f"{pkg}.{n.split(' as ')[0].strip()}" for n in names.split(",")} | {pkg}
     unused = sorted(m for m, f in _modules().items() if m not in used and m not in entry and f.name != "__init__.py")
     assert not unused, unused
 

@@ -46,9 +46,10 @@ def test_the_profile_values_the_readme_quotes_are_the_profile():
     quoted = (f"builds D_0 on {s['datasets']['d0']['n_maps']} maps and D_eps on {s['datasets']['deps']['n_maps']}",
               f"at most {s['train']['max_train']:,} samples per network (`train.max_train`) for {s['train']['epochs']} "
               "epochs",
-              f"squares of the bundled OSM extracts of Helsinki and Kotka (`study.real`",
-              f"the {d['study']['n_maps']} synthetic maps and on {d['study']['real']['n_maps']} non-overlapping 256 m")
+              f"squares of real footprints from the bundled OSM extracts of Helsinki, Kotka and Bubenec (`study.real`, "
+              f"`select: {d['study']['real']['select']}`",
+              f"the {d['study']['n_maps']} synthetic maps and on {d['study']['real']['n_maps']} squares of real footprints")
     for q in quoted:
         assert _words(q) in text, q
-    assert d["study"]["real"]["source"] == "osm:helsinki,kotka" and d["map_scale_m"] * d["study"]["map_size"] == 256
+    assert d["study"]["real"]["source"] == "osm:helsinki,kotka,bubenec" and d["map_scale_m"] * d["study"]["map_size"] == 256
     assert d["cpu_isa"] == "avx2" and "`cpu_isa` (`avx2` by default" in README

@@ -278,3 +278,33 @@ def test_a_bad_profile_fails_at_parse_time_naming_the_key(tmp_path):
     out = r.stdout + r.stderr
     assert "Error validating config" in out and f"'{key}'" in out, out[-1500:]
     assert not (tmp_path / "results").exists()  # nothing ran
+
+
+@needs_snakemake
+def test_the_heavier_training_target_and_its_models_when_they_exist(tmp_path):
+    """`surrogate_full` (not part of `all`) trains the three networks with early stopping in their
+    own folder; once its three models exist, the network study (and the reports, through the same
+    surrogate_models()) use them; until then the default run's (dry runs)."""
+    def dry(*targets):
+        r = subprocess.run(["snakemake", "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path), "-n", "-p",
+                            "--configfile", str(ROOT / "params" / "ci.yaml"), "--", *targets],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        return r.stdout + r.stderr
+
+    out = dry("surrogate_full")
+    runs = re.findall(r"python -m repro.learned.train (.*?) >", out)
+    assert len(runs) == 3 and all("--patience 1" in r and "--max-epochs 2" in r for r in runs)
+    assert {re.search(r"--out (\S+)", r).group(1) for r in runs} == {f"results/ci/surrogate/full/{ds}"
+                                                                    for ds in ("d0", "deps", "dplus")}
+    assert "surrogate_full_train" not in dry()  # not part of the default target
+    study = "results/ci/study/street/surrogate_summary_0.parquet"
+    assert "d0=results/ci/surrogate/nets/d0/model.pt" in dry(study)
+    for ds in ("d0", "deps"):
+        (tmp_path / "results/ci/surrogate/full" / ds).mkdir(parents=True)
+        (tmp_path / "results/ci/surrogate/full" / ds / "model.pt").write_bytes(b"")
+    assert "d0=results/ci/surrogate/nets/d0/model.pt" in dry(study)  # two of three: still the default run's
+    (tmp_path / "results/ci/surrogate/full/dplus").mkdir(parents=True)
+    (tmp_path / "results/ci/surrogate/full/dplus/model.pt").write_bytes(b"")
+    out = dry(study)
+    assert all(f"{ds}=results/ci/surrogate/full/{ds}/model.pt" in out for ds in ("d0", "deps", "dplus"))

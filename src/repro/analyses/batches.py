@@ -20,6 +20,7 @@ import pandas as pd
 from repro.maps.environments import grid_crops, map_seeds, study_map  # noqa: F401 - re-exported: the study's maps
 from repro.base.errors import ReproError
 from repro.base.files import atomic_path
+from repro.maps.selection import study_squares
 from repro.placement.problem import Problem, place
 from repro.learned.net_greedy import surrogate_greedy
 
@@ -42,7 +43,7 @@ def needed(coverage: np.ndarray, threshold: float) -> int | None:
 def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic", methods=("lazy", "parallel",
               "random"), seeds=(0,), spread_methods=(), spread_seeds=(), where="street", k=3, eps=0.01,
               target=0.9, thresholds=(0.7, 0.9), max_sensors=200, models=None, table=True, progress=None,
-              crops="random"):
+              crops="random", select="all"):
     """Run ``methods`` (seed ``seeds``; ``spread_methods`` also with ``spread_seeds``) on the maps
     ``map_indices`` of the study. Returns (summary, traces, timings) DataFrames.
 
@@ -53,11 +54,10 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
     if crops not in ("random", "grid"):
         raise ReproError(f"crops must be 'random' or 'grid', got {crops!r}")
     squares = None
-    if crops == "grid":
-        squares = grid_crops(source, crop_px, seed=map_seed)
-        if n_maps > len(squares):
-            raise ReproError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}; "
-                             "lower --n-maps or --crop-px")
+    if crops == "grid":  # map i is square i of the selection (repro.maps.selection: all, or like the paper's maps)
+        squares = study_squares(source, crop_px, size, n_maps, map_seed, select)
+    elif select != "all":
+        raise ReproError(f"--select {select} chooses among grid squares; give --crops grid")
     nets = {}
     for m in list(methods) + list(spread_methods):
         if m.startswith("surrogate:"):
@@ -99,7 +99,8 @@ def run_batch(map_indices, *, n_maps, map_seed, size, crop_px, source="synthetic
                    "n_sensors": r.n_sensors, "stop_reason": r.stop_reason, "final": float(cov[-1, -1]) if len(cov) else 0.0,
                    "ceiling": float(pr.ceiling[-1]), "building_fraction": env.building_fraction,
                    "n_buildings": env.n_buildings, "n_candidates": len(pr.candidates),
-                   "evaluations": r.n_evaluations, "error": ""} | square
+                   "evaluations": r.n_evaluations, "duplicates": int(r.extra.get("duplicates", 0)),
+                   "error": ""} | square
             time_rows.append({key: row[key] for key in TIMING_KEYS} | {"build_s": build_s, "run_s": run_s})
             for th in thresholds:
                 n = needed(cov, th) if len(cov) else None

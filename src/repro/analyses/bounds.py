@@ -10,7 +10,7 @@ same candidates). Only optima the solver proved take part.
 Pipeline (what the notebook calls, in order): :func:`setup` -> :func:`describe_maps`;
 :func:`propositions` -> :func:`violations_frame`; :func:`paper_table` -> :func:`table_frame`;
 :func:`theorem` -> :func:`describe_theorem`, :func:`figure_theorem`; :func:`min_sensors` ->
-:func:`min_sensors_frame`; :func:`claims`. The statuses are decided by :func:`monotone_status`,
+:func:`min_sensors_frame`; :func:`claims`, :func:`facts`. The statuses are decided by :func:`monotone_status`,
 :func:`submodular_status`, :func:`other_weights_status`, :func:`table_status` and
 :func:`theorem_status`.
 """
@@ -37,7 +37,7 @@ __all__ = ["MIN_BUILDING_FRACTION", "PAPER_TABLE", "GREEDY_SEEDS", "Setup", "The
            "setup", "describe_maps", "weight_cases", "weights_text", "propositions", "check_reference",
            "violations_frame", "monotone_status", "submodular_status", "other_weights_status", "paper_table",
            "table_frame", "table_status", "theorem", "theorem_status", "describe_theorem", "figure_theorem",
-           "min_sensors", "min_sensors_frame", "claims"]
+           "min_sensors", "min_sensors_frame", "claims", "extent", "facts"]
 
 #: The map is used when more than this fraction of its cells are buildings.
 MIN_BUILDING_FRACTION = 0.15
@@ -196,10 +196,12 @@ def submodular_status(viol: dict) -> str:
 
 
 def other_weights_status(viol: dict) -> str:
-    """other-weights: 'reproduced' when constant weights give 0 submodularity violations and
-    increasing weights give some (> 0), else 'not reproduced'."""
-    ok = viol["constant"]["submodular_violations"] == 0 and viol["increasing"]["submodular_violations"] > 0
-    return "reproduced" if ok else "not reproduced"
+    """other-weights (its plan): 'not reproduced' when constant weights give a submodularity
+    violation (they are non-increasing: a bug); else 'reproduced' when increasing weights give
+    some (> 0), 'inconclusive' when they give none in the trials (an existence not observed)."""
+    if viol["constant"]["submodular_violations"] > 0:
+        return "not reproduced"
+    return "reproduced" if viol["increasing"]["submodular_violations"] > 0 else "inconclusive"
 
 
 # --------------------------------------------------------------------------------------------
@@ -284,13 +286,15 @@ def theorem(s: Setup, l_max: int, n_max: int, eps_values, time_limit: float, see
 
 
 def theorem_status(checks: dict) -> str:
-    """bound-theorem: 'not reproduced' when any check finds a ratio below the guarantee,
-    'not yet' when no optimum was proven (nothing to check against), else 'reproduced'."""
+    """bound-theorem (its plan): 'not reproduced' when any check finds a ratio below the
+    guarantee, 'inconclusive' when no optimum was proven (nothing to check against), else
+    'reproduced'. ``checks``: (eps, seed) -> a dict whose ``holds`` is True, False or None (no
+    proven optimum), as :func:`repro.placement.theory.check_bound` gives."""
     holds = [c["holds"] for c in checks.values()]
     if any(h is False for h in holds):
         return "not reproduced"
     if all(h is None for h in holds):
-        return "not yet"
+        return "inconclusive"
     return "reproduced"
 
 
@@ -451,7 +455,7 @@ def claims(s: Setup, viol: dict, tab: dict, t: Theorem) -> list[dict]:
         f"; excluded (not proven optimal within {t.time_limit:g} s): l = {', '.join(map(str, t.excluded))}"
         if t.excluded else "")
     status = theorem_status(t.checks)
-    if status == "not yet":
+    if status == "inconclusive":
         text = f"not checked: no l <= {t.l_max} proven optimal within the time limit"
     else:
         bad = sum(int((c["margin"] < -1e-9).sum()) for c in t.checks.values() if c["holds"] is not None)
@@ -463,3 +467,21 @@ def claims(s: Setup, viol: dict, tab: dict, t: Theorem) -> list[dict]:
     # the rows in the order of the registry
     order = ["prop-monotone", "prop-submodular", "bound-table", "bound-theorem", "other-weights"]
     return sorted(rows, key=lambda r: order.index(r["id"]))
+
+
+def extent(s: Setup, t: Theorem) -> str:
+    """The theorem check's real extent in words, from the run: the map (size, seed), the
+    candidates out of its street cells, the greedy counts and the proven optima's l
+    (``one 32 x 32 map (seed 3), 40 of its 672 street cells as candidates, n <= 12, l <= 6``)."""
+    m = s.heights.shape[0]
+    proven = (f", l <= {t.l_max} ({len(t.proven_l)} proven optimal)" if len(t.proven_l) != t.l_max
+              else f", l <= {t.l_max}")
+    return (f"one {m} x {m} map (seed {s.env.meta['seed']}), {len(s.cand)} of its {len(s.cells)} street cells as "
+            f"candidates, n <= {t.n_max}{proven}")
+
+
+def facts(s: Setup, t: Theorem) -> dict:
+    """What the report's rows rest on, for the index's banner: ``map`` (its size, ``32 x 32``) and
+    ``extent`` (:func:`extent`)."""
+    m = s.heights.shape[0]
+    return {"map": f"{m} x {m}", "extent": extent(s, t)}

@@ -613,8 +613,9 @@ def claims(runs: Runs, scale: Scale, cmp: Comparison | None, sens: Sensitivity |
             f"at {cmp.crop / m:g} m per cell Algorithm 1 needs a median {g['synthetic']['n90_median_built']:g} sensors for "
             f"90% order 3 on synthetic maps with buildings against {g['real']['n90_median_built']:g} on real ones (all "
             f"maps: {g['synthetic']['n90_median_all']:g} against {g['real']['n90_median_all']:g}); {v['short']}",
-            synthetic_vs_real_status(v), "calibration.html",
+            "assumption", "calibration.html",
             f"{cmp.maps['synthetic']} synthetic maps against {cmp.maps['real']} maps of {cmp.label} (osm extracts "
-            f"rasterized at 1 m), {m} x {m} cells, crop_px {cmp.crop}; rule: {v['rule']}",
+            f"rasterized at 1 m), {m} x {m} cells, crop_px {cmp.crop}; by the calibration's rule ({v['rule']}): "
+            f"{synthetic_vs_real_status(v)} (measured, not judged: not a claim of the paper)",
             maps=f"{source_note(runs, 'synthetic', short=True)}; {source_note(runs, 'real', short=True)}"))
     return rows

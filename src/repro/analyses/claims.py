@@ -11,8 +11,8 @@ from repro.analyses import analysis_of, claim_spec
 
 __all__ = ["STATUSES", "STATUS_MEANING", "HALF_SCALE", "scale_verdict", "claim", "status_within", "EXAMPLE_RULE", "example_status", "fmt", "seed_ranges"]
 
-STATUSES = ("reproduced", "differs", "not reproduced", "contrary at reduced scale", "inconclusive", "not yet",
-            "assumption")
+STATUSES = ("reproduced", "reproduced at reduced scale", "differs", "not reproduced", "contrary at reduced scale",
+            "inconclusive", "not yet", "assumption")
 
 #: Below this share of the paper's scale (data, parameters, samples) a contrary measurement is
 #: "contrary at reduced scale", not "not reproduced".
@@ -20,14 +20,18 @@ HALF_SCALE = 0.5
 
 #: What each status means (the index's legend).
 STATUS_MEANING = {
-    "reproduced": "measured, and within the claim's criterion",
+    "reproduced": "measured at a scale that can decide (at least half the paper's), and within the claim's criterion",
+    "reproduced at reduced scale": "measured, and within the claim's criterion, at below half the paper's scale "
+                                   "(data, network): the note gives the ratio; the paper's scale may still differ",
     "differs": "measured, and outside the criterion on a number (the claim's direction may still hold)",
     "not reproduced": "measured at a scale that can decide (at least half the paper's), and contrary to the claim",
     "contrary at reduced scale": "measured, and contrary to the claim (a decided test or disjoint intervals the "
                                  "other way), at below half the paper's scale (data, network): the note gives the "
                                  "ratio; the paper's scale may still reproduce it",
-    "inconclusive": "measured, but the measurement cannot decide: too few untied maps for the test to reach alpha, "
-                    "overlapping intervals, or repeated measurements that disagree (the note says which)",
+    "inconclusive": "measured, but the measurement cannot decide, or a check before the verdict failed: too few "
+                    "untied maps for the test to reach alpha, a network no better than a random pick, a population "
+                    "where the claimed effect cannot occur, an existence claim not observed, overlapping intervals, "
+                    "or repeated measurements that disagree (the row says which)",
     "not yet": "the analysis has not run in this profile",
     "assumption": "a convention the paper leaves open: measured, not judged",
 }
@@ -54,16 +58,17 @@ def claim(id: str, claim: str, paper: str, reproduced: str, status: str, report:
 
 
 def scale_verdict(favourable: bool, contrary: bool, ratio: float) -> str:
-    """The verdict of a claim measured at ``ratio`` of the paper's scale (ours / the paper's):
-    'reproduced' when the measurement is ``favourable`` (at any scale); when it is ``contrary``
-    (decided the other way), 'not reproduced' at half the paper's scale or more, else 'contrary at
-    reduced scale'; when it is neither (undecided), 'not reproduced' at half the scale or more
-    (the claimed effect, at the paper's size, did not show), else 'inconclusive'."""
+    """The verdict of a claim measured at ``ratio`` of the paper's scale (ours / the paper's).
+    Scale qualifies both directions: when the measurement is ``favourable``, 'reproduced' at half
+    the paper's scale or more, else 'reproduced at reduced scale'; when it is ``contrary``
+    (decided the other way), 'not reproduced', else 'contrary at reduced scale'; when it is
+    neither (undecided), 'not reproduced' at half the scale or more (the claimed effect, at the
+    paper's size, did not show), else 'inconclusive'."""
     if favourable and contrary:
         raise ValueError("a measurement cannot be both favourable and contrary")
-    if favourable:
-        return "reproduced"
     small = ratio < HALF_SCALE
+    if favourable:
+        return "reproduced at reduced scale" if small else "reproduced"
     if contrary:
         return "contrary at reduced scale" if small else "not reproduced"
     return "inconclusive" if small else "not reproduced"

@@ -7,12 +7,18 @@ notebook only passes its parameters and displays what these functions return.
 - :func:`load_map` reads the workflow's map (``repro map`` output) or samples one from a seed,
   and says where it came from (:meth:`ExampleMap.describe`).
 - :func:`compute` runs both algorithms to the target, reads them at the paper's snapshot counts
-  (10 and 9 sensors) and measures the street ceiling: an :class:`Examples`.
+  (10 and 9 sensors) and measures the street ceiling by the sweep and by the sight-line reference
+  R3 (:func:`r3_ceiling_psi1`): an :class:`Examples`.
+- :func:`spacing` runs Algorithm 1 with non-increasing and with constant weights on a few of the
+  study's maps and measures how spread out its sensors are (Section 3.1's "spaced out sensors"):
+  a :class:`Spacing`, judged by :func:`spacing_status`.
 - :func:`snapshot_figure`, :func:`coverage_figure`, :func:`rooftop_figure` draw the matplotlib
   figures (each returns a :class:`matplotlib.figure.Figure` that is not registered with pyplot);
   :func:`view_3d` builds the interactive plotly view.
-- :func:`claim_rows` judges the paper's numbers by :data:`repro.analyses.claims.EXAMPLE_RULE`
-  (and the rooftop claim by its own criterion); :func:`claims` applies it to an :class:`Examples`.
+- :func:`claim_rows` judges the paper's numbers by :data:`repro.analyses.claims.EXAMPLE_RULE`,
+  the order-1 words of Sections 4.1 and 4.2 by :func:`majority_order1_status` and
+  :func:`covered_order1_status`, and the rooftop claim by :func:`rooftop_status`; :func:`claims`
+  applies them to an :class:`Examples` (and :func:`spacing_claim` to a :class:`Spacing`).
 
 Units: map rows and columns are cells; heights are domain units (the map's side is 1, the top of
 the domain is ``top``, 1 by default); coverages are fractions of the free volume V_free unless a
@@ -21,29 +27,35 @@ name ends in ``_pct``.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from repro.analyses.plots import new_figure as _figure
 from repro.analyses import method_label
-from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, fmt
+from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, fmt, seed_ranges
 from repro.engine.objective import ceiling_psi, cell_area, default_weights, free_volume
 from repro.maps.environments import sample_environment, validate_heights
 from repro.base.errors import ReproError
 from repro.placement.problem import Placement, Problem, place
 from repro.analyses.plots import OBSTACLE, draw_buildings_3d, draw_coverage_curves, draw_order, order_at_height, \
     order_vertical_slice
-from repro.engine.viewsheds import viewshed
+from repro.engine.viewsheds import _r3_target, sensor_heights, viewshed
+from repro.analyses.inference import mde_signed_rank, signed_rank, verdict_directional
 
 __all__ = ["PaperExample", "PAPER", "PAPER_TARGET", "METHODS", "REPORT", "ExampleMap", "load_map", "RunAt", "Examples",
            "compute", "coverage_at_count", "slice_row", "hidden_depth", "hidden_fraction", "summary_table",
            "summary_text", "rooftop_text", "snapshot_figure", "snapshots", "coverage_figure", "rooftop_figure",
            "view_3d", "order_of_points", "RunNumbers", "coverage_verdict", "count_verdict", "rooftop_verdict",
            "claim_rows", "claims", "run_view_3d", "rooftop", "percentile_of", "study_values", "PAPER_NUMBERS",
-           "percentile_table", "scale_conflict_text", "facts", "my_numbers"]
+           "percentile_table", "scale_conflict_text", "facts", "my_numbers", "r3_ceiling_psi1", "rooftop_status",
+           "MAJORITY_PCT", "COVERED_PCT", "TOLERANCE_PCT", "majority_order1_status", "covered_order1_status",
+           "ORDER1_CLAIMS", "order1_shares", "SPACING_WEIGHTS", "Spacing", "nearest_neighbour_median", "spacing",
+           "spacing_status", "spacing_frame", "spacing_text", "spacing_figure", "spacing_claim"]
 
 REPORT = "examples.html"
 
@@ -240,8 +252,10 @@ class Examples:
     ``place_seed``; ``runs``: method -> :class:`RunAt`; ``n_candidates`` (street cells);
     ``ceiling``: (k,) order-1..k coverage of every street cell at once (fractions of V_free);
     ``hidden``: (M, N) float64 depth (domain units) of the free space above each column that no
-    street cell sees; ``row``, ``z``: the slice (map row, height in domain units) every snapshot
-    shows; ``seconds``: wall time of both runs."""
+    street cell sees (the sweep); ``hidden_r3``: the same by the sight-line reference R3
+    (:func:`r3_ceiling_psi1`; None: not measured); ``row``, ``z``: the slice (map row, height in
+    domain units) every snapshot shows; ``seconds``: wall time of both runs; ``r3_seconds``: of
+    the R3 ceiling."""
 
     map: ExampleMap
     k: int
@@ -257,11 +271,18 @@ class Examples:
     z: float
     top: float = 1.0
     seconds: float = 0.0
+    hidden_r3: np.ndarray | None = None
+    r3_seconds: float = 0.0
 
     @property
     def hidden_fraction(self) -> float:
         """Fraction of V_free that no street sensor sees (order 1), from :attr:`hidden`."""
         return hidden_fraction(self.hidden, self.map.heights, self.top)
+
+    @property
+    def hidden_fraction_r3(self) -> float | None:
+        """The same by R3, from :attr:`hidden_r3` (None: not measured)."""
+        return None if self.hidden_r3 is None else hidden_fraction(self.hidden_r3, self.map.heights, self.top)
 
 
 def coverage_at_count(problem: Problem, run: Placement, method: str, n: int, eps: float, seed: int) -> Placement:
@@ -294,11 +315,63 @@ def hidden_fraction(depth, heights, top: float = 1.0) -> float:
     return float(cell_area(d.shape) * d.sum() / free_volume(heights, top))
 
 
+@nb.njit(cache=True, parallel=True)
+def _r3_floor(heights, cand, zos, targets, top, out):
+    """For each target column, the lowest height any candidate sees over it by R3, clipped to
+    ``top``; a scan over the candidates stops once one sees the column from its floor."""
+    for j in nb.prange(targets.shape[0]):
+        r1, c1 = targets[j, 0], targets[j, 1]
+        h = heights[r1, c1]
+        best = top
+        for i in range(cand.shape[0]):
+            r0, c0 = cand[i, 0], cand[i, 1]
+            if r0 == r1 and c0 == c1:
+                v = h
+            else:
+                v = _r3_target(heights, r0, c0, zos[i], r1, c1)
+                if v < h:
+                    v = h
+            if v < best:
+                best = v
+            if best <= h:
+                break
+        out[j] = best
+
+
+def r3_ceiling_psi1(heights, candidates, sensor_height=0.0, top: float = 1.0) -> np.ndarray:
+    """The street ceiling's Psi_1 by the sight-line reference R3: over each column, the lowest
+    height (domain units) that any of ``candidates`` sees by R3, min over x of
+    min(max(g_x, heights), top); (M, N) float64.
+
+    Exact, and cheap enough for every street cell of a 128 x 128 map (seconds, not the minutes of
+    a full R3 table): a column that holds a candidate is seen from its floor (R3's own rule,
+    :func:`repro.engine.viewsheds.viewshed` with ``model="r3"``), and the scan over the candidates
+    for any other column stops as soon as one sees it from its floor, so only the columns some
+    of the free space of which stays hidden are scanned whole. ``candidates``: (n, 2) cells;
+    ``sensor_height``: one mount or one per candidate (domain units)."""
+    h = np.ascontiguousarray(np.asarray(heights, dtype=np.float64))
+    cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.int64).reshape(-1, 2))
+    zos = h[cand[:, 0], cand[:, 1]] + sensor_heights(sensor_height, len(cand))
+    out = np.array(h, dtype=np.float64)  # candidate columns: seen from the floor
+    held = np.zeros(h.shape, dtype=bool)
+    held[cand[:, 0], cand[:, 1]] = True
+    targets = np.ascontiguousarray(np.argwhere(~held).astype(np.int64))
+    vals = np.empty(len(targets), dtype=np.float64)
+    if len(targets) and len(cand):
+        _r3_floor(h, cand, zos, targets, float(top), vals)
+    elif len(targets):
+        vals[:] = top
+    out[targets[:, 0], targets[:, 1]] = vals
+    return np.minimum(out, top)
+
+
 def compute(ex_map: ExampleMap, k: int = 3, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
-            place_seed: int = 0, row: int | None = None, z: float = 0.25, top: float = 1.0) -> Examples:
+            place_seed: int = 0, row: int | None = None, z: float = 0.25, top: float = 1.0,
+            r3: bool = True) -> Examples:
     """Both algorithms on ``ex_map`` with street sensors at height 0 (see :class:`Examples`).
     ``row``: the map row of the snapshots' vertical slice (None: :func:`slice_row`); ``z``: the
-    height of their horizontal slice (domain units)."""
+    height of their horizontal slice (domain units); ``r3``: measure the street ceiling by R3
+    too (:func:`r3_ceiling_psi1`, every street cell a sensor)."""
     h = ex_map.heights
     if row is None:
         row = slice_row(h)
@@ -321,9 +394,14 @@ def compute(ex_map: ExampleMap, k: int = 3, eps: float = 0.01, target: float = 0
             if tuple(s) not in r.gs:
                 r.gs[tuple(s)] = viewshed(h, s, pr.sensor_height)
     cpsi = ceiling_psi(h, pr.candidates, 1, top, pr.sensor_height, table=pr.table)
+    hidden_r3, r3_seconds = None, 0.0
+    if r3:
+        t1 = time.perf_counter()
+        hidden_r3 = np.maximum(r3_ceiling_psi1(h, pr.candidates, pr.sensor_height, top) - h, 0.0)
+        r3_seconds = time.perf_counter() - t1
     return Examples(ex_map, int(k), float(eps), float(target), int(max_sensors), int(place_seed), runs,
                     len(pr.candidates), np.asarray(pr.ceiling), hidden_depth(cpsi[0], h), int(row), float(z),
-                    float(top), seconds)
+                    float(top), seconds, hidden_r3, r3_seconds)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -365,11 +443,16 @@ def summary_text(ex: Examples) -> str:
 
 
 def rooftop_text(ex: Examples) -> str:
-    """The rooftop figure's numbers in one Markdown sentence."""
+    """The rooftop figure's numbers in one Markdown sentence (by the sweep, and by R3 when measured)."""
     cols = int(np.count_nonzero(ex.hidden > 0))
-    return (f"{100 * ex.hidden_fraction:.3f}% of the free volume is out of sight of every street cell, above "
-            f"{cols} of {ex.hidden.size} columns (deepest {ex.hidden.max():.3f} domain units); "
-            f"{100 * (1 - ex.ceiling[-1]):.3f}% cannot be seen {ex.k} times from the streets.")
+    out = (f"By the sweep, {100 * ex.hidden_fraction:.3f}% of the free volume is out of sight of every street cell, "
+           f"above {cols} of {ex.hidden.size} columns (deepest {ex.hidden.max():.3f} domain units); "
+           f"{100 * (1 - ex.ceiling[-1]):.3f}% cannot be seen {ex.k} times from the streets.")
+    if ex.hidden_r3 is not None:
+        c3 = int(np.count_nonzero(ex.hidden_r3 > 0))
+        out += (f" By the sight-line reference R3 (every street cell a sensor), "
+                f"{100 * ex.hidden_fraction_r3:.3f}% is, above {c3} columns (deepest {ex.hidden_r3.max():.3f}).")
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -624,15 +707,17 @@ def view_3d(heights, sensors, gs, k: int = 3, top: float = 1.0, label: str = "",
 
 @dataclass(frozen=True)
 class RunNumbers:
-    """What one algorithm's two claims are judged on: ``coverage_early_pct`` (order-k coverage, %,
-    after ``n_early`` sensors), ``needed`` (sensors for 90% order k; None: not reached), and the
-    run's end (``final_pct`` after ``n_sensors``) for the text when it was not reached."""
+    """What one algorithm's claims are judged on: ``coverage_early_pct`` (order-k coverage, %,
+    after ``n_early`` sensors), ``needed`` (sensors for 90% order k; None: not reached), the
+    run's end (``final_pct`` after ``n_sensors``) for the text when it was not reached, and
+    ``order1_early_pct`` (order-1 coverage, %, after ``n_early`` sensors; NaN: not given)."""
 
     n_early: int
     coverage_early_pct: float
     needed: int | None
     final_pct: float
     n_sensors: int
+    order1_early_pct: float = float("nan")
 
 
 def coverage_verdict(coverage_pct: float, paper_pct: float) -> str:
@@ -645,9 +730,70 @@ def count_verdict(needed: int | None, paper_n: int) -> str:
     return example_status(needed, paper_n, "count")
 
 
-def rooftop_verdict(hidden_fraction: float) -> str:
-    """The rooftop claim's criterion: some free volume (> 0) that no street sensor sees."""
-    return "reproduced" if hidden_fraction > 0 else "not reproduced"
+def rooftop_status(sweep_unseen: float, r3_unseen: float) -> str:
+    """The rooftop claim's rule (its plan): some free volume that no street sensor sees, by both
+    visibility models. ``sweep_unseen``, ``r3_unseen``: the unseen fraction of V_free, every
+    street cell a sensor, by the sweep and by R3. 'reproduced' when both are > 0, 'not
+    reproduced' when both are 0 (every street cell together sees everything), 'inconclusive'
+    when the two models disagree."""
+    a, b = float(sweep_unseen) > 0, float(r3_unseen) > 0
+    if a and b:
+        return "reproduced"
+    if not a and not b:
+        return "not reproduced"
+    return "inconclusive"
+
+
+#: Section 4.1's "the majority of the free space ... is already observed": order-1 coverage above this (%).
+MAJORITY_PCT = 50.0
+#: Section 4.2's "the map has already been covered with order 1 visibility": order-1 coverage of at
+#: least this (%), the paper's own target for "covered" (90%), fixed in the plan before any run.
+COVERED_PCT = 90.0
+#: The examples' tolerance for a coverage read off one map (:data:`EXAMPLE_RULE`), percentage points.
+TOLERANCE_PCT = 10.0
+
+
+def majority_order1_status(order1_pct: float, order3_pct: float) -> str:
+    """Section 4.1's words at 10 sensors ("the majority of the free space ... is already observed.
+    However, only with order 1 visibility"), on order-1 and order-3 coverage (% of V_free):
+    'reproduced' when order 1 is above :data:`MAJORITY_PCT` and order 3 is not; 'differs' when
+    order 1 is above it and order 3 too (observed, but not only with order 1), or when order 1
+    falls short of it by at most :data:`TOLERANCE_PCT` points; 'not reproduced' when it falls
+    short by more."""
+    o1, o3 = float(order1_pct), float(order3_pct)
+    if o1 > MAJORITY_PCT:
+        return "reproduced" if o3 <= MAJORITY_PCT else "differs"
+    return "differs" if o1 > MAJORITY_PCT - TOLERANCE_PCT else "not reproduced"
+
+
+def covered_order1_status(order1_pct: float) -> str:
+    """Section 4.2's "already covered with order 1 visibility" at 9 sensors, on order-1 coverage
+    (% of V_free): 'reproduced' at :data:`COVERED_PCT` or more, 'differs' within
+    :data:`TOLERANCE_PCT` points below it, 'not reproduced' further below."""
+    o1 = float(order1_pct)
+    if o1 >= COVERED_PCT:
+        return "reproduced"
+    return "differs" if o1 >= COVERED_PCT - TOLERANCE_PCT else "not reproduced"
+
+
+#: The order-1 claims: id -> (method, snapshot count, what is judged, the study maps' criterion).
+ORDER1_CLAIMS = {
+    "example-alg1-10-order1": ("lazy", 10, f"order-1 coverage > {MAJORITY_PCT:g}%",
+                               lambda v: v > MAJORITY_PCT),
+    "example-alg2-9-order1": ("parallel", 9, f"order-1 coverage >= {COVERED_PCT:g}%",
+                              lambda v: v >= COVERED_PCT),
+}
+
+
+def order1_shares(summary, traces, max_sensors: int) -> dict:
+    """Over the study's maps (street sensors, placement seed 0), how many satisfy each order-1
+    claim's criterion at its snapshot count (:data:`ORDER1_CLAIMS`): claim id -> (maps that do,
+    maps). Maps without any building are counted as they are (covered from the first sensor)."""
+    out = {}
+    for cid, (method, n, _, ok) in ORDER1_CLAIMS.items():
+        cov, _ = study_values(summary, traces, method, n, max_sensors, order=1)
+        out[cid] = (int(sum(bool(ok(v)) for v in cov)), int(cov.size))
+    return out
 
 
 def _early(p: PaperExample, nb: RunNumbers) -> tuple[str, str, str, str]:
@@ -667,12 +813,16 @@ def _target(p: PaperExample, nb: RunNumbers) -> tuple[str, str, str, str]:
 
 
 def claim_rows(numbers: dict, hidden_fraction: float, maps: str, size: tuple[int, int],
-               percentiles=None) -> list[dict]:
-    """The report's five claim rows: for Algorithm 1 (``numbers["lazy"]``, a :class:`RunNumbers`)
-    and Algorithm 2 (``numbers["parallel"]``) the snapshot coverage and the count for 90%, by
-    :data:`EXAMPLE_RULE`; and the rooftop claim from ``hidden_fraction`` (of V_free). ``maps``
-    (source and seed) and ``size`` (M, N) go in the rows; ``percentiles`` (:func:`percentile_table`)
-    adds to each example row where the paper's value and this map's fall among the study's maps."""
+               percentiles=None, hidden_r3: float | None = None, shares: dict | None = None) -> list[dict]:
+    """The report's claim rows off the one map, in the registry's order: for Algorithm 1
+    (``numbers["lazy"]``, a :class:`RunNumbers`) and Algorithm 2 (``numbers["parallel"]``) the
+    snapshot coverage and the count for 90%, by :data:`EXAMPLE_RULE`; the order-1 words at the
+    snapshots (:func:`majority_order1_status`, :func:`covered_order1_status`); and the rooftop
+    claim from ``hidden_fraction`` (of V_free, the sweep) and ``hidden_r3`` (R3; None: not
+    measured, the row is 'not yet'). ``maps`` (source and seed) and ``size`` (M, N) go in the rows;
+    ``percentiles`` (:func:`percentile_table`) adds to each example row where the paper's value
+    and this map's fall among the study's maps, ``shares`` (:func:`order1_shares`) to each order-1
+    row how many of the study's maps satisfy it."""
     note = f"one {size[0]} x {size[1]} map ({maps}); the paper's map is another. Rule: {EXAMPLE_RULE}"
     a1, a2 = numbers["lazy"], numbers["parallel"]
     p1, p2 = PAPER["lazy"], PAPER["parallel"]
@@ -690,11 +840,45 @@ def claim_rows(numbers: dict, hidden_fraction: float, maps: str, size: tuple[int
         claim("example-alg1-90", *_target(p1, a1), REPORT, note_of("example-alg1-90"), maps=maps),
         claim("example-alg2-9", *_early(p2, a2), REPORT, note_of("example-alg2-9"), maps=maps),
         claim("example-alg2-90", *_target(p2, a2), REPORT, note_of("example-alg2-90"), maps=maps),
-        claim("rooftop", "Urban environment. The red area is impossible to observe from the ground.",
-              "some free space unseen from the streets", f"{fmt(100 * hidden_fraction, 3)}% of the free volume unseen",
-              rooftop_verdict(hidden_fraction), REPORT,
-              f"one {size[0]} x {size[1]} map ({maps}); criterion: unseen volume > 0", maps=maps),
+        _order1_row("example-alg1-10-order1", a1, "with 10 sensors, the majority of the free space in the slice is "
+                    "already observed. However, only with order 1 visibility.", "order 1 > 50% (order 3 not)",
+                    majority_order1_status(a1.order1_early_pct, a1.coverage_early_pct), maps, size, shares),
+        _order1_row("example-alg2-9-order1", a2, "after 9 sensors, i.e., 3 from each separate run ... the map has "
+                    "already been covered with order 1 visibility", f"order 1 >= {COVERED_PCT:g}% (covered)",
+                    covered_order1_status(a2.order1_early_pct), maps, size, shares),
+        _rooftop_row(hidden_fraction, hidden_r3, maps, size),
     ]
+
+
+def _order1_row(cid: str, nb_: RunNumbers, words: str, paper: str, status: str, maps: str, size, shares) -> dict:
+    """One order-1 claim row (its note: the criterion, and the study maps' share when given)."""
+    method, n, what, _ = ORDER1_CLAIMS[cid]
+    got = (f"order 1 {fmt(nb_.order1_early_pct, 1)}%, order 3 {fmt(nb_.coverage_early_pct, 1)}% at {nb_.n_early}"
+           + (f" (saturated before {n})" if nb_.n_early < n else ""))
+    note = (f"one {size[0]} x {size[1]} map ({maps}), the whole free volume (the paper reads a slice); criterion "
+            f"{what} at {n} sensors" + (", order 3 not" if cid == "example-alg1-10-order1" else "") +
+            f"; up to {TOLERANCE_PCT:g} points short of it differs (the examples' tolerance)")
+    if shares and cid in shares:
+        k, m = shares[cid]
+        note += f". Over the study's {m} maps: {k} ({fmt(100 * k / m, 0) if m else 'n/a'}%) satisfy it"
+    return claim(cid, words, paper, got, status, REPORT, note, maps=maps)
+
+
+def _rooftop_row(sweep_unseen: float, r3_unseen: float | None, maps: str, size) -> dict:
+    """The rooftop row: both visibility models, every street cell a sensor."""
+    note = (f"one {size[0]} x {size[1]} map ({maps}), every street cell a sensor; criterion: unseen volume > 0 by "
+            "both the sweep and the sight-line reference R3 (they disagree: inconclusive)")
+    got = f"sweep: {fmt(100 * sweep_unseen, 3)}% of the free volume unseen"
+    if r3_unseen is None:
+        return claim("rooftop", _ROOFTOP_WORDS, "some free space unseen from the streets",
+                     got + "; R3 not measured", "not yet", REPORT, note, maps=maps)
+    return claim("rooftop", _ROOFTOP_WORDS, "some free space unseen from the streets",
+                 got + f"; R3: {fmt(100 * r3_unseen, 3)}%", rooftop_status(sweep_unseen, r3_unseen), REPORT, note,
+                 maps=maps)
+
+
+_ROOFTOP_WORDS = "Urban environment. The red area is impossible to observe from the ground."
+
 
 
 def percentile_of(value: float, values) -> float:
@@ -706,11 +890,12 @@ def percentile_of(value: float, values) -> float:
     return float(100.0 * ((v < value).sum() + 0.5 * (v == value).sum()) / v.size)
 
 
-def study_values(summary, traces, method: str, n_early: int, max_sensors: int, threshold: float = PAPER_TARGET):
-    """Per map of a study (street sensors, placement seed 0, ``method``): order-3 coverage (%) after
-    ``n_early`` sensors (the run's last value when it stopped sooner, at the target) and the sensors
-    for ``threshold`` (``max_sensors + 1`` when not reached). Returns (coverage, counts), float64
-    arrays over the maps the method ran on, in map order."""
+def study_values(summary, traces, method: str, n_early: int, max_sensors: int, threshold: float = PAPER_TARGET,
+                 order: int = 3):
+    """Per map of a study (street sensors, placement seed 0, ``method``): order-``order`` coverage
+    (%) after ``n_early`` sensors (the run's last value when it stopped sooner, at the target) and
+    the sensors for ``threshold`` order 3 (``max_sensors + 1`` when not reached). Returns
+    (coverage, counts), float64 arrays over the maps the method ran on, in map order."""
     import pandas as pd
 
     col = f"n{round(100 * threshold)}"
@@ -718,7 +903,7 @@ def study_values(summary, traces, method: str, n_early: int, max_sensors: int, t
     s = s.sort_values("map")
     counts = s[col].astype("Float64").fillna(float(max_sensors + 1)).to_numpy(np.float64)
     t = traces[(traces["method"] == method) & (traces["where"] == "street") & (traces["seed"] == 0)]
-    t = t[t["step"] <= n_early].sort_values(["map", "step"]).groupby("map")["order3"].last()
+    t = t[t["step"] <= n_early].sort_values(["map", "step"]).groupby("map")[f"order{int(order)}"].last()
     cov = 100.0 * t.reindex(s["map"].to_numpy()).astype(float).fillna(0.0).to_numpy(np.float64)
     return cov, counts
 
@@ -779,7 +964,8 @@ def scale_conflict_text(table) -> str:
 
 def _numbers(r: RunAt) -> RunNumbers:
     fin = 100 * float(r.run.coverage[-1][-1]) if r.run.n_sensors else 0.0
-    return RunNumbers(r.n_early, 100 * r.coverage_early, r.needed(PAPER_TARGET), fin, r.run.n_sensors)
+    o1 = 100 * float(r.early.coverage[r.n_early - 1][0]) if r.n_early else 0.0
+    return RunNumbers(r.n_early, 100 * r.coverage_early, r.needed(PAPER_TARGET), fin, r.run.n_sensors, o1)
 
 
 def facts(ex_map: ExampleMap) -> dict:
@@ -800,14 +986,22 @@ def my_numbers(ex: Examples) -> dict:
     return out
 
 
-def claims(ex: Examples, percentiles=None) -> list[dict]:
-    """:func:`claim_rows` of ``ex`` (with ``percentiles``, :func:`percentile_table`, in the notes).
-    A run whose target is below :data:`PAPER_TARGET` cannot judge the counts for 90%: it is a
-    ValueError."""
+def claims(ex: Examples, percentiles=None, shares: dict | None = None, spacing_result=None,
+           plan: dict | None = None) -> list[dict]:
+    """:func:`claim_rows` of ``ex`` (with ``percentiles``, :func:`percentile_table`, and ``shares``,
+    :func:`order1_shares`, in the notes), and with ``spacing_result`` (a :class:`Spacing`) the
+    spaced-out row judged with ``plan`` (the profile's plan values, :func:`spacing_claim`), in
+    the registry's order. A run whose target is below :data:`PAPER_TARGET` cannot judge the counts
+    for 90%: it is a ValueError."""
     if ex.target < PAPER_TARGET:
         raise ValueError(f"the paper's counts are for {PAPER_TARGET:.0%}; the runs stopped at {ex.target:.0%}")
-    return claim_rows({m: _numbers(r) for m, r in ex.runs.items()}, ex.hidden_fraction, ex.map.short(),
-                      ex.map.shape, percentiles)
+    rows = claim_rows({m: _numbers(r) for m, r in ex.runs.items()}, ex.hidden_fraction, ex.map.short(),
+                      ex.map.shape, percentiles, ex.hidden_fraction_r3, shares)
+    if spacing_result is not None:
+        if plan is None:
+            raise ValueError("the spaced-out row is judged by the plan's values: pass plan")
+        rows.append(spacing_claim(spacing_result, plan))
+    return rows
 
 
 # ---------------------------------------------------------------------------------------------
@@ -824,3 +1018,183 @@ def run_view_3d(ex: Examples, method: str = "lazy"):
 def rooftop(ex: Examples):
     """:func:`rooftop_figure` of ``ex``'s street ceiling."""
     return rooftop_figure(ex.map.heights, ex.hidden, 100 * ex.hidden_fraction, ex.top)
+
+
+# ---------------------------------------------------------------------------------------------
+# Section 3.1: non-increasing weights give spaced-out sensors
+# ---------------------------------------------------------------------------------------------
+
+#: The weightings compared: the default non-increasing (1, 1/2, 1/4) against constant (1, 1, 1),
+#: both non-increasing in the weak sense, so lazy evaluation stays exact for both.
+SPACING_WEIGHTS = {"non-increasing": (1.0, 0.5, 0.25), "constant": (1.0, 1.0, 1.0)}
+
+
+@dataclass
+class Spacing:
+    """Algorithm 1 with each of :data:`SPACING_WEIGHTS` on a few of the study's maps.
+
+    Attributes
+    ----------
+    table : DataFrame, one row per map used (index ``map``, the study's index): ``map_seed``,
+        ``building_fraction``, ``nn non-increasing`` and ``nn constant`` (the median over a
+        run's sensors of the distance to the nearest other sensor, cells, between cell centres),
+        ``ratio`` (non-increasing / constant) and ``log ratio``
+    excluded : dict, map index -> why it was left out (no building; a run that placed fewer
+        than ``n_sensors``)
+    n_sensors, eps, place_seed, k : the runs' parameters; ``maps``: the study maps' line
+    seconds : wall time of the runs
+    """
+
+    table: object
+    excluded: dict
+    n_sensors: int
+    eps: float
+    place_seed: int
+    k: int
+    maps: str
+    seconds: float = 0.0
+
+    @property
+    def n_maps(self) -> int:
+        return int(len(self.table))
+
+
+def nearest_neighbour_median(sensors) -> float:
+    """The median over ``sensors`` ((n, 2) cells, n >= 2) of the Euclidean distance from each to
+    the nearest other one, in cells (between cell centres)."""
+    s = np.asarray(sensors, dtype=np.float64).reshape(-1, 2)
+    if len(s) < 2:
+        raise ValueError(f"a nearest-neighbour distance needs at least 2 sensors, got {len(s)}")
+    d = np.sqrt(((s[:, None, :] - s[None, :, :]) ** 2).sum(-1))
+    np.fill_diagonal(d, np.inf)
+    return float(np.median(d.min(axis=1)))
+
+
+def spacing(maps, n_maps: int, n_sensors: int, eps: float = 0.01, place_seed: int = 0, k: int = 3,
+            maps_text: str = "") -> Spacing:
+    """Algorithm 1 (lazy greedy, ``eps``, seed ``place_seed``, street sensors, target 1) to
+    ``n_sensors`` sensors with each of :data:`SPACING_WEIGHTS` on the first ``n_maps`` maps of
+    ``maps`` (a :class:`repro.analyses.study.MapSet`) that have a building, and the median
+    nearest-neighbour distance of each run's sensors (:func:`nearest_neighbour_median`).
+    ``maps_text``: the row's maps (default: source, the seeds used, size and scale).
+
+    A map where either run saturates before ``n_sensors`` is left out (its counts would differ,
+    and fewer sensors stand further apart), and so is a map without any building (every method
+    places k sensors there); both are in :attr:`Spacing.excluded`. The table of g is built once
+    per map and shared by both weightings (it does not depend on them)."""
+    import pandas as pd
+
+    if int(n_sensors) < 2:
+        raise ReproError(f"spaced-out sensors need at least 2 sensors a run, got {n_sensors!r}")
+    t0 = time.perf_counter()
+    rows, excluded = [], {}
+    for i in range(len(maps.heights)):
+        if len(rows) >= int(n_maps):
+            break
+        if not maps.building_fraction[i] > 0:
+            excluded[i] = "no building"
+            continue
+        try:
+            pr = Problem.build(maps.heights[i], k)
+        except ReproError as err:  # a map without a street cell
+            excluded[i] = str(err)
+            continue
+        nn = {}
+        for name, w in SPACING_WEIGHTS.items():
+            pw = dataclasses.replace(pr, weights=np.asarray(w[:k], dtype=np.float64))
+            r = place(pw, "lazy", eps=eps, target=1.0, max_sensors=int(n_sensors), seed=place_seed)
+            if r.n_sensors < int(n_sensors):
+                excluded[i] = f"{name} weights saturated at {r.n_sensors} sensors"
+                break
+            nn[name] = nearest_neighbour_median(r.sensors)
+        if len(nn) == len(SPACING_WEIGHTS):
+            ratio = nn["non-increasing"] / nn["constant"]
+            rows.append({"map": i, "map_seed": int(maps.seeds[i]),
+                         "building_fraction": float(maps.building_fraction[i]),
+                         "nn non-increasing": nn["non-increasing"], "nn constant": nn["constant"],
+                         "ratio": ratio, "log ratio": float(np.log(ratio))})
+    table = pd.DataFrame(rows, columns=["map", "map_seed", "building_fraction", "nn non-increasing", "nn constant",
+                                        "ratio", "log ratio"]).set_index("map")
+    if not maps_text:
+        scale = f" at {maps.crop_px / maps.size:g} m per cell" if getattr(maps, "crop_px", None) else ""
+        maps_text = (f"{str(getattr(maps, 'source', 'synthetic')).partition(':')[0]}, seeds "
+                     f"{seed_ranges(table['map_seed'])} ({len(table)} study maps, {maps.size}^2{scale})")
+    return Spacing(table, excluded, int(n_sensors), float(eps), int(place_seed), int(k), maps_text,
+                   time.perf_counter() - t0)
+
+
+def spacing_status(log_ratios, spacing_ratio: float, alpha: float, min_untied: int) -> str:
+    """The spaced-out claim's rule (its plan): a one-sided Wilcoxon signed-rank test of the per-map
+    log ratio (non-increasing over constant weights' median nearest-neighbour distance) against
+    log(``spacing_ratio``), by :func:`repro.analyses.inference.verdict_directional`: 'inconclusive'
+    with fewer than ``min_untied`` untied maps; 'reproduced' when the test that the ratio is above
+    the bar rejects at ``alpha``; 'not reproduced' otherwise (the test the other way rejects, or
+    neither does with enough maps to see it)."""
+    d = np.asarray(log_ratios, dtype=np.float64) - np.log(float(spacing_ratio))
+    up, down = signed_rank(d, "greater"), signed_rank(d, "less")
+    return verdict_directional(up["p"], down["p"], up["untied"], float(alpha), int(min_untied))
+
+
+def _spacing_test(sp: Spacing, plan: dict) -> dict:
+    d = sp.table["log ratio"].to_numpy(np.float64) - np.log(float(plan["spacing_ratio"]))
+    up = signed_rank(d, "greater")
+    return {"p": up["p"], "untied": up["untied"], "above": up["positive"],
+            "median ratio": float(np.median(sp.table["ratio"])) if len(sp.table) else float("nan"),
+            "mde": mde_signed_rank(up["untied"], float(plan["alpha"]), sided="one")}
+
+
+def spacing_frame(sp: Spacing):
+    """The per-map table for the report, distances in cells (rounded)."""
+    return sp.table.round({"building_fraction": 3, "nn non-increasing": 2, "nn constant": 2, "ratio": 2,
+                           "log ratio": 3})
+
+
+def spacing_text(sp: Spacing, plan: dict) -> str:
+    """The measurement and its test in one Markdown paragraph."""
+    t = _spacing_test(sp, plan)
+    ex = "; ".join(f"map {m}: {why}" for m, why in sp.excluded.items()) or "none"
+    return (f"Algorithm 1 (ε = {sp.eps:g}, seed {sp.place_seed}) to {sp.n_sensors} street sensors on {sp.n_maps} of "
+            f"the study's maps, with weights (1, 1/2, 1/4) and (1, 1, 1). Median over maps of the ratio of the median "
+            f"nearest-neighbour distances, non-increasing over constant: {t['median ratio']:.2f} (bar "
+            f"{float(plan['spacing_ratio']):g}); above the bar on {t['above']} of {t['untied']} untied maps, one-sided "
+            f"signed-rank p = {t['p']:.3g} (alpha {plan['alpha']}; the smallest shift it sees with 80% power: "
+            + (f"{t['mde']:.2f} standard deviations of the log ratio" if np.isfinite(t["mde"]) else
+               "none, too few untied maps to reach alpha") + f"). Left out: {ex}.")
+
+
+def spacing_figure(sp: Spacing):
+    """Each map's median nearest-neighbour distance with constant weights (x) against with
+    non-increasing weights (y), cells; above the diagonal is more spread out with non-increasing
+    weights. Returns a Figure with one axes."""
+    fig = _figure(figsize=(5.6, 5.0))
+    ax = fig.subplots()
+    t = sp.table
+    hi = max([1.0] + list(t["nn constant"]) + list(t["nn non-increasing"])) * 1.1
+    ax.plot([0, hi], [0, hi], "k:", lw=0.8, label="equal spacing")
+    ax.scatter(t["nn constant"], t["nn non-increasing"], s=22, label=f"one map ({sp.n_sensors} sensors a run)")
+    ax.set_xlim(0, hi)
+    ax.set_ylim(0, hi)
+    ax.set_aspect("equal")
+    ax.set_xlabel("median nearest-neighbour distance, weights (1, 1, 1) (cells)")
+    ax.set_ylabel("median nearest-neighbour distance, weights (1, 1/2, 1/4) (cells)")
+    ax.set_title(f"Algorithm 1's sensors on {sp.n_maps} study maps", fontsize=10)
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def spacing_claim(sp: Spacing, plan: dict) -> dict:
+    """The spaced-out claim row, judged by :func:`spacing_status` with the profile's ``plan``
+    values (``alpha``, ``min_untied``, ``spacing_ratio``)."""
+    t = _spacing_test(sp, plan)
+    status = spacing_status(log_ratios=sp.table["log ratio"].to_numpy(np.float64),
+                            spacing_ratio=plan["spacing_ratio"], alpha=plan["alpha"], min_untied=plan["min_untied"])
+    got = (f"median ratio {fmt(t['median ratio'], 2)} (non-increasing / constant weights' median nearest-neighbour "
+           f"distance); above {float(plan['spacing_ratio']):g} on {t['above']} of {t['untied']} untied maps, "
+           f"one-sided signed-rank p = {t['p']:.2g}")
+    note = (f"Algorithm 1 to {sp.n_sensors} street sensors with each weighting on {sp.n_maps} study maps; "
+            f"{len(sp.excluded)} maps left out before them (no building, or a run saturated)")
+    if t["untied"] < int(plan["min_untied"]):
+        note += f"; fewer than {plan['min_untied']} untied maps: the test cannot reach alpha"
+    return claim("spaced-out", "the condition w_{i+1} <= w_i incentivizes the algorithm to produce spaced out "
+                 "sensors", "non-increasing weights spread the sensors out", got, status, REPORT, note,
+                 maps=sp.maps or None)

@@ -6,7 +6,10 @@ principal value analysis of D_+, and the sorted variances of the projections are
 11,000-th component (of D_+'s 24,697) on; D_+ is "significantly fuller" than D_0. This module
 runs that analysis on a profile's datasets (:mod:`repro.learned.spectrum` holds the kernels), in three
 views (:data:`PAPER_VIEW`, :data:`HELD_VIEW`, :data:`LABELS_VIEW`), draws its figures, sets its
-results beside the networks' and decides the claim ``geometry``.
+results beside the networks' and decides the claim ``geometry`` on the held-out view
+(:data:`JUDGED_VIEW`, :func:`geometry_status`): the paper's view projects D_+'s own samples, which
+favours the dataset with samples outside the frame, so it is shown, with the labels view, as
+descriptive only.
 
 A sample is a network input (heights, Psi_1, Psi_2, Psi_3: float32, domain units) flattened to
 ``4 * M * N`` numbers, or its labels (G_3, V_1, V_2, V_3: domain volume units) in the labels view.
@@ -25,7 +28,7 @@ import pandas as pd
 from repro.analyses.claims import seed_ranges as _ranges
 from repro.analyses.plots import new_figure as _figure
 from repro.learned import spectrum as geo
-from repro.analyses.claims import claim, scale_verdict
+from repro.analyses.claims import HALF_SCALE, claim, scale_verdict
 from repro.learned.data import PAPER_SIZES
 from repro.analyses import batches as study
 from repro.learned.data import load_manifest, sample_refs
@@ -33,9 +36,10 @@ from repro.learned.pipeline import tiny_pipeline
 
 __all__ = ["DATASETS", "LABELS", "TEX", "PAPER_VIEW", "HELD_VIEW", "LABELS_VIEW", "PAPER_SIDE", "CLAIM_TEXT",
            "Datasets", "View", "Geometry", "load_datasets", "maps_note", "maps_short", "scale_ratios", "datasets_text",
+           "JUDGED_VIEW", "MIN_DRAWN",
            "draw", "analyse_view", "analyse", "timings_text", "paper_scale_cost", "paper_scale_text", "fullness_table",
            "fuller_than", "network_histories", "greedy_runs", "network_table", "explanation", "explanation_of",
-           "geometry_status", "claims", "spectra_figure", "fullness_figure"]
+           "geometry_status", "status_inputs", "claims", "spectra_figure", "fullness_figure"]
 
 DATASETS = ("d0", "deps", "dplus")
 #: Dataset names in tables.
@@ -46,6 +50,11 @@ TEX = {"d0": r"$D_0$", "deps": r"$D_\varepsilon$", "dplus": r"$D_+$"}
 PAPER_VIEW = "inputs, paper (frame = all of D_+)"
 HELD_VIEW = "inputs, held out (frame = half of D_+)"
 LABELS_VIEW = "labels, paper (frame = all of D_+)"
+#: The view the claim is judged on: every dataset's samples from outside the frame (the analysis
+#: plan's ``geometry`` entry); the others are descriptive.
+JUDGED_VIEW = HELD_VIEW
+#: Fewest samples per dataset the judged view needs: a variance (and its bootstrap) needs two.
+MIN_DRAWN = 2
 PAPER_SIDE = 128  #: the paper's maps: 128 x 128 cells
 
 CLAIM_TEXT = "Notice that the distribution of D_+ is significantly fuller than D_0."
@@ -310,12 +319,19 @@ def fuller_than(view: View, a: str = "dplus", b: str = "d0") -> tuple[bool, bool
 
 
 def network_histories(model_paths: dict | None) -> dict:
-    """name -> the training history (list of per-epoch dicts) of each network in ``model_paths``."""
+    """name -> the training history (list of per-epoch dicts) of each network in ``model_paths``, up
+    to the epoch whose weights the model holds: its last, or with early stopping (the workflow's
+    ``surrogate_full``) its best (``early_stopping.best_epoch``)."""
     if not model_paths:
         return {}
     from repro.learned.train import load_model
 
-    return {k: load_model(v, "cpu").meta["history"] for k, v in model_paths.items()}
+    out = {}
+    for k, v in model_paths.items():
+        meta = load_model(v, "cpu").meta
+        best = (meta.get("early_stopping") or {}).get("best_epoch")
+        out[k] = [r for r in meta["history"] if best is None or r["epoch"] <= best]
+    return out
 
 
 def greedy_runs(summary_paths) -> pd.DataFrame:
@@ -328,15 +344,16 @@ def greedy_runs(summary_paths) -> pd.DataFrame:
 
 
 def network_table(g: Geometry, histories: dict, summary: pd.DataFrame, max_sensors: int) -> pd.DataFrame:
-    """Per network (rows D_0, D_eps, D_+ as present in ``histories``): the paper view's effective
-    rank and tail energy, the last epoch's validation loss, argmax-in-choice-set and gain ratio,
-    and, when ``summary`` has its runs, the median sensors for 90% order 3 of Algorithm 1 with that
-    network (a run that never gets there counts ``max_sensors + 1``)."""
-    pv = g.views[PAPER_VIEW].stats
+    """Per network (rows D_0, D_eps, D_+ as present in ``histories``): the judged (held-out) view's
+    effective rank and tail energy, the last epoch's validation loss, argmax-in-choice-set and gain
+    ratio, and, when ``summary`` has its runs, the median sensors for 90% order 3 of Algorithm 1 with
+    that network (a run that never gets there counts ``max_sensors + 1``)."""
+    pv = g.views[JUDGED_VIEW].stats
     side = {}
     for k, hist in histories.items():
         last = hist[-1]
-        row = {"effective rank (paper view)": pv[k]["effective_rank"], "tail energy (paper view)": pv[k]["tail_energy"],
+        row = {"effective rank (held-out view)": pv[k]["effective_rank"],
+               "tail energy (held-out view)": pv[k]["tail_energy"],
                "validation loss": last["val_loss"], "val. argmax in choice set": last["val_argmax_in_set_G"],
                "val. gain ratio": last["val_gain_ratio_G"]}
         if len(summary):
@@ -367,8 +384,8 @@ def _dplus_better(side: pd.DataFrame) -> bool | None:
 
 
 def explanation_of(g: Geometry, side: pd.DataFrame) -> str:
-    """:func:`explanation` for this analysis and this network table."""
-    return explanation(fuller_than(g.views[PAPER_VIEW])[1], _dplus_better(side))
+    """:func:`explanation` for this analysis (its judged, held-out view) and this network table."""
+    return explanation(fuller_than(g.views[JUDGED_VIEW])[1], _dplus_better(side))
 
 
 
@@ -377,42 +394,71 @@ def explanation_of(g: Geometry, side: pd.DataFrame) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def geometry_status(fuller_tail: bool, fuller_rank: bool, ratio: float, less_tail: bool = False,
-                    less_rank: bool = False) -> str:
-    """The claim's status (:func:`repro.analyses.claims.scale_verdict`, paper view): 'reproduced'
-    when D_+ is fuller on both measures (its intervals above D_0's); contrary when D_+ is less full
-    on one (its interval below D_0's: ``less_*``) and fuller on neither: 'not reproduced', or
-    'contrary at reduced scale' when D_+ has below half the paper's samples (``ratio``); intervals
-    that overlap decide nothing: 'not reproduced' at the paper's scale, 'inconclusive' below half."""
-    favourable = fuller_tail and fuller_rank
-    contrary = (less_tail or less_rank) and not (fuller_tail or fuller_rank)
-    return scale_verdict(favourable, contrary, ratio)
+def _above(a, b) -> bool:
+    """Interval ``a`` (lo, hi) lies entirely above interval ``b``."""
+    return float(a[0]) > float(b[1])
+
+
+def geometry_status(*, dplus_tail, d0_tail, dplus_rank, d0_rank, ratio: float, drawn: int) -> str:
+    """The claim's status (the plan's rule; :func:`repro.analyses.claims.scale_verdict`), from the
+    judged (held-out) view's 95% bootstrap intervals (lo, hi) of D_+'s and D_0's tail energy
+    (``dplus_tail``, ``d0_tail``) and effective rank (``dplus_rank``, ``d0_rank``), D_+'s share of the
+    paper's samples (``ratio``) and the fewest samples drawn per dataset (``drawn``).
+
+    'inconclusive' when fewer than :data:`MIN_DRAWN` were drawn (a check before the verdict);
+    favourable when D_+'s interval lies above D_0's on both measures: 'reproduced', or 'reproduced
+    at reduced scale' below half the paper's samples; contrary when D_+'s lies below D_0's on one
+    (or both) and above on neither: 'not reproduced', or 'contrary at reduced scale' below half;
+    intervals that overlap (or one above, one below) decide nothing: 'not reproduced' at half the
+    paper's scale or more (the effect did not show), 'inconclusive' below half."""
+    if int(drawn) < MIN_DRAWN:
+        return "inconclusive"
+    up = (_above(dplus_tail, d0_tail), _above(dplus_rank, d0_rank))
+    down = (_above(d0_tail, dplus_tail), _above(d0_rank, dplus_rank))
+    return scale_verdict(all(up), any(down) and not any(up), ratio)
+
+
+def status_inputs(g: Geometry) -> dict:
+    """The keyword arguments of :func:`geometry_status` for this analysis (its judged view)."""
+    v = g.views[JUDGED_VIEW].stats
+    return {"dplus_tail": tuple(v["dplus"]["tail_energy_ci"]), "d0_tail": tuple(v["d0"]["tail_energy_ci"]),
+            "dplus_rank": tuple(v["dplus"]["effective_rank_ci"]), "d0_rank": tuple(v["d0"]["effective_rank_ci"]),
+            "ratio": scale_ratios(g.sizes, g.shape)["dplus"], "drawn": min(v[k]["X"] for k in ("dplus", "d0"))}
+
+
+def _view_words(v: View) -> str:
+    """One view's D_+ against D_0, both measures with their intervals."""
+    st = v.stats
+    ci = lambda r, key, f: "[" + ", ".join(format(x, f) for x in r[key]) + "]"  # noqa: E731
+    return (f"effective rank D_+ {st['dplus']['effective_rank']:.1f} {ci(st['dplus'], 'effective_rank_ci', '.1f')} vs "
+            f"D_0 {st['d0']['effective_rank']:.1f} {ci(st['d0'], 'effective_rank_ci', '.1f')}, tail energy D_+ "
+            f"{st['dplus']['tail_energy']:.3g} {ci(st['dplus'], 'tail_energy_ci', '.3g')} vs D_0 "
+            f"{st['d0']['tail_energy']:.3g} {ci(st['d0'], 'tail_energy_ci', '.3g')}")
 
 
 def claims(g: Geometry, side: pd.DataFrame, maps: str | None = None) -> list[dict]:
-    """The report's claim rows (``geometry``), from the analysis and the network table; ``maps``:
-    the datasets' maps (:func:`maps_short`; None: the analysis's registered default)."""
-    pv, hv = g.views[PAPER_VIEW].stats, g.views[HELD_VIEW].stats
-    f_tail, f_rank = fuller_than(g.views[PAPER_VIEW])
-    l_tail, l_rank = fuller_than(g.views[PAPER_VIEW], "d0", "dplus")
+    """The report's claim rows (``geometry``), judged on the held-out view (:data:`JUDGED_VIEW`),
+    the paper's view beside it as descriptive; ``maps``: the datasets' maps (:func:`maps_short`;
+    None: the analysis's registered default)."""
+    args = status_inputs(g)
+    status = geometry_status(**args)
     ratios = scale_ratios(g.sizes, g.shape)
-    ratio = ratios["dplus"]
-    status = geometry_status(f_tail, f_rank, ratio, l_tail, l_rank)
+    ratio = args["ratio"]
     M, N = g.shape
-    nx = min(pv[k]["X"] for k in pv)
-    ci = lambda r, key: f"[{r[key][0]:.1f}, {r[key][1]:.1f}]"  # noqa: E731
-    reproduced = (
-        f"effective rank D_+ {pv['dplus']['effective_rank']:.1f} vs D_0 {pv['d0']['effective_rank']:.1f} (95% CI "
-        f"{ci(pv['dplus'], 'effective_rank_ci')} vs {ci(pv['d0'], 'effective_rank_ci')}); tail energy beyond "
-        f"{100 * g.fraction:.1f}% of the rank {pv['dplus']['tail_energy']:.3g} vs {pv['d0']['tail_energy']:.3g}; held-out "
-        f"frame: effective rank {hv['dplus']['effective_rank']:.1f} vs {hv['d0']['effective_rank']:.1f}; geometry "
-        f"explains the networks' results: {explanation_of(g, side)}")
-    note = (f"inputs flattened ({4 * M * N:,} numbers, {ratios['features']:.3g} of the paper's), X = {nx} per dataset, "
-            f"D_+ of {g.sizes['dplus']} samples ({ratio:.3g} of the paper's {PAPER_SIZES['dplus']:,}), D_0 of "
-            f"{g.sizes['d0']} ({ratios['d0']:.3g} of {PAPER_SIZES['d0']:,}); reproduced = D_+'s 95% intervals lie above "
-            "D_0's for both effective rank and tail energy"
+    hv = g.views[JUDGED_VIEW]
+    reproduced = (f"held-out view (frame = half of D_+, every sample from outside it): {_view_words(hv)}; "
+                  f"paper's view (descriptive: its frame holds D_+'s own samples): {_view_words(g.views[PAPER_VIEW])}; "
+                  f"geometry explains the networks' results: {explanation_of(g, side)}")
+    note = (f"judged on the held-out view; inputs flattened ({4 * M * N:,} numbers, {ratios['features']:.3g} of the "
+            f"paper's), X = {args['drawn']} per dataset outside the frame, tail beyond {100 * g.fraction:.1f}% of the "
+            f"rank, 95% bootstrap intervals of {g.n_boot} resamples; D_+ of {g.sizes['dplus']} samples ({ratio:.3g} of "
+            f"the paper's {PAPER_SIZES['dplus']:,}), D_0 of {g.sizes['d0']} ({ratios['d0']:.3g} of "
+            f"{PAPER_SIZES['d0']:,}); reproduced = D_+'s intervals lie above D_0's for both effective rank and tail "
+            "energy"
             + (f"; {status}, not refuted: D_+ has {ratio:.3g} of the paper's samples, below the half the claim "
-               "is judged at" if status in ("inconclusive", "contrary at reduced scale") else ""))
+               "is judged at" if status in ("inconclusive", "contrary at reduced scale") and ratio < HALF_SCALE else "")
+            + (f"; fewer than {MIN_DRAWN} samples of a dataset outside the frame: no verdict"
+               if args["drawn"] < MIN_DRAWN else ""))
     return [claim("geometry", CLAIM_TEXT, "D_+ fuller than D_0", reproduced, status, "geometry.html", note,
                   maps=maps)]
 

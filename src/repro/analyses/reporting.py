@@ -19,15 +19,16 @@ import json
 import subprocess
 from pathlib import Path
 
-from repro.analyses import CLASSES, analysis_of, claim_spec
+from repro.analyses import CLASSES, REAL_SUFFIX, analysis_of, claim_spec
 from repro.analyses.claims import STATUS_MEANING, STATUSES, claim, status_within
+from repro.analyses.plan_doc import plan_rows
 from repro.base.files import atomic_path
 from repro.base.errors import ReproError
 from repro.base.files import load_json, sha256_file
 
 __all__ = ["STATUSES", "STATUS_MEANING", "stamp", "claim", "write_claims", "read_claims", "varying_path", "stamp_path",
            "VARYING", "results_files", "file_digests", "results_digest", "render_index", "stale_reports",
-           "status_within", "PENDING", "DEPENDS", "facts_path", "read_facts", "machine_words", "banner"]
+           "status_within", "PENDING", "DEPENDS", "facts_path", "read_facts", "machine_words", "banner", "merge_twins"]
 
 # Claims of analyses still to come; an analysis's own claims file replaces its rows.
 PENDING = [
@@ -264,24 +265,43 @@ def machine_words() -> str:
 
 def banner(facts: dict, machine: str | None = None) -> list[str]:
     """What every number of the claims table rests on, in sentences (the index's banner, and the
-    README's, checked against it by a test): the maps (from the study's and the examples' facts),
-    the networks' scale against the paper's (the surrogate's), the theorem's map (the bounds'), the
-    height convention, the machine. A report without facts leaves its sentence out."""
+    README's, checked against it by a test): each population of maps and how it compares with the
+    paper's dataset (the study's and the examples' facts), the networks as trained and how often
+    they pick inside Algorithm 1's choice set against a random pick (the surrogate's), the
+    theorem check's extent (the bounds'), the height convention, the timing's hardware and the
+    machine. A report without facts leaves its sentence out."""
     out = []
     st, ex, sg, bd = (facts.get(k, {}) for k in ("study", "examples", "surrogate", "bounds"))
+    pops = st.get("populations") or {}
     maps = [f"the study's {st['synthetic']}" if st.get("synthetic") else "",
             f"and {st['real']}" if st.get("real") else "",
             f"the examples on one map: {ex['map']}" if ex.get("map") else ""]
     if any(maps):
         out.append("Maps: " + "; ".join(m for m in maps if m) + ".")
+    if pops:
+        out.append("Populations against the paper's dataset (Massachusetts Buildings, 256 px crops at 1 m): "
+                   + "; ".join(f"{k}: {v}" for k, v in pops.items()) + ". Each study row states the population it "
+                   "is judged on; no population vouches for another.")
     if sg:
-        out.append(f"Networks: trained on {sg['samples_trained']:,} samples each ({sg['trained_ratio']:.3f} of the "
-                   f"paper's {sg['paper_samples']:,}), training splits at least {sg['data_ratio']:.3f} of the paper's "
+        per = sg.get("samples_per_network")
+        samples = (", ".join(f"{k} {int(n):,}" for k, n in per.items()) + " samples" if isinstance(per, dict) and per
+                   else f"{sg['samples_trained']:,} samples each")
+        out.append(f"Networks: trained on {samples} (at most {sg['trained_ratio']:.3f} of the paper's "
+                   f"{sg['paper_samples']:,}), training splits at least {sg['data_ratio']:.3f} of the paper's "
                    f"datasets, {sg['parameters']:,} parameters ({sg['param_ratio']:.3f} of the paper's), "
                    f"{sg['epochs']} epochs ({sg['epoch_ratio']:.3f} of the 30 assumed); every network row is "
                    "judged at this scale.")
-    if bd.get("map"):
-        out.append(f"Theory: Theorem 3.1 checked against proven optima on {bd['map']} maps.")
+        hit = sg.get("hit_rate")
+        if isinstance(hit, dict) and hit:
+            words = "; ".join(f"{k} {h['rate']:.3f} (95% lower bound {h['lower']:.3f}) against {h['chance']:.4f} for a "
+                              f"random pick{'' if h.get('valid') else ', no better than chance by the plan'}"
+                              for k, h in hit.items())
+            out.append(f"Held-out hit rate (argmax inside Algorithm 1's choice set): {words}; a network row whose "
+                       "network is no better than chance is inconclusive.")
+        if sg.get("timing_hardware"):
+            out.append(f"Timing: measured on {sg['timing_hardware']}, against the paper's 24-core Xeon and V100 GPU.")
+    if bd.get("extent") or bd.get("map"):
+        out.append(f"Theory: Theorem 3.1 checked against proven optima on {bd.get('extent') or bd['map'] + ' maps'}.")
     if st.get("heights"):
         out.append(f"Heights: {st['heights']}.")
     if machine:
@@ -290,17 +310,50 @@ def banner(facts: dict, machine: str | None = None) -> list[str]:
     return out
 
 
+def merge_twins(rows: list[dict]) -> list[dict]:
+    """One row per claim: a claim judged on a second population (its id ends in
+    :data:`repro.analyses.REAL_SUFFIX`) joins its first population's row as ``twin`` (the second
+    row), so the table counts it once, by its first population's status; a twin whose first row
+    is absent stays a row of its own."""
+    ids = {r["id"] for r in rows}
+    twins = {r["id"].removesuffix(REAL_SUFFIX): r for r in rows
+             if r["id"].endswith(REAL_SUFFIX) and r["id"].removesuffix(REAL_SUFFIX) in ids}
+    return [dict(r, twin=twins[r["id"]]) if r["id"] in twins else r for r in rows
+            if not (r["id"].endswith(REAL_SUFFIX) and r["id"].removesuffix(REAL_SUFFIX) in ids)]
+
+
+def _plan_appendix(plan: dict, e) -> list[str]:
+    out = ["<h2 id=plan>Appendix: the analysis plan</h2>",
+           "<p>Written before the data (docs/analysis-plan.md, from the registry and the profile's plan values): for "
+           "each claim its testable form, population, statistic, test, margin, Holm family, the smallest effect the "
+           "test can see, the checks before a verdict and the decision table.</p>",
+           "<p>Values: " + "; ".join(f"{e(k)} = {e(str(v))}" for k, v in plan.items()) + "</p>",
+           "<table class=plan><tr><th>claim</th><th>hypothesis</th><th>contrary</th><th>population</th><th>statistic and "
+           "test</th><th>margin</th><th>family</th><th>smallest effect seen</th><th>decision</th></tr>"]
+    for r in plan_rows(plan):
+        checks = "".join(f"<br><small>before: {e(c)}</small>" for c in r["validity"])
+        dec = "<br>".join(f"{e(o)} &rarr; <b>{e(s)}</b>" for o, s in r["decision"])
+        out.append(f"<tr id=plan-{e(r['id'])}><td><a href=#{e(r['id'])}>{e(r['id'])}</a><br><small>{e(r['class'])}"
+                   f"</small></td><td>{e(r['hypothesis'])}</td><td>{e(r['contrary'])}</td><td>{e(r['population'])}</td>"
+                   f"<td>{e(r['statistic'])}<br><small>{e(r['test'])}</small></td><td>{e(r['margin'])}</td>"
+                   f"<td>{e(r['family'])}</td><td>{e(r['mde'])}</td><td>{dec}{checks}</td></tr>")
+    out.append("</table>")
+    return out
+
+
 def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title: str = "Claims table",
                  notes: list[str] | None = None, digest: dict | None = None, stale: dict | None = None,
-                 banner_lines: list[str] | None = None) -> None:
+                 banner_lines: list[str] | None = None, plan: dict | None = None) -> None:
     """Write the claims table as one HTML page (atomically): ``banner_lines`` (:func:`banner`)
-    first, then the counts by class (each class by status), then by status; ``digest`` (from
-    :func:`results_digest`) is printed with its per-file list; ``stale`` (from
-    :func:`stale_reports`) marks rows whose report is older than what it depends on."""
+    first, then the counts by class (each class by status; a claim judged on two populations
+    counts once, :func:`merge_twins`), then by status; ``digest`` (from :func:`results_digest`)
+    is printed with its per-file list; ``stale`` (from :func:`stale_reports`) marks rows whose
+    report is older than what it depends on; ``plan`` (the profile's plan values): the analysis
+    plan as an appendix, each row linked to its entry."""
     have = {r["id"] for r in rows}
     rows = list(rows) + [dict(r, reproduced="", status="not yet", note="analysis not run yet")
                          for r in PENDING if r["id"] not in have]
-    rows = [_with_spec(r) for r in rows]
+    rows = merge_twins([_with_spec(r) for r in rows])
     stale = stale or {}
     counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
     by_class = {c: sum(r.get("class") == c for r in rows) for c in CLASSES}
@@ -323,6 +376,9 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
                 + "</tr>")
     body.append("</table>")
     body.append("<p>By status: " + " &middot; ".join(f"{n} {e(s)}" for s, n in counts.items() if n) + "</p>")
+    if any(r.get("twin") for r in rows):
+        body.append("<p>A claim judged on two populations (the synthetic maps, then the real squares) is one row and "
+                    "counts once, by its first population's status; the second's status stands beside it.</p>")
     if stale:
         body.append(f"<p class=stale>{len(stale)} report(s) older than the code they depend on: "
                     + "; ".join(f"{e(k)}: {e(v)}" for k, v in stale.items()) + "</p>")
@@ -332,9 +388,18 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
                 + "</p>")
     body.append("<table><tr><th>claim (the paper's words)</th><th>in the paper</th><th>class</th><th>paper</th>"
                 "<th>reproduced</th><th>status</th><th>criterion</th><th>maps</th><th>report</th></tr>")
+    planned = {r["id"] for r in plan_rows(plan)} if plan else set()
     for r in rows:
         cls = r["status"].replace(" ", "-")
         note = f"<br><small>{e(r['note'])}</small>" if r.get("note") else ""
+        tw = r.get("twin")
+        status = e(r["status"])
+        if tw:
+            note += (f"<br><b>Second population</b> ({e(tw.get('maps', ''))}): {e(tw['reproduced'])}"
+                     f"<br><small>{e(tw.get('note', ''))}</small>")
+            status = f"{status}<br><small>real squares: <b>{e(tw['status'])}</b></small>"
+        if r.get("id") in planned:
+            status += f"<br><small><a href=#plan-{e(r['id'])}>plan</a></small>"
         link = f'<a href="{e(r["report"])}">{e(r["report"].removesuffix(".html"))}</a>' if r.get("report") else ""
         st = r.get("stamp") or {}
         if st:
@@ -344,12 +409,14 @@ def render_index(rows: list[dict], out, stamp_: dict, reports: list[str], title:
         rid = f" id={e(r['id'])}" if r.get("id") else ""
         body.append(f"<tr class={cls}{rid}><td class=claim>{e(r['claim'])}</td><td>{e(r.get('where', ''))}</td>"
                     f"<td>{e(r.get('class', ''))}</td><td>{e(r['paper'])}</td>"
-                    f"<td>{e(r['reproduced'])}{note}</td><td>{e(r['status'])}</td>"
+                    f"<td>{e(r['reproduced'])}{note}</td><td>{status}</td>"
                     f"<td class=crit>{e(r.get('criterion', ''))}</td><td>{e(r.get('maps', ''))}</td><td>{link}</td></tr>")
     body.append("</table>")
     body.append("<h2>Legend</h2><dl class=legend>"
                 + "".join(f"<dt>{e(s)}</dt><dd>{e(m)}</dd>" for s, m in STATUS_MEANING.items())
                 + "".join(f"<dt>class: {e(c)}</dt><dd>{e(m)}</dd>" for c, m in CLASSES.items()) + "</dl>")
+    if plan:
+        body += _plan_appendix(plan, e)
     if digest is not None:
         body.append(f"<p class=digest>results digest (SHA-256 of {digest['n_files']} results files, "
                     f"timings, logs, stamps and rendered pages excluded): <code>{e(digest['digest'])}</code></p>")
@@ -370,7 +437,14 @@ def _with_spec(r: dict) -> dict:
         spec, an = claim_spec(r["id"]), analysis_of(r["id"])
     except KeyError:
         return r
-    return {"maps": an.maps, **r, "class": spec.cls, "where": spec.where, "criterion": spec.criterion}
+    out = {"maps": an.maps, **r, "class": spec.cls, "where": spec.where, "criterion": spec.criterion}
+    if spec.cls == "assumption" and r.get("status") not in ("assumption", "not yet"):
+        # the registry classes the row as a convention, measured and not judged: a file written when it was judged
+        # shows the registry's class and status, its old verdict kept in the note
+        out["note"] = (f"{r.get('note', '')}; written as {r['status']!r} when this row was judged; the registry now "
+                       "classes it an assumption").lstrip("; ")
+        out["status"] = "assumption"
+    return out
 
 
 def checked_claims(paths) -> list[dict]:
@@ -426,12 +500,15 @@ def header(profile: str, commit: str | None = None, maps: str | None = None) -> 
     return st
 
 
-def finish(rows: list[dict], claims_out, stamp_: dict, facts: dict | None = None):
-    """End a report: write its claim rows (and ``facts``, for the index's banner) when
+def finish(rows: list[dict], claims_out, stamp_: dict, facts: dict | None = None, plan: dict | None = None):
+    """End a report: write its claim rows (and ``facts``, for the index's banner; ``plan``, the
+    profile's plan values the rows were judged by, goes with them for the index's appendix) when
     ``claims_out`` is set, and return them as the table the report shows."""
     import pandas as pd
     from IPython.display import Markdown, display
 
+    if plan is not None:
+        facts = dict(facts or {}, plan=dict(plan))
     if claims_out:
         write_claims(claims_out, rows, stamp_, facts)
     display(Markdown("### Claims checked here"))

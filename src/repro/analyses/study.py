@@ -7,7 +7,7 @@ Data flow::
     maps = study_maps(n_maps, map_seed, size, crop_px, source)      # the maps, regenerated
     summary, traces = study_tables(summary_paths, traces_paths, maps, max_sensors=200)
     result = analyse(summary, traces, maps, max_sensors=200, alpha=0.05)
-    rows = claims(result)                                            # the claim rows
+    rows = study_claims.claims(result, plan)                         # the claim rows (the plan's rules)
     fig_sensors_needed(result), fig_pvalues(result), ...             # figures (matplotlib Figures)
 
 Conventions. A count of sensors is the number placed when order-3 coverage (of the free volume)
@@ -29,15 +29,16 @@ import pandas as pd
 
 from repro.analyses.plots import new_figure as _figure
 from repro.analyses import batches as study
-from repro.analyses import REAL_SUFFIX, method_label
-from repro.analyses.claims import claim
+from repro.analyses import method_label
+from repro.analyses.inference import min_p
+from repro.base.errors import ReproError
+from repro.maps.selection import study_squares
 
 __all__ = ["SUBSETS", "CORE", "MapSet", "StudyResult", "study_maps", "maps_line", "study_tables", "check_maps",
            "study_methods", "censored_counts", "quartiles", "tests_on", "min_p", "pvalue_matrix",
-           "beyond_margin", "street_vs_anywhere", "saturation_table", "spread_over_seeds", "analyse",
-           "status_no_gap", "status_random_worse", "status_under_100", "status_alg2", "status_saturation",
-           "status_street", "claims", "overview_table", "quartile_table", "tests_table", "saturation_summary",
-           "spread_table", "compute_table", "unreached_kind", "unreached_table", "side_by_side", "facts", "fig_map_gallery", "fig_building_fractions", "fig_sensors_needed",
+           "saturation_table", "spread_over_seeds", "analyse", "HEIGHTS_WORDS",
+           "overview_table", "quartile_table", "tests_table", "saturation_summary",
+           "spread_table", "compute_table", "unreached_kind", "unreached_table", "fig_map_gallery", "fig_building_fractions", "fig_sensors_needed",
            "fig_scatter", "fig_pvalues", "fig_saturation", "fig_spread"]
 
 #: The two sets of maps every statistic is given on: all maps (the primary) and the maps with at
@@ -74,7 +75,8 @@ class MapSet:
     source : "synthetic", "masks:PATH" or "osm:SPEC" (:func:`repro.maps.environments.sample_environment`)
     map_seed : the first seed
     squares : for grid crops, per map its square (mask file or extract, row0, col0) of
-        :func:`repro.maps.environments.grid_crops`; () for random crops
+        :func:`repro.maps.selection.study_squares`; () for random crops
+    select : which squares of a grid-crop set, "all" or "paper" (:data:`repro.maps.selection.SELECTIONS`)
     """
 
     seeds: np.ndarray
@@ -86,6 +88,7 @@ class MapSet:
     source: str
     map_seed: int
     squares: tuple = ()
+    select: str = "all"
 
     @property
     def n(self) -> int:
@@ -115,25 +118,32 @@ class MapSet:
 
 
 def study_maps(n_maps: int, map_seed: int, size: int, crop_px: int, source: str = "synthetic",
-               crops: str = "random") -> MapSet:
+               crops: str = "random", select: str = "all") -> MapSet:
     """Regenerate the study's ``n_maps`` maps (:func:`repro.analyses.batches.study_map` of each of
     :func:`repro.analyses.batches.map_seeds`); deterministic in its arguments. ``crops="grid"``:
-    map i is square i of :func:`repro.maps.environments.grid_crops` (as ``repro study batch
-    --crops grid``); a ValueError when the source holds fewer than ``n_maps`` squares."""
+    map i is square i of :func:`repro.maps.selection.study_squares` with ``select`` ("all": the
+    seeded order of :func:`repro.maps.environments.grid_crops`; "paper": the squares chosen to be
+    like the paper's maps), as ``repro study batch --crops grid --select SELECT``; a ValueError
+    when the source holds fewer than ``n_maps`` such squares, or ``select`` is not "all" for
+    random crops."""
     seeds = study.map_seeds(n_maps, map_seed)
     squares = ()
     if crops == "grid":
-        squares = tuple(study.grid_crops(source, crop_px, seed=map_seed)[:n_maps])
-        if len(squares) < n_maps:
-            raise ValueError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}")
+        try:
+            squares = tuple(study_squares(source, crop_px, size, n_maps, map_seed, select))
+        except ReproError as err:
+            raise ValueError(str(err)) from None
     elif crops != "random":
         raise ValueError(f"crops must be 'random' or 'grid', got {crops!r}")
+    elif select != "all":
+        raise ValueError(f"select={select!r} chooses among grid squares; random crops take select='all'")
     envs = [study.study_map(s, size, crop_px, source, crop_at=squares[i] if squares else None)
             for i, s in enumerate(seeds)]
     return MapSet(seeds=np.asarray(seeds, dtype=np.int64), heights=tuple(e.heights for e in envs),
                   building_fraction=np.array([e.building_fraction for e in envs], dtype=np.float64),
                   n_buildings=np.array([e.n_buildings for e in envs], dtype=np.int64), size=int(size),
-                  crop_px=int(crop_px), source=str(source), map_seed=int(map_seed), squares=squares)
+                  crop_px=int(crop_px), source=str(source), map_seed=int(map_seed), squares=squares,
+                  select=str(select))
 
 
 def _source_words(source: str) -> str:
@@ -199,7 +209,7 @@ def study_tables(summary_paths, traces_paths, maps: MapSet, *, max_sensors: int 
         parts = [study.run_batch(range(maps.n), n_maps=maps.n, map_seed=maps.map_seed, size=maps.size,
                                  crop_px=maps.crop_px, source=maps.source, spread_methods=spread,
                                  spread_seeds=list(spread_seeds), where=w, max_sensors=max_sensors,
-                                 crops="grid" if maps.squares else "random") for w in where]
+                                 crops="grid" if maps.squares else "random", select=maps.select) for w in where]
         summary = pd.concat([p[0] for p in parts], ignore_index=True)
         traces = pd.concat([p[1] for p in parts], ignore_index=True)
         summary = study.with_timings(summary, pd.concat([p[2] for p in parts], ignore_index=True))
@@ -286,15 +296,6 @@ def quartiles(counts: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(q.T, index=counts.columns, columns=["q25", "median", "q75"])
 
 
-def min_p(n_untied: int, sided: str = "two") -> float:
-    """The smallest p-value an exact Wilcoxon signed-rank test can give on ``n_untied`` pairs (all
-    differences of one sign): 2^-n one-sided, 2^(1-n) two-sided (1 with no untied pair). A test
-    with min_p >= alpha cannot find a difference, whatever the maps say."""
-    if n_untied <= 0:
-        return 1.0
-    return float(min(1.0, 2.0 ** (-n_untied) * (2 if sided == "two" else 1)))
-
-
 def tests_on(summary: pd.DataFrame, column: str, methods, censor: int, maps) -> pd.DataFrame:
     """:func:`repro.analyses.batches.paired_tests` (two-sided Wilcoxon signed-rank, paired maps) of the street
     runs on the map indices ``maps``, with ``untied`` (maps where the pair differs) and ``min_p``
@@ -338,37 +339,6 @@ def pvalue_matrix(tests: pd.DataFrame, methods) -> tuple[pd.DataFrame, pd.DataFr
             if r is not None:
                 p.loc[a, b], d.loc[a, b] = float(r["p"]), float(r["median a - b"])
     return p, d
-
-
-def beyond_margin(counts: pd.DataFrame, ref: str, other: str, margin: float) -> dict:
-    """Is ``other`` worse than ``ref`` by more than ``margin`` sensors? One-sided Wilcoxon signed-rank
-    test of H0: median(other - ref) <= margin against H1: > margin on the per-map counts
-    (``counts``: maps x methods, censored); pairs with other - ref == margin are dropped. Returns
-    {"p", "untied"}. The mirror of :func:`repro.analyses.batches.non_inferiority`."""
-    from scipy.stats import wilcoxon
-
-    d = counts[other].to_numpy(float) - counts[ref].to_numpy(float) - float(margin)
-    n = int(np.sum(d != 0))
-    p = 1.0 if n == 0 else float(wilcoxon(d, zero_method="wilcox", alternative="greater").pvalue)
-    return {"p": p, "untied": n}
-
-
-def street_vs_anywhere(street: np.ndarray, anywhere: np.ndarray) -> dict:
-    """One-sided Wilcoxon signed-rank test (paired maps) of H1: sensors anywhere < sensors on the
-    streets, on two (n,) float arrays of censored counts of the same maps. Returns {"p", "untied",
-    "maps", "median street", "median anywhere", "ratio" (median anywhere / median street),
-    "anywhere fewer on", "street fewer on"}."""
-    from scipy.stats import wilcoxon
-
-    s, a = np.asarray(street, float), np.asarray(anywhere, float)
-    d = a - s
-    n = int(np.sum(d != 0))
-    p = 1.0 if n == 0 else float(wilcoxon(d, zero_method="wilcox", alternative="less").pvalue)
-    ms = float(np.median(s)) if len(s) else float("nan")
-    ma = float(np.median(a)) if len(a) else float("nan")
-    return {"p": p, "untied": n, "maps": int(len(d)), "median street": ms, "median anywhere": ma,
-            "ratio": ma / ms if ms else float("nan"), "anywhere fewer on": int((d < 0).sum()),
-            "street fewer on": int((d > 0).sum())}
 
 
 def saturation_table(summary: pd.DataFrame, traces: pd.DataFrame, maps: MapSet, max_sensors: int,
@@ -529,121 +499,10 @@ def analyse(summary: pd.DataFrame, traces: pd.DataFrame, maps: MapSet, *, max_se
                        anywhere=anywhere)
 
 
-# ---------------------------------------------------------------------------------------------
-# Verdicts: pure functions of the evidence
-# ---------------------------------------------------------------------------------------------
-
-
-def status_no_gap(tests: pd.DataFrame, alpha: float) -> str:
-    """study-70: 'reproduced' when no pair of ``tests`` (rows with ``p``, ``min_p``) differs at
-    ``alpha``; 'not reproduced' when one does; 'inconclusive' when no pair was tested or some pair's
-    test could not have found a difference on these maps (``min_p >= alpha``)."""
-    if tests is None or len(tests) == 0:
-        return "inconclusive"
-    if (tests["p"] < alpha).any():
-        return "not reproduced"
-    if (tests["min_p"] >= alpha).any():
-        return "inconclusive"
-    return "reproduced"
-
-
-def status_random_worse(rows: list[dict], alpha: float) -> str:
-    """study-90-random: ``rows`` are tests of (other method, random) with ``p``, ``median a - b``
-    (other - random) and ``min_p``. 'reproduced' when random needs significantly more sensors than
-    every other method (p < alpha and a negative median difference); 'inconclusive' when some test
-    could not have reached alpha (or none ran); 'not reproduced' otherwise."""
-    if not rows:
-        return "inconclusive"
-    if all(r["p"] < alpha and r["median a - b"] < 0 for r in rows):
-        return "reproduced"
-    if any(r["min_p"] >= alpha for r in rows):
-        return "inconclusive"
-    return "not reproduced"
-
-
-def status_under_100(share: float, share_net: float | None = None) -> str:
-    """study-under-100: 'reproduced' when Algorithm 1 (and, when it ran, greedy with the D_+
-    network) reaches 90% with fewer than 100 sensors on more than half the maps (shares in 0-1)."""
-    ok = share > 0.5 and (share_net is None or share_net > 0.5)
-    return "reproduced" if ok else "not reproduced"
-
-
-def status_alg2(p_noninferior: float, p_worse: float, alpha: float) -> str:
-    """study-alg2 (the registered criterion): 'reproduced' when the one-sided non-inferiority test
-    (H1: Algorithm 2 - Algorithm 1 < margin) gives p < alpha; 'not reproduced' when Algorithm 2 is
-    significantly worse beyond the margin (H1: > margin, p < alpha); 'inconclusive' otherwise (so
-    also when so few maps are untied with the margin that neither test could reach alpha)."""
-    if p_noninferior < alpha:
-        return "reproduced"
-    if p_worse < alpha:
-        return "not reproduced"
-    return "inconclusive"
-
-
-def status_saturation(n_saturated: int, n_lifted: int, anywhere: bool) -> str:
-    """premature-saturation: 'reproduced' when at least one map's street-level Algorithm 1 stops
-    short of 90% while the anywhere run of that map reaches it (``n_lifted`` >= 1); 'not
-    reproduced' when no street run saturates; 'differs' when some saturate but sensors anywhere do
-    not lift any of them (saturation, not from the street restriction); 'not yet' without
-    anywhere runs."""
-    if not anywhere:
-        return "not yet"
-    if n_lifted >= 1:
-        return "reproduced"
-    if n_saturated == 0:
-        return "not reproduced"
-    return "differs"
-
-
-def status_street(p: float, alpha: float, n_untied: int, anywhere: bool) -> str:
-    """street-restriction: 'reproduced' when sensors anywhere need significantly fewer sensors for
-    90% (one-sided p < alpha); 'inconclusive' when the test could not reach alpha on so few untied
-    maps (:func:`min_p` >= alpha); 'not reproduced' otherwise; 'not yet' without anywhere runs."""
-    if not anywhere:
-        return "not yet"
-    if p < alpha:
-        return "reproduced"
-    if min_p(n_untied, "one") >= alpha:
-        return "inconclusive"
-    return "not reproduced"
-
-
-# ---------------------------------------------------------------------------------------------
-# Claim rows
-# ---------------------------------------------------------------------------------------------
-
-_CLAIM_WORDS = {
-    "study-70": ("We used a threshold of 70% ... We observed no significant performance gap, even with the random "
-                 "sensor placement.", "no significant gap at 70%"),
-    "study-90-random": ("In Figure 9 [90%] ... The random point placement became significantly less effective.",
-                        "random significantly worse at 90%"),
-    "study-under-100": ("Algorithm 1 and its neural network approximation had more consistent performance and reached "
-                        "the threshold with less than 100 sensors most of the time.", "< 100 sensors most of the time"),
-    "study-alg2": ("Algorithm 2 seemed as competitive as Algorithm 1!", "as competitive"),
-    "premature-saturation": ("the algorithm may continually add new sensors when the sensors' coverage saturates "
-                             "before reaching the preset termination coverage ... This premature saturation is "
-                             "possible because, in our simulations, we restrict the sensors to the ground level",
-                             "saturation below the threshold, from the street restriction"),
-    "street-restriction": ("For this reason, we suspect that our greedy algorithms' actual statistical performance is "
-                           "better.", "better with sensors off the streets (a suspicion)"),
-}
-
-
 def _signed(x: float) -> str:
     """A difference in sensors with its sign: +0, -0.5, +7 (never '-0')."""
     x = float(x)
     return "+0" if x == 0 else f"{x:+g}"
-
-
-def _two_sided(alpha: float, n_untied=None) -> str:
-    s = f"{_WILCOXON} (two-sided), paired maps, alpha {alpha:g}"
-    return s + (f", n untied = {n_untied}" if n_untied is not None else "")
-
-
-def _pair_words(r: dict) -> str:
-    return (f"{method_label(r['a'])} vs {method_label(r['b'])}: p = {r['p']:.2g}, median difference "
-            f"{_signed(r['median a - b'])}, fewer sensors on {int(r['a better on'])} / {int(r['b better on'])} maps "
-            f"(n untied = {int(r['untied'])})")
 
 
 def _core_pairs(methods) -> list[tuple[str, str]]:
@@ -651,182 +510,9 @@ def _core_pairs(methods) -> list[tuple[str, str]]:
     return [(a, b) for i, a in enumerate(core) for b in core[i + 1:]]
 
 
-def _scale(res: StudyResult) -> str:
-    m = res.maps
-    return (f"{res.n_maps(SUBSETS[0])} maps ({res.n_maps(SUBSETS[1])} non-empty), {m.size}^2 at "
-            f"{m.metres_per_cell:g} m per cell; a run short of the threshold counts as {res.censor} sensors")
-
-
-def _claim_70(res: StudyResult, sub: str) -> tuple[str, str, pd.DataFrame]:
-    t = res.tests[("n70", sub)]
-    rows = [r for r in (_pair(t, a, b) for a, b in _core_pairs(res.methods)) if r is not None]
-    tt = pd.DataFrame(rows) if rows else t.iloc[0:0]
-    return status_no_gap(tt, res.alpha), "; ".join(_pair_words(r) for r in rows), tt
-
-
-def _claim_random(res: StudyResult, sub: str) -> tuple[str, str]:
-    t = res.tests[("n90", sub)]
-    rows = [r for r in (_pair(t, m, "random") for m in CORE if m != "random" and m in res.methods) if r is not None]
-    return status_random_worse(rows, res.alpha), "; ".join(_pair_words(r) for r in rows)
-
-
-def _share_under(res: StudyResult, sub: str, method: str, limit: int = 100) -> float | None:
-    c = res.counts[("n90", sub)]
-    if method not in c or c[method].isna().all() or len(c) == 0:
-        return None
-    return float((c[method] < limit).mean())
-
-
-def _claim_alg2(res: StudyResult, sub: str) -> dict:
-    c = res.counts[("n90", sub)]
-    if len(c) == 0 or "lazy" not in c or "parallel" not in c:
-        return {"status": "not yet", "words": f"no {sub} with runs of both algorithms"}
-    margin = max(1.0, 0.1 * float(np.median(c["lazy"])))
-    runs = _runs(res.summary, "street")
-    runs = runs[runs["map"].isin(c.index) & runs["method"].isin(["lazy", "parallel"])]
-    ni = study.non_inferiority(runs, "n90", "lazy", "parallel", res.censor, margin)
-    worse = beyond_margin(c, "lazy", "parallel", margin)  # its untied maps are the non-inferiority test's too
-    two = _pair(res.tests[("n90", sub)], "lazy", "parallel")
-    st = status_alg2(ni["p"], worse["p"], res.alpha)
-    words = (f"margin {margin:g} sensor{'' if margin == 1 else 's'} (10% of Algorithm 1's median, at least 1); "
-             f"Algorithm 2 no worse by the margin: one-sided {_WILCOXON} (non-inferiority), p = {ni['p']:.2g}, "
-             f"n untied = {worse['untied']}; worse beyond it: one-sided p = {worse['p']:.2g}; median Algorithm 2 - "
-             f"Algorithm 1 = {_signed(ni['median other - ref'])}")
-    return {"status": st, "words": words, "two": two, "margin": margin}
-
-
-def _claim_street(res: StudyResult, sub: str) -> dict:
-    s = res.saturation.loc[res.maps.subset(sub)]
-    s = s[s["ran"] & s["anywhere ceiling"].notna()]  # maps with both runs
-    street = s["street n90"].astype("Float64").fillna(float(res.censor)).to_numpy(float)
-    anyw = s["anywhere n90"].astype("Float64").fillna(float(res.censor)).to_numpy(float)
-    t = street_vs_anywhere(street, anyw)
-    return dict(t, status=status_street(t["p"], res.alpha, t["untied"], res.anywhere and len(s) > 0))
-
-
-def claims(res: StudyResult, real: bool = False) -> list[dict]:
-    """The claim rows of the study (registered in :mod:`repro.analyses`): each judged on all maps,
-    with the non-empty maps' result in its note; every statistical row names its test and alpha.
-    ``real``: the rows of the real-footprint study (ids ending in ``-real``)."""
-    a, scale, maps = res.alpha, _scale(res), _maps_short(res.maps)
-    all_, ne = SUBSETS
-    n_ne = res.n_maps(ne)
-    out = {}  # id -> (reproduced, status, note)
-    # study-70
-    st, words, _ = _claim_70(res, all_)
-    st_ne, words_ne, _ = _claim_70(res, ne)
-    out["study-70"] = (
-        f"{_two_sided(a)}: {words}", st,
-        f"{scale}; pairs of the paper's three methods (every pair, the networks included, in the report's p-value "
-        f"map); non-empty maps ({n_ne}): {st_ne}: {words_ne or 'no pair tested'}")
-    # study-90-random
-    st, words = _claim_random(res, all_)
-    st_ne, words_ne = _claim_random(res, ne)
-    out["study-90-random"] = (
-        f"{_two_sided(a)}: {words}", st,
-        f"{scale}; random significantly worse = p < {a:g} and a negative median difference; non-empty maps "
-        f"({n_ne}): {st_ne}: {words_ne or 'no pair tested'}")
-    # study-under-100
-    share, share_net = _share_under(res, all_, "lazy"), _share_under(res, all_, "surrogate:dplus")
-    s_ne, s_ne_net = _share_under(res, ne, "lazy"), _share_under(res, ne, "surrogate:dplus")
-    if share is None:
-        out["study-under-100"] = ("Algorithm 1 did not run in this study", "not yet", scale)
-    else:
-        net = (f"; {method_label('surrogate:dplus')} on {100 * share_net:.0f}%" if share_net is not None else
-               " (the network approximation did not run in this study)")
-        net_ne = f", with the D_+ network {100 * s_ne_net:.0f}%" if s_ne_net is not None else ""
-        ne_words = (f"{100 * s_ne:.0f}%{net_ne}: {status_under_100(s_ne, s_ne_net)}" if s_ne is not None
-                    else "none")
-        out["study-under-100"] = (
-            f"share of maps (no test): Algorithm 1 under 100 sensors for 90% on {100 * share:.0f}% of maps{net}",
-            status_under_100(share, share_net),
-            f"{scale}; 'most of the time' = more than 50% of maps; non-empty maps ({n_ne}): {ne_words}")
-    # study-alg2
-    r, r_ne = _claim_alg2(res, all_), _claim_alg2(res, ne)
-    two = f"; two-sided {_pair_words(r['two'])}" if r.get("two") else ""
-    out["study-alg2"] = (
-        f"at 90%, alpha {a:g}: {r['words']}{two}", r["status"],
-        f"{scale}; reproduced = non-inferior within the margin, not reproduced = significantly worse beyond it; "
-        f"non-empty maps ({n_ne}): {r_ne['status']}: {r_ne['words']}")
-    # premature-saturation
-    sat = res.saturation
-    n_ran = int(sat["ran"].sum())
-    n_sat, n_lift = int(sat["saturated"].sum()), int(sat["lifted"].sum())
-    n_unreach = int((sat["ran"] & (sat["street ceiling"] < 0.9)).sum())
-    stops = sat.loc[sat["saturated"], "street stop"].value_counts().to_dict()
-    stop_words = ", ".join(f"{v} '{k}'" for k, v in sorted(stops.items())) or "none"
-    un = unreached_table(res.summary, res.max_sensors)
-    run_words = "; ".join(f"{r['method']} ({r['where']}) on map {r['map']}: stop '{r['stop reason']}' after "
-                          f"{r['sensors placed']}, {r['final (%)']:g}% of a {r['ceiling (%)']:g}% ceiling, "
-                          f"{r['why']}" for _, r in un.iterrows()) or "none"
-    sat_ne = sat.loc[res.maps.subset(ne)]
-    any_words = (f"; of these, sensors anywhere reach 90% on {n_lift}" if res.anywhere else
-                 "; the study ran no 'anywhere' placement")
-    out["premature-saturation"] = (
-        f"counts of maps (no test): street-level Algorithm 1 short of 90% within {res.max_sensors} sensors on "
-        f"{n_sat} of {n_ran} maps{any_words}", status_saturation(n_sat, n_lift, res.anywhere),
-        f"{scale}; stop reasons of the short runs: {stop_words}; maps whose street ceiling (every street cell a "
-        f"sensor) is below 90%: {n_unreach}; non-empty maps ({n_ne}): {int(sat_ne['saturated'].sum())} short, "
-        f"{int(sat_ne['lifted'].sum())} lifted by sensors anywhere; every run short of 90%, each method: {run_words}")
-    # street-restriction
-    if res.anywhere:
-        t, t_ne = _claim_street(res, all_), _claim_street(res, ne)
-        out["street-restriction"] = (f"Algorithm 1, {_street_words(t, a)}", t["status"],
-                                     f"{scale}; non-empty maps ({n_ne}): {t_ne['status']}: {_street_words(t_ne, a)}")
-    else:
-        out["street-restriction"] = ("the study ran no 'anywhere' placement", "not yet", scale)
-    w = _CLAIM_WORDS
-
-    sx = REAL_SUFFIX if real else ""
-    if real:  # the same claim, marked as judged on the real footprints
-        w = {cid: (f"{words} [judged on real footprints]", paper) for cid, (words, paper) in w.items()}
-
-    def rest(cid):  # reproduced, status, report, note
-        reproduced, status, note = out[cid]
-        return reproduced, status, _REPORT, note
-
-    return [
-        claim("study-70" + sx, *w["study-70"], *rest("study-70"), maps=maps),
-        claim("study-90-random" + sx, *w["study-90-random"], *rest("study-90-random"), maps=maps),
-        claim("study-under-100" + sx, *w["study-under-100"], *rest("study-under-100"), maps=maps),
-        claim("study-alg2" + sx, *w["study-alg2"], *rest("study-alg2"), maps=maps),
-        claim("premature-saturation" + sx, *w["premature-saturation"], *rest("premature-saturation"), maps=maps),
-        claim("street-restriction" + sx, *w["street-restriction"], *rest("street-restriction"), maps=maps),
-    ]
-
-
 #: The height convention of every sampled map, in words (the index's banner).
 HEIGHTS_WORDS = ("each building's height drawn U(0, 1) in units of the map's side, as the paper does (on a 256 m "
                  "map up to 256 m); the calibration report measures storey heights instead")
-
-
-def facts(maps: MapSet, real_maps: MapSet | None = None) -> dict:
-    """What the study's rows rest on, for the index's banner: its maps in words (both sources)
-    and the height convention."""
-    return {"synthetic": maps_line(maps), "real": maps_line(real_maps) if real_maps is not None else None,
-            "heights": HEIGHTS_WORDS}
-
-
-def side_by_side(rows: list[dict]) -> pd.DataFrame:
-    """The study's claims on both sources: one row per claim, its status on the synthetic maps and
-    on the real footprints (``rows``: :func:`claims` of both; the results are in the claims table)."""
-    by = {r["id"]: r for r in rows}
-    out = {}
-    for cid in ("study-70", "study-90-random", "study-under-100", "study-alg2", "premature-saturation",
-                "street-restriction"):
-        syn, real = by.get(cid), by.get(cid + REAL_SUFFIX)
-        out[cid] = {"synthetic": syn["status"] if syn else "not run",
-                    "real footprints": real["status"] if real else "not run"}
-    t = pd.DataFrame(out).T
-    t.index.name = "claim"
-    return t
-
-
-def _street_words(t: dict, alpha: float) -> str:
-    return (f"one-sided {_WILCOXON} (anywhere < streets), paired maps, alpha {alpha:g}, n untied = {t['untied']}: "
-            f"p = {t['p']:.2g}; median sensors for 90% {t['median anywhere']:g} anywhere vs {t['median street']:g} "
-            f"on the streets (ratio of medians {t['ratio']:.2f}); fewer anywhere on {t['anywhere fewer on']} / "
-            f"more on {t['street fewer on']} maps")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,8 +9,12 @@ parameters and displays what these functions return.
   line saying where every map came from (:attr:`Inputs.maps`).
 - :func:`dataset_table`, :func:`network_table`, :func:`history_table`, :func:`validation` and
   :func:`history_figure` describe the data and the networks.
+- :func:`hit_rates` (:func:`network_valid`): the check before every verdict that rests on a
+  network, its held-out hit rate (argmax inside Algorithm 1's choice set) against a random pick's;
+  a network that does not clearly beat chance makes its rows 'inconclusive', with the reason.
 - :func:`compare` and :func:`box_figure`: the sensors each method needs on the study's maps, and
-  the paired tests behind the claim ``surrogate-dplus`` (:func:`dplus_status`, :func:`dplus_claim`).
+  the paired tests behind the claim ``surrogate-dplus`` (:func:`dplus_tests`, :func:`dplus_status`,
+  :func:`dplus_claim`).
 - :func:`run_example` and :func:`example_figure`: the paper's Figure 6, Algorithm 1 with the D_+
   network beside Algorithm 1 with the exact G_k and Algorithm 2 on one map (``surrogate-example``,
   :func:`example_claim`); :func:`other_weights_table`: greedy with the networks' V channels
@@ -19,7 +23,13 @@ parameters and displays what these functions return.
   against the exact gain with those weights (``surrogate-weights``, :func:`weights_claim`).
 - :func:`scale`: the datasets, the network and the training against the paper's sizes
   (``surrogate-scale``, :func:`scale_claim`).
-- :func:`measure_timing`: one exact G_k against one forward pass (``timing``, :func:`timing_claim`).
+- :func:`measure_timing`: the exact G_k by four paths (brute force, streamed, table read, table
+  with its build) against forward passes of the paper-size and the trained network, as a matrix;
+  the verdict on the pair the plan names, brute force against the paper-size network (``timing``,
+  :func:`timing_status`, :func:`timing_claim`).
+
+Each claim's rule (``*_status``, :func:`example_rule`, :func:`scale_status`) is a pure function
+of numbers, named by the claim's :class:`repro.analyses.plan.Plan` in :mod:`repro.analyses`.
 
 Units: map rows and columns are cells; heights, gains and volumes are domain units (the map's
 side is 1, the domain's top 1; a volume of 1 is the whole domain); coverages are fractions of the
@@ -40,7 +50,7 @@ from repro.analyses.claims import seed_ranges  # noqa: F401 - re-exported
 from repro.analyses.plots import new_figure as _figure
 from repro.engine import objective as cv
 from repro.analyses import method_label
-from repro.analyses.claims import EXAMPLE_RULE, claim, example_status, fmt, scale_verdict
+from repro.analyses.claims import EXAMPLE_RULE, HALF_SCALE, claim, example_status, fmt, scale_verdict
 from repro.analyses.examples import percentile_table
 from repro.maps.environments import sample_environment, study_map
 from repro.base.errors import ReproError
@@ -51,6 +61,7 @@ from repro.learned.data import LABEL_WEIGHTS, PAPER_SIZES, PLUS_FRACTION, Manife
 from repro.learned.net_greedy import surrogate_greedy
 from repro.engine.viewsheds import candidate_cells, viewshed
 from repro.analyses import batches as study
+from repro.analyses import inference as inf
 
 __all__ = ["REPORT", "DATASETS", "GREEDY_DATASETS", "COMPARED", "PAIRS", "PAPER_PARAMETERS", "PAPER_EPOCHS",
            "PAPER_EXAMPLE", "PAPER_TIMING", "OTHER_WEIGHTS", "CHECK_WEIGHTS", "SLICE_HEIGHT",
@@ -60,7 +71,10 @@ __all__ = ["REPORT", "DATASETS", "GREEDY_DATASETS", "COMPARED", "PAIRS", "PAPER_
            "EXAMPLE_METHODS", "Example", "run_example", "example_table", "example_figure", "combined_status",
            "example_claim", "other_weights_table", "label_gain_errors", "WeightsCheck", "check_label_weights",
            "weights_status", "weights_claim", "weights_net_status", "weights_net_claim", "example_percentiles", "facts", "Scale", "scale", "scale_claim", "Timing", "measure_timing",
-           "timing_status", "timing_claim", "claims"]
+           "timing_status", "timing_claim", "claims", "val_eps", "RANDOM_ROW", "VALIDITY_CONF", "network_valid",
+           "hit_rates", "hit_rate_table", "invalid_reason", "dplus_tests", "example_rule", "brute_force_gains",
+           "EXACT_PATHS", "exact_setup", "exact_times", "hardware_words", "TIMING_FASTER", "networks_from",
+           "scale_status"]
 
 REPORT = "surrogate.html"
 
@@ -358,11 +372,18 @@ class Validation:
     table: pd.DataFrame
     n_samples: int
     n_maps: int
+    eps: float = 0.01
 
     @property
     def caption(self) -> str:
         return (f"{self.n_samples} validation samples on {self.n_maps} maps, the same for every network (none "
                 "trained on them)")
+
+
+def val_eps(surrogate: dict | None = None) -> float:
+    """The eps of the validation's choice set: the profile's ``surrogate.train.val_eps`` (the
+    networks were scored with it while training), 0.01 without a profile."""
+    return float(((surrogate or {}).get("train") or {}).get("val_eps", 0.01))
 
 
 def validation(inputs: Inputs, eps: float = 0.01) -> Validation:
@@ -373,8 +394,80 @@ def validation(inputs: Inputs, eps: float = 0.01) -> Validation:
     t = pd.DataFrame({dataset_label(k): evaluate(net.model, common, net.scales, net.device, eps=eps,
                                                  norm=net.meta["norm"]) for k, net in inputs.nets.items()}).T
     rnd = analysis.random_pick_metrics(common, eps=eps)
-    t.loc["random pick (expected)", list(rnd)] = list(rnd.values())
-    return Validation(t, len(common), len({r.map_key for r in common.refs}))
+    t.loc[RANDOM_ROW, list(rnd)] = list(rnd.values())
+    return Validation(t, len(common), len({r.map_key for r in common.refs}), float(eps))
+
+
+# ---------------------------------------------------------------------------------------------
+# The check before every verdict through a network: does it beat a random pick?
+# ---------------------------------------------------------------------------------------------
+
+#: The validation table's row of a uniformly random pick (its expected choice metrics).
+RANDOM_ROW = "random pick (expected)"
+#: The one-sided confidence of the hit rate's lower bound (Clopper-Pearson).
+VALIDITY_CONF = 0.95
+
+
+def network_valid(hits: int, n: int, chance: float, chance_factor: float, conf: float = VALIDITY_CONF) -> bool:
+    """The plan's check before a verdict that rests on a network: its held-out hit rate (``hits``
+    of ``n`` validation samples with the argmax inside Algorithm 1's (1 - eps) choice set) has a
+    one-sided ``conf`` Clopper-Pearson lower bound above ``chance_factor`` times a random pick's
+    rate ``chance``. No sample scored, or no known chance rate: not valid."""
+    if n <= 0 or not np.isfinite(chance):
+        return False
+    return bool(inf.lower_bound(int(hits), int(n), conf) > float(chance_factor) * float(chance))
+
+
+def hit_rates(val: Validation, chance_factor: float, conf: float = VALIDITY_CONF) -> dict:
+    """Each network's held-out hit rate against chance (:func:`network_valid`), from
+    :func:`validation`'s table: dataset name (:data:`DATASETS`) -> ``{"rate", "lower" (one-sided
+    ``conf`` Clopper-Pearson bound), "chance" (a random pick's expected rate on the same samples),
+    "valid", "hits", "n", "eps"}``. Networks missing from the table are left out."""
+    t = val.table
+    chance = float(t.loc[RANDOM_ROW, "argmax_in_set_G"]) if RANDOM_ROW in t.index else float("nan")
+    out = {}
+    for k in DATASETS:
+        lab = dataset_label(k)
+        if lab not in t.index:
+            continue
+        n = int(t.loc[lab, "n_scored"]) if "n_scored" in t and np.isfinite(t.loc[lab, "n_scored"]) else 0
+        rate = float(t.loc[lab, "argmax_in_set_G"])
+        hits = int(round(rate * n)) if n else 0
+        out[k] = {"rate": rate, "lower": inf.lower_bound(hits, n, conf) if n else 0.0, "chance": chance,
+                  "valid": network_valid(hits, n, chance, chance_factor, conf), "hits": hits, "n": n,
+                  "eps": val.eps, "factor": float(chance_factor)}
+    return out
+
+
+def hit_rate_table(hits: dict, chance_factor: float) -> pd.DataFrame:
+    """:func:`hit_rates` as a table, one row per network: rate, its lower bound, the bar
+    (``chance_factor`` x chance) and whether the network is valid for a verdict."""
+    rows = {dataset_label(k): {"hits": h["hits"], "samples": h["n"], "hit rate": h["rate"],
+                               f"{100 * VALIDITY_CONF:.0f}% lower bound": h["lower"], "random pick": h["chance"],
+                               f"bar ({chance_factor:g} x random)": chance_factor * h["chance"],
+                               "valid for a verdict": h["valid"]} for k, h in hits.items()}
+    return pd.DataFrame(rows).T
+
+
+def invalid_reason(hits: dict | None, names) -> str:
+    """Why the networks ``names`` (dataset names) rest on cannot carry a verdict, in words: '' when
+    every one is valid for a verdict, or when ``hits`` (:func:`hit_rates`) is None (nothing checked)."""
+    if hits is None:
+        return ""
+    parts = []
+    for k in names:
+        h = hits.get(k)
+        if h is None:
+            parts.append(f"{dataset_label(k)}: not scored on the validation samples")
+        elif not h["valid"]:
+            parts.append(f"{dataset_label(k)}'s argmax falls in Algorithm 1's (1 - {h['eps']:g}) choice set on "
+                         f"{h['hits']} of {h['n']} validation samples ({h['rate']:.3f}; {100 * VALIDITY_CONF:.0f}% "
+                         f"lower bound {h['lower']:.4f}), not above {h['factor']:g} x a random pick's "
+                         f"{h['chance']:.4f}")
+    if not parts:
+        return ""
+    return ("inconclusive: the network" + ("s" if len(parts) > 1 else "") + " it rests on did not learn to choose ("
+            + "; ".join(parts) + ")")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -469,39 +562,67 @@ def box_figure(comp: Comparison):
     return fig
 
 
-def dplus_status(p: float, dplus_better_on: int, d0_better_on: int, alpha: float, data_ratio: float,
-                 param_ratio: float) -> str:
-    """The verdict of ``surrogate-dplus`` (:func:`repro.analyses.claims.scale_verdict`):
-    'reproduced' when D_+'s network needs significantly fewer sensors for 90% than D_0's
-    (two-sided Wilcoxon ``p`` < ``alpha`` and D_+ better on more maps); significantly more is
-    contrary ('not reproduced', or 'contrary at reduced scale' when the data or the network is
-    below half the paper's: ``data_ratio``, ``param_ratio``, ours / the paper's); no significant
-    difference is 'not reproduced' at the paper's scale, 'inconclusive' below half of it."""
-    favourable = p < alpha and dplus_better_on > d0_better_on
-    contrary = p < alpha and dplus_better_on < d0_better_on
-    return scale_verdict(favourable, contrary, min(data_ratio, param_ratio))
+def dplus_status(p_for: float, p_against: float, untied: int, alpha: float, min_untied: int, ratio: float,
+                 dplus_valid: bool = True, d0_valid: bool = True) -> str:
+    """The rule of ``surrogate-dplus`` (:func:`repro.analyses.inference.verdict_directional`):
+    'inconclusive' when the D_+ or the D_0 network is no better than a random pick
+    (``dplus_valid``, ``d0_valid``: :func:`network_valid`) or fewer than ``min_untied`` maps are
+    untied; 'reproduced' (at reduced scale below half the paper's ``ratio``) when the one-sided
+    signed-rank test of "D_+'s network needs fewer sensors for 90%" rejects (``p_for`` <
+    ``alpha``); contrary ('not reproduced', or 'contrary at reduced scale') when the test the other
+    way rejects (``p_against``); neither: 'not reproduced' at half the paper's scale or more,
+    'inconclusive' below."""
+    return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied, ratio,
+                                   valid=bool(dplus_valid and d0_valid))
 
 
-def dplus_claim(comp: Comparison, val: Validation, sc: "Scale", alpha: float) -> dict:
-    """The claim row ``surrogate-dplus`` (:func:`dplus_status` on the 90% test of :attr:`Comparison.pairs`)."""
-    d90 = comp.pair("90%", "surrogate:dplus", "surrogate:d0")
-    d70 = comp.pair("70%", "surrogate:dplus", "surrogate:d0")
-    status = dplus_status(d90["p"], d90["a better on"], d90["b better on"], alpha, sc.data_ratio, sc.param_ratio)
-    worse = d90["p"] < alpha and d90["a better on"] < d90["b better on"]
-    vt = val.table
+def dplus_tests(comp: Comparison, column: str = "n90") -> dict:
+    """The one-sided paired signed-rank tests of ``surrogate-dplus`` on the per-map counts
+    (``column``; not reached = :attr:`Comparison.censor`): d = D_+ - D_0 per map; ``p_for``: H1
+    location < 0 (D_+ needs fewer), ``p_against``: H1 location > 0; ``untied`` maps, maps where
+    each needs fewer, the Hodges-Lehmann location of d."""
+    d = comp.counts[column]["surrogate:dplus"] - comp.counts[column]["surrogate:d0"]
+    lo, hi = inf.signed_rank(d, "less"), inf.signed_rank(d, "greater")
+    return {"p_for": lo["p"], "p_against": hi["p"], "untied": lo["untied"], "dplus_fewer": lo["negative"],
+            "d0_fewer": lo["positive"], "location": inf.hodges_lehmann(d), "maps": int(d.size)}
+
+
+def dplus_claim(comp: Comparison, sc: "Scale", plan: dict, hits: dict | None = None) -> dict:
+    """The claim row ``surrogate-dplus``: :func:`dplus_status` on :func:`dplus_tests` at 90%,
+    with the networks' validity (``hits``: :func:`hit_rates`; None: not checked) and the scale
+    (the smaller of the data and parameter ratios)."""
+    t90, t70 = dplus_tests(comp, "n90"), dplus_tests(comp, "n70")
+    ratio = min(sc.data_ratio, sc.param_ratio)
+    ok = {k: (hits or {}).get(k, {}).get("valid", hits is None) for k in ("dplus", "d0")}
+    alpha, min_untied = float(plan["alpha"]), int(plan["min_untied"])
+    status = dplus_status(t90["p_for"], t90["p_against"], t90["untied"], alpha, min_untied, ratio,
+                          ok["dplus"], ok["d0"])
     p, z = dataset_label("dplus"), dataset_label("d0")
     reproduced = (f"sensors for 90%: median {comp.median('surrogate:dplus'):g} ({p}) vs "
-                  f"{comp.median('surrogate:d0'):g} ({z}); {p} fewer on {d90['a better on']} maps, more on "
-                  f"{d90['b better on']}; two-sided Wilcoxon signed-rank test on {d90['maps']} paired maps (not "
-                  f"reached = {comp.censor}), alpha = {alpha:g}: p = {d90['p']:.2g} (70%: p = {d70['p']:.2g}); "
-                  f"validation argmax in the choice set {vt.loc[p, 'argmax_in_set_G']:.2f} vs "
-                  f"{vt.loc[z, 'argmax_in_set_G']:.2f}")
-    note = f"{comp.n_maps} maps; scale: {sc.text}"
-    if worse:
-        note += f"; {z} was significantly better"
-    if status in ("inconclusive", "contrary at reduced scale"):
-        note += (f"; at {sc.data_ratio:.2g} of the paper's training data and {sc.param_ratio:.2g} of its parameters "
-                 "this scale cannot refute the claim")
+                  f"{comp.median('surrogate:d0'):g} ({z}); {p} fewer on {t90['dplus_fewer']} maps, more on "
+                  f"{t90['d0_fewer']}; one-sided Wilcoxon signed-rank tests on {t90['untied']} untied of "
+                  f"{t90['maps']} paired maps (not reached = {comp.censor}), alpha = {alpha:g}: p = {t90['p_for']:.2g} "
+                  f"for fewer, {t90['p_against']:.2g} for more (70%: {t70['p_for']:.2g}, {t70['p_against']:.2g})")
+    if hits:
+        reproduced += "; validation hit rate " + ", ".join(
+            f"{dataset_label(k)} {hits[k]['rate']:.3f} (lower bound {hits[k]['lower']:.4f})" for k in ("dplus", "d0")
+            if k in hits) + f" against a random pick's {next(iter(hits.values()))['chance']:.4f}"
+    mde = inf.mde_signed_rank(t90["untied"], alpha, sided="one")
+    note = (f"{comp.n_maps} maps; the smallest shift the test sees (80% power): "
+            + (f"{mde:.2g} standard deviations of the per-map differences" if np.isfinite(mde) else
+               "none (too few untied maps)") + f"; scale: {sc.text}")
+    why = invalid_reason(hits, ("dplus", "d0"))
+    if why:
+        note = f"{why}; {note}"
+    elif t90["untied"] < min_untied:
+        note = (f"inconclusive: {t90['untied']} untied maps, fewer than the {min_untied} a test needs to reach alpha; "
+                f"{note}")
+    else:
+        if t90["p_against"] < alpha:
+            note += f"; {z} was significantly better"
+        if ratio < HALF_SCALE:
+            note += (f"; at {sc.data_ratio:.2g} of the paper's training data and {sc.param_ratio:.2g} of its "
+                     "parameters this scale cannot refute the claim, and the paper's scale may still differ")
     return claim("surrogate-dplus", "the neural network trained on D_0 performs poorly compared to the one trained "
                  "on D_+", "D_+ better than D_0", reproduced, status, REPORT, note, maps=comp.maps or None)
 
@@ -641,13 +762,31 @@ def example_percentiles(summary: pd.DataFrame, traces: pd.DataFrame, ex: Example
     return percentile_table(summary, traces, max_sensors, mine, numbers)
 
 
-def example_claim(ex: Example, method: str = "surrogate:dplus", percentiles=None) -> dict:
-    """The claim row ``surrogate-example``: :func:`repro.analyses.claims.example_status` on the
-    coverage at 20 sensors (10 points) and on the sensors for 90% (25%), combined
-    (:func:`combined_status`)."""
+def example_rule(coverage_early_pct: float, n_target: int | None, ratio: float = 1.0, valid: bool = True) -> str:
+    """The rule of ``surrogate-example`` (the examples' one rule, :data:`EXAMPLE_RULE`, through a
+    network): 'inconclusive' when the D_+ network is no better than a random pick (``valid``);
+    both numbers within the rule (``coverage_early_pct`` within 10 points of 57%, ``n_target``
+    sensors for 90% within 25% of 47): 'reproduced', or 'reproduced at reduced scale' below half
+    the paper's scale (``ratio``); 90% never reached (``n_target`` None): 'not reproduced', or
+    'contrary at reduced scale'; otherwise 'differs'."""
+    if not valid:
+        return "inconclusive"
+    st = combined_status([example_status(coverage_early_pct, PAPER_EXAMPLE["coverage_early_pct"], "coverage"),
+                          example_status(n_target, PAPER_EXAMPLE["n_target"], "count")])
+    if st == "differs":
+        return st
+    return scale_verdict(st == "reproduced", st == "not reproduced", ratio)
+
+
+def example_claim(ex: Example, method: str = "surrogate:dplus", percentiles=None, sc: "Scale | None" = None,
+                  hits: dict | None = None) -> dict:
+    """The claim row ``surrogate-example``: :func:`example_rule` on the coverage at 20 sensors
+    and the sensors for 90% of ``method`` on the example map, at the scale ``sc`` (None: the
+    paper's) and with the D_+ network's validity (``hits``: :func:`hit_rates`; None: not checked)."""
     c20, n90 = 100 * ex.coverage_early[method], ex.needed(method)
-    status = combined_status([example_status(c20, PAPER_EXAMPLE["coverage_early_pct"], "coverage"),
-                              example_status(n90, PAPER_EXAMPLE["n_target"], "count")])
+    ratio = min(sc.data_ratio, sc.param_ratio) if sc is not None else 1.0
+    valid = (hits or {}).get("dplus", {}).get("valid", hits is None)
+    status = example_rule(c20, n90, ratio, valid)
     others = "; ".join(f"{method_label(m)}: {100 * ex.coverage_early[m]:.0f}% at {ex.n_early[m]}, 90% at "
                        f"{ex.needed(m) if ex.needed(m) is not None else 'not reached'}" for m in ex.runs if m != method)
     reproduced = (f"{c20:.0f}% at {ex.n_early[method]}; 90% at {n90 if n90 is not None else 'not reached'} "
@@ -658,10 +797,15 @@ def example_claim(ex: Example, method: str = "surrogate:dplus", percentiles=None
         pp = [fmt(r["paper's percentile"], 0) + f" ({i})" for i, r in percentiles.iterrows()]
         pm = [fmt(r["this map's percentile"], 0) for _, r in percentiles.iterrows()]
         extra = f"; over the study's maps, the paper's values at percentiles {', '.join(pp)} (this map's: {', '.join(pm)})"
+    note = f"one {h.shape[0]} x {h.shape[1]} map (not the paper's); rule: {EXAMPLE_RULE}{extra}"
+    if sc is not None:
+        note += f"; scale: data {sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f} of the paper's"
+    why = invalid_reason(hits, ("dplus",))
+    if why:
+        note = f"{why}; {note}"
     return claim("surrogate-example", "Algorithm 1 using G_k^theta[D_+]. Left: 20 sensors placed, 57% order 3 "
                  "coverage. Right: 47 sensors placed, 90% order 3 coverage.", "57% at 20; 90% at 47", reproduced,
-                 status, REPORT, f"one {h.shape[0]} x {h.shape[1]} map (not the paper's); rule: {EXAMPLE_RULE}{extra}",
-                 maps=ex.maps or None)
+                 status, REPORT, note, maps=ex.maps or None)
 
 
 def other_weights_table(heights, net, weights=OTHER_WEIGHTS, eps: float = 0.01, max_sensors: int = 200,
@@ -688,25 +832,27 @@ def other_weights_table(heights, net, weights=OTHER_WEIGHTS, eps: float = 0.01, 
     return t
 
 
-def weights_net_status(counts, ratio: float) -> str:
-    """The verdict of ``surrogate-weights-net``: ``counts`` is a list of (network, exact) sensors
-    for 90% per other weight (None: not reached). 'reproduced' when every network count is within
-    25% of the exact one; contrary when one is more than twice the exact count or never reached
-    (:func:`repro.analyses.claims.scale_verdict` at ``ratio`` of the paper's scale: 'not
-    reproduced', or 'contrary at reduced scale' below half); 'differs' in between; 'inconclusive'
-    when an exact run itself never reached 90% (nothing to compare with) or none ran."""
-    counts = list(counts)
-    if not counts or any(e is None for _, e in counts):
+def weights_net_status(counts, ratio: float, valid: bool = True) -> str:
+    """The rule of ``surrogate-weights-net``: ``counts`` is a list of (network, exact) sensors
+    for 90% per other weight (None: not reached). 'inconclusive' when the D_+ network is no better
+    than a random pick (``valid``), when an exact run itself never reached 90% (nothing to compare
+    with) or when none ran; every network count within 25% of the exact one: 'reproduced', or
+    'reproduced at reduced scale' below half the paper's scale (``ratio``); one more than twice the
+    exact count or never reached: 'not reproduced', or 'contrary at reduced scale' below half
+    (:func:`repro.analyses.claims.scale_verdict`); 'differs' in between."""
+    counts = [tuple(c) for c in counts]
+    if not valid or not counts or any(e is None for _, e in counts):
         return "inconclusive"
     if all(n is not None and abs(n - e) <= 0.25 * e for n, e in counts):
-        return "reproduced"
+        return scale_verdict(True, False, ratio)
     if any(n is None or n > 2 * e for n, e in counts):
         return scale_verdict(False, True, ratio)
     return "differs"
 
 
-def weights_net_claim(table: pd.DataFrame, sc: "Scale", maps: str = "") -> dict:
-    """The claim row ``surrogate-weights-net`` from :func:`other_weights_table`."""
+def weights_net_claim(table: pd.DataFrame, sc: "Scale", maps: str = "", hits: dict | None = None) -> dict:
+    """The claim row ``surrogate-weights-net`` from :func:`other_weights_table` (``hits``:
+    :func:`hit_rates`, for the D_+ network's validity; None: not checked)."""
     col = "sensors for 90% order 3"
     counts, words = [], []
     for w in dict.fromkeys(table.index.get_level_values("weights")):
@@ -716,13 +862,17 @@ def weights_net_claim(table: pd.DataFrame, sc: "Scale", maps: str = "") -> dict:
         counts.append((n, e))
         words.append(f"w = {w}: network {n if n is not None else 'not reached'}, exact {e if e is not None else 'not reached'}")
     ratio = min(sc.data_ratio, sc.param_ratio)
+    valid = (hits or {}).get("dplus", {}).get("valid", hits is None)
+    note = (f"one map; rule: within 25% of the exact count for every weight, contrary beyond twice it; scale: data "
+            f"{sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f} of the paper's")
+    why = invalid_reason(hits, ("dplus",))
+    if why:
+        note = f"{why}; {note}"
     return claim("surrogate-weights-net", "Storing these in addition to the gain function allows for different "
                  "weights w_1,...,w_3 without retraining the neural network.", "other weights without retraining",
                  "sensors for 90% order 3 on the example map, greedy by the D_+ network's V channels recombined vs "
                  "exact Algorithm 1 with the same weights: " + "; ".join(words),
-                 weights_net_status(counts, ratio), REPORT,
-                 f"one map; rule: within 25% of the exact count for every weight, contrary beyond twice it; scale: data "
-                 f"{sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f} of the paper's", maps=maps or None)
+                 weights_net_status(counts, ratio, valid), REPORT, note, maps=maps or None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -907,28 +1057,61 @@ def scale(inputs: Inputs, surrogate: dict | None = None) -> Scale:
     return Scale(t, float(data_ratio), n_par / PAPER_PARAMETERS, epochs / PAPER_EPOCHS, text)
 
 
-def facts(inputs: Inputs, sc: Scale) -> dict:
+def networks_from(model_paths: dict | None, built_here: bool = False) -> str:
+    """Which networks the report read: 'built here' (toy networks built in place), 'full' when a
+    model path lies in a folder named ``full`` or ``*_full`` / ``full_*`` (the heavy training
+    target's), else 'default' (the default workflow's)."""
+    if built_here:
+        return "built here"
+    from pathlib import Path
+
+    for v in (model_paths or {}).values():
+        if any(part == "full" or part.endswith("_full") or part.startswith("full_") or part.endswith("-full")
+               for part in Path(str(v)).parts[:-1]):
+            return "full"
+    return "default"
+
+
+def facts(inputs: Inputs, sc: Scale, hits: dict | None = None, timing: "Timing | None" = None) -> dict:
     """What the network rows rest on, for the index's banner: the samples each network trained on
-    against the paper's D_0, the data, parameter and epoch ratios, and the instruction set the
-    networks' kernels were pinned to (from their model files)."""
-    trained = max(int(inputs.nets[k].meta["setup"]["n_train"]) for k in DATASETS)
+    (``samples_per_network``; ``samples_trained`` the most of them) against the paper's D_0, the
+    data, parameter and epoch ratios, the instruction set the networks' kernels were pinned to
+    (from their model files), which networks were read (``networks_from``: :func:`networks_from`),
+    with ``hits`` (:func:`hit_rates`) each network's held-out hit rate against chance
+    (``hit_rate``: name -> rate, lower bound, chance, valid) and with ``timing`` the hardware it
+    ran on (``timing_hardware``)."""
+    per = {k: int(inputs.nets[k].meta["setup"]["n_train"]) for k in DATASETS}
+    trained = max(per.values())
     env = inputs.nets["dplus"].meta.get("environment", {})
     pin = (env.get("cpu_isa") or {}).get("REPRO_CPU_ISA")
-    return {"samples_trained": trained, "paper_samples": int(PAPER_SIZES["d0"]),
-            "trained_ratio": trained / PAPER_SIZES["d0"], "data_ratio": sc.data_ratio,
-            "parameters": int(inputs.nets["dplus"].meta["n_parameters"]), "param_ratio": sc.param_ratio,
-            "epochs": int(inputs.nets["dplus"].meta["setup"]["epochs"]), "epoch_ratio": sc.epoch_ratio,
-            "cpu_isa": f"{pin} (dispatched: {env.get('cpu_capability')})" if pin else None}
+    out = {"samples_trained": trained, "paper_samples": int(PAPER_SIZES["d0"]),
+           "trained_ratio": trained / PAPER_SIZES["d0"], "data_ratio": sc.data_ratio,
+           "parameters": int(inputs.nets["dplus"].meta["n_parameters"]), "param_ratio": sc.param_ratio,
+           "epochs": int(inputs.nets["dplus"].meta["setup"]["epochs"]), "epoch_ratio": sc.epoch_ratio,
+           "cpu_isa": f"{pin} (dispatched: {env.get('cpu_capability')})" if pin else None,
+           "samples_per_network": per,
+           "networks_from": networks_from(inputs.model_paths, inputs.built_here)}
+    if hits is not None:
+        out["hit_rate"] = {k: {"rate": float(h["rate"]), "lower": float(h["lower"]), "chance": float(h["chance"]),
+                               "valid": bool(h["valid"])} for k, h in hits.items()}
+    if timing is not None:
+        out["timing_hardware"] = timing.hardware or timing.machine
+    return out
+
+
+def scale_status() -> str:
+    """The rule of ``surrogate-scale``: an assumption, measured and not judged."""
+    return "assumption"
 
 
 def scale_claim(sc: Scale, maps: str = "") -> dict:
     """The claim row ``surrogate-scale`` (status 'assumption': measured, not judged)."""
     return claim("surrogate-scale", "# Data Points ~25,202 / ~11,924 / ~24,697 (D_0 / D_eps / D_+); the TiraFL "
                  "architecture with the appendix's hyperparameters", "25,202 / 11,924 / 24,697 samples; 12,702,628 "
-                 "parameters; epochs not stated (30 in params/paper.yaml)", sc.text, "assumption", REPORT,
+                 "parameters; epochs not stated (30 in params/paper.yaml)", sc.text, scale_status(), REPORT,
                  f"ratios: data {sc.data_ratio:.3f}, parameters {sc.param_ratio:.3f}, epochs {sc.epoch_ratio:.2f}; "
-                 "every network row is judged at this scale (below 0.5: a contrary result is 'contrary at reduced "
-                 "scale', an undecided one 'inconclusive'; neither refutes)",
+                 "every network row is judged at this scale (below 0.5: a favourable result is 'reproduced at "
+                 "reduced scale', a contrary one 'contrary at reduced scale', an undecided one 'inconclusive')",
                  maps=maps or None)
 
 
@@ -937,57 +1120,146 @@ def scale_claim(sc: Scale, maps: str = "") -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
+def brute_force_gains(heights, candidates, psi: np.ndarray, weights, top: float = 1.0,
+                      sensor_height: float = 0.0) -> np.ndarray:
+    """G_k of every candidate by the definition, with nothing stored: for each candidate x a fresh
+    sweep of its viewshed g (:func:`repro.engine.viewsheds.viewshed`) and f_k(P + x) - f_k(P) over
+    the whole map, with Psi of P + x the k smallest of Psi's values and min(g, top) per cell
+    (what :func:`repro.engine.objective.insert` does), in float64 arrays, one candidate after the
+    other on one core. ``candidates``: (n, 2) cells; ``psi``: (k, M, N) float32 of the sensor set
+    P. Returns (n,) float64 gains (domain volume)."""
+    h = np.asarray(heights, dtype=np.float64)
+    p64 = np.asarray(psi, dtype=np.float64)
+    below = np.concatenate([np.full((1,) + p64.shape[1:], -np.inf), p64[:-1]])  # Psi_{l-1}, Psi_0 = -inf
+    w = cv.check_weights(weights, p64.shape[0])
+    top32 = np.float32(top)
+    area = cv.cell_area(h.shape)
+    out = np.empty(len(candidates))
+    for i, (r, c) in enumerate(np.asarray(candidates, dtype=np.int64).reshape(-1, 2)):
+        e = np.minimum(viewshed(h, (int(r), int(c)), sensor_height).astype(np.float32), top32).astype(np.float64)
+        new = np.minimum(p64, np.maximum(below, e))  # Psi_l of P + x: e inserted into the k smallest
+        out[i] = area * float(w @ (p64 - new).reshape(len(w), -1).sum(axis=1))
+    return out
+
+
+#: The exact paths to G_k the timing measures, in the matrix's order (keys of :func:`exact_times`).
+EXACT_PATHS = {"brute_s": "brute force (a fresh sweep per candidate, no table)",
+               "streamed_s": "streamed kernel (fresh sweeps, parallel, no table)",
+               "table_s": "from the table (read only)",
+               "table_total_s": "from the table, including its build"}
+
+
+def exact_setup(heights, k: int = 3, n_sensors: int = 10, seed: int = 0):
+    """The timing's problem: street candidates of ``heights`` with the table of viewsheds built
+    (its build timed), and ``n_sensors`` random street sensors (generator ``seed``) placed.
+    Returns (problem, psi (k, M, N) float32)."""
+    pr = Problem.build(np.asarray(heights, dtype=np.float64), k, table=True)
+    rng = np.random.default_rng(seed)
+    st = pr.state()
+    for i in rng.choice(len(pr.candidates), min(n_sensors, len(pr.candidates)), replace=False):
+        st.add(int(i))
+    return pr, np.array(st.psi)
+
+
+def exact_times(pr: Problem, psi: np.ndarray, repeats: int = 3, brute_repeats: int = 1) -> dict:
+    """Seconds for one full G_k (every candidate of ``pr`` against ``psi``) by each exact path of
+    :data:`EXACT_PATHS`: the brute force (:func:`brute_force_gains`, median of ``brute_repeats``
+    after a warm-up on two candidates), the streamed kernel and the table read (medians of
+    ``repeats`` after one warm-up), and the table read plus the table's build (timed once, when
+    ``pr`` was built). Also ``candidates`` and ``table_build_s``."""
+    from repro.learned.timing import median_time
+
+    idx = np.arange(len(pr.candidates))
+    cand = np.asarray(pr.candidates)
+    brute_force_gains(pr.heights, cand[:2], psi, pr.weights, pr.top, pr.sensor_height)  # compile, once
+    brute = median_time(lambda: brute_force_gains(pr.heights, cand, psi, pr.weights, pr.top, pr.sensor_height),
+                        max(1, int(brute_repeats)), warmup=0)
+    table = median_time(lambda: cv.gains_from_table(pr.table, psi, pr.top), repeats)
+    streamed = median_time(lambda: cv.gains_streamed(pr.heights, pr.candidates, psi, pr.top, idx=idx), repeats)
+    build = float(pr.timings["viewsheds_s"])
+    return {"candidates": int(len(cand)), "brute_s": brute, "streamed_s": streamed, "table_s": table,
+            "table_build_s": build, "table_total_s": table + build}
+
+
+def hardware_words(gpu: str | None = None) -> str:
+    """The machine the timing ran on, in words: :func:`repro.analyses.reporting.machine_words`
+    (CPU model, cores, OS) and the GPU's name, or 'no GPU' when torch sees none."""
+    from repro.analyses.reporting import machine_words
+
+    return f"{machine_words()}; " + (f"GPU {gpu}" if gpu else "no GPU")
+
+
 @dataclass(repr=False)
 class Timing:
-    """One exact G_k against one forward pass, on this machine. ``exact``:
-    :func:`repro.learned.timing.exact_gain_times` (seconds); ``forward``: (device, network) ->
+    """The exact paths to G_k against forward passes, on this machine. ``exact``:
+    :func:`exact_times` of the median round (seconds); ``forward``: (device, network) ->
     :func:`repro.learned.timing.forward_times` (seconds per sample, fp32 and channels_last +
-    bf16); ``size``: map cells a side; ``machine``: CPU, cores, threads, GPU in words; ``gpu``:
-    the GPU's name or None; ``rounds``: the two speed-ups of each round of measurements (the
-    exact paths and the paper's network timed one after the other, round after round, so that a
-    change of the machine's load shows as rounds that disagree); ``exact`` and ``forward`` are
-    the median round's."""
+    bf16), network 'paper network' (the paper's size, untrained: the time does not depend on the
+    weights) or 'trained here'; ``size``: map cells a side; ``machine``: the setup in words;
+    ``hardware``: :func:`hardware_words`; ``gpu``: the GPU's name or None; ``rounds``: each round's
+    speed-up of the pair the plan names (brute force / the paper network's best forward pass),
+    the exact paths and the paper's network timed one after the other, round after round, so that
+    a change of the machine's load shows as rounds that disagree; ``round_times``: each round's
+    exact seconds and the paper network's best seconds."""
     exact: dict
     forward: dict
     size: int
     machine: str
     gpu: str | None
     maps: str = ""
-    rounds: list = field(default_factory=list)  # (streamed / network, best exact / network) per round
+    rounds: list = field(default_factory=list)
+    hardware: str = ""
+    round_times: list = field(default_factory=list)
+
+    def network_s(self, name: str = "paper network") -> float:
+        """The best forward pass of ``name`` here (any device, any layout); NaN when not timed."""
+        v = [s for (d, n), layouts in self.forward.items() if n == name for s in layouts.values()]
+        return min(v) if v else float("nan")
 
     @property
     def table(self) -> pd.DataFrame:
-        rows = {"exact G_3, streamed (viewsheds swept)": self.exact["exact_streamed_s"],
-                "exact G_3, from the table": self.exact["exact_table_s"],
-                "(building the table, once per map)": self.exact["table_build_s"]}
+        """Seconds of each exact path and of each forward pass, with the paper's two figures."""
+        rows = {f"exact G_3, {w}": self.exact[k] for k, w in EXACT_PATHS.items() if k in self.exact}
+        if "table_build_s" in self.exact:
+            rows["(building the table, once per map)"] = self.exact["table_build_s"]
         for (d, name), v in self.forward.items():
             rows[f"forward, {name}, {d}, float32"] = v["fp32_s"]
             rows[f"forward, {name}, {d}, channels_last + bf16"] = v["cl_bf16_s"]
         t = pd.Series(rows).to_frame("seconds")
         t["paper"] = ""
-        t.loc["exact G_3, streamed (viewsheds swept)", "paper"] = f"{PAPER_TIMING['exact_s']} s (C++, 24 cores, 128^2)"
-        t.loc["forward, paper network, cpu, float32", "paper"] = f"{PAPER_TIMING['forward_s']} s (V100)"
+        brute = f"exact G_3, {EXACT_PATHS['brute_s']}"
+        if brute in t.index:
+            t.loc[brute, "paper"] = f"{PAPER_TIMING['exact_s']} s (C++, 24 cores, 128^2)"
+        fw = next((r for r in t.index if r.startswith("forward, paper network, cuda")),
+                  "forward, paper network, cpu, float32")
+        if fw in t.index:
+            t.loc[fw, "paper"] = f"{PAPER_TIMING['forward_s']} s (V100)"
         return t
 
     @property
-    def network_s(self) -> float:
-        """The paper network's best forward pass here (any device, any layout)."""
-        return min(s for (d, name), v in self.forward.items() if name == "paper network" for s in v.values())
+    def matrix(self) -> pd.DataFrame:
+        """Speed-ups (exact seconds / the network's best forward pass): one row per network (the
+        one trained here, the paper's size), one column per exact path (:data:`EXACT_PATHS`)."""
+        nets = [n for n in ("trained here", "paper network") if np.isfinite(self.network_s(n))]
+        out = pd.DataFrame({w: {n: self.exact[k] / self.network_s(n) for n in nets}
+                            for k, w in EXACT_PATHS.items() if k in self.exact})
+        out.index = [{"trained here": "network trained here", "paper network": "the paper's size"}[n] for n in nets]
+        return out
 
     @property
-    def ratios(self) -> tuple[float, float]:
-        """(streamed exact / network, best exact / network): the speed-ups."""
-        best = min(self.exact["exact_streamed_s"], self.exact["exact_table_s"])
-        return self.exact["exact_streamed_s"] / self.network_s, best / self.network_s
+    def speedup(self) -> float:
+        """The pair the plan names: brute force / the paper-size network's best forward pass."""
+        return self.exact["brute_s"] / self.network_s("paper network")
 
 
-def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: int = 3) -> Timing:
+def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: int = 3,
+                   brute_repeats: int = 1) -> Timing:
     """:class:`Timing` on ``heights`` (its side is the size): the exact G_3 of every street
-    candidate (streamed and from the table), and forward passes of the paper's network and of
-    ``config`` (the network trained here) on the CPU and, when torch sees one, the GPU; the exact
-    paths and the paper's network ``rounds`` times, in turn (the median of ``repeats`` runs each)."""
-    import platform
-
+    candidate by each path of :data:`EXACT_PATHS` (:func:`exact_times`), and forward passes of the
+    paper's network and of ``config`` (the network trained here) on the CPU and, when torch sees
+    one, the GPU; the exact paths and the paper's network ``rounds`` times, in turn (the median of
+    ``repeats`` runs each, ``brute_repeats`` for the brute force); the median round (by the plan's
+    pair) is kept."""
     import numba
     import torch
 
@@ -996,75 +1268,90 @@ def measure_timing(heights, config, repeats: int = 3, maps: str = "", rounds: in
 
     size = int(np.shape(heights)[0])
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    pr, psi = exact_setup(heights)
     measured = []
     for _ in range(max(1, int(rounds))):
-        ex = timing.exact_gain_times(heights, repeats=repeats)
+        ex = exact_times(pr, psi, repeats=repeats, brute_repeats=brute_repeats)
         fw = {(d, "paper network"): timing.forward_times(PAPER, size, d, repeats=repeats) for d in devices}
         measured.append(Timing(ex, fw, size, "", None, maps))
-    ratios = [m.ratios for m in measured]
-    mid = measured[int(np.argsort([r[1] for r in ratios])[len(ratios) // 2])]  # the median round (by r_best)
+    speedups = [m.speedup for m in measured]
+    mid = measured[int(np.argsort(speedups)[len(speedups) // 2])]  # the median round
     fw = dict(mid.forward)
     fw.update({(d, "trained here"): timing.forward_times(config, size, d, repeats=repeats) for d in devices})
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-    cpu = platform.processor() or platform.machine()
-    machine = (f"{size}^2 map, {mid.exact['candidates']} street candidates; CPU: {cpu}, "
-               f"{os.cpu_count()} cores, torch {torch.__version__} with {torch.get_num_threads()} threads, numba "
-               f"threads {numba.get_num_threads()}; GPU: {gpu or 'none'}")
-    return Timing(mid.exact, fw, size, machine, gpu, maps, [tuple(map(float, r)) for r in ratios])
+    machine = (f"{size}^2 map, {mid.exact['candidates']} street candidates, 10 random sensors placed; "
+               f"{hardware_words(gpu)}; torch {torch.__version__} with {torch.get_num_threads()} threads, numba "
+               f"threads {numba.get_num_threads()}; the brute force on one core")
+    times = [{**{k: m.exact[k] for k in EXACT_PATHS}, "network_s": m.network_s()} for m in measured]
+    return Timing(mid.exact, fw, size, machine, gpu, maps, [float(v) for v in speedups], hardware_words(gpu), times)
 
 
-#: The timing claim's bands, on the speed-up of the forward pass over the best exact path here
-#: (``r_best``): at least half the paper's 18x is the claim; 2x or more a real but smaller one.
-TIMING_REPRODUCED, TIMING_FASTER = 9.0, 2.0
+#: The timing rule's lower band: below 2x the network is about as fast as the exact path, or
+#: slower (not the paper's speed-up); the upper band is half the plan's ``timing_factor``.
+TIMING_FASTER = 2.0
 
 
-def _timing_band(r_best: float) -> str:
-    return "reproduced" if r_best >= TIMING_REPRODUCED else "differs" if r_best >= TIMING_FASTER else "not reproduced"
+def _timing_band(r: float, timing_factor: float) -> str:
+    return "reproduced" if r >= timing_factor / 2 else "differs" if r >= TIMING_FASTER else "not reproduced"
 
 
-def timing_status(r_stream: float, r_best: float, rounds=None) -> str:
-    """The verdict of ``timing``, judged against the claim it quotes (the network's forward pass
-    18x faster than the exact G_k): 'reproduced' when the speed-up over the best exact path here
-    (``r_best`` = best exact / network) is at least half of that, 9x; 'differs' when it is at
-    least 2x but less; 'not reproduced' below 2x (about as fast, or slower: not the paper's
-    speed-up). ``r_stream`` (over the streamed brute force) is reported, not judged. With
-    ``rounds`` (each round's (r_stream, r_best)), the median round's band, unless the rounds reach
-    both 'reproduced' and 'not reproduced': then the load of the machine decided, 'inconclusive'."""
-    if rounds:
-        bands = {_timing_band(b) for _, b in rounds}
-        if {"reproduced", "not reproduced"} <= bands:
-            return "inconclusive"
-        return _timing_band(float(np.median([b for _, b in rounds])))
-    return _timing_band(r_best)
+def timing_status(speedups, timing_factor: float) -> str:
+    """The rule of ``timing`` on the pair the plan names, the paper-size network's forward pass
+    against the brute-force G_k over every candidate (no table), both on this machine:
+    ``speedups``, one brute / network ratio per round of measurements. The median round's band:
+    'reproduced' at half the paper's ``timing_factor`` (18x) or more, 'differs' from 2x to that,
+    'not reproduced' below 2x; 'inconclusive' when the rounds reach both 'reproduced' and 'not
+    reproduced' (the machine's load decided) or when nothing was timed."""
+    r = [float(v) for v in speedups]
+    if not r or not all(np.isfinite(r)):
+        return "inconclusive"
+    bands = {_timing_band(v, timing_factor) for v in r}
+    if {"reproduced", "not reproduced"} <= bands:
+        return "inconclusive"
+    return _timing_band(float(np.median(r)), timing_factor)
 
 
-def timing_claim(t: Timing) -> dict:
-    """The claim row ``timing`` (flagged ``varies``: timings change from run to run)."""
-    r_stream, r_best = t.ratios
+def timing_claim(t: Timing, plan: dict) -> dict:
+    """The claim row ``timing`` (flagged ``varies``: timings change from run to run), judged by
+    :func:`timing_status` on the paper network against the brute force; the other pairs (the
+    network trained here, the streamed kernel, the table) are stated in the note (:attr:`Timing.matrix`)."""
+    factor = float(plan["timing_factor"])
+    speedups = t.rounds or [t.speedup]
+    status = timing_status(speedups, factor)
     cpu = min(t.forward[("cpu", "paper network")].values())
     gpu = t.forward.get(("cuda", "paper network"))
     paper_ratio = PAPER_TIMING["exact_s"] / PAPER_TIMING["forward_s"]
-    reproduced = (f"exact G_3 {t.exact['exact_streamed_s']:.3g} s streamed, {t.exact['exact_table_s']:.3g} s from the "
-                  f"table; the paper's network {cpu:.3g} s on this CPU"
+    e = t.exact
+    reproduced = (f"brute-force G_3 over {e['candidates']} candidates {e['brute_s']:.3g} s (no table); the paper's "
+                  f"network (untrained, its size) {cpu:.3g} s on this CPU"
                   + (f", {min(gpu.values()):.4f} s on {t.gpu}" if gpu else " (no GPU here)")
-                  + f"; speed-up {r_stream:.2g}x over the streamed G_k, {r_best:.2g}x over the best exact path "
-                  f"(paper: {paper_ratio:.0f}x)")
-    note = f"{t.size}^2, {os.cpu_count()} CPU cores"
-    if t.rounds:
-        note += (f"; {len(t.rounds)} rounds, speed-up over the best exact path "
-                 + ", ".join(f"{b:.2g}x" for _, b in t.rounds)
-                 + ("" if timing_status(0, 0, t.rounds) != "inconclusive" else
-                    ": the rounds reach both sides of the bands (the machine's load varied), so the verdict is "
-                    "inconclusive"))
+                  + f"; speed-up {t.speedup:.2g}x (paper: {paper_ratio:.0f}x; the bar: {factor / 2:g}x)")
+    m = t.matrix
+    others = "; ".join(f"{net} over {path.split(' (')[0]}: {v:.2g}x" for net, row in m.iterrows()
+                       for path, v in row.items())
+    note = (f"{t.size}^2 map (the paper's 128^2), on {t.hardware or t.machine}; the brute force on one core, the "
+            f"paper's on 24; other exact paths: streamed {e['streamed_s']:.3g} s, table {e['table_s']:.3g} s read "
+            f"only, {e['table_total_s']:.3g} s with its build; every pair: {others}")
+    if len(speedups) > 1:
+        note += f"; {len(speedups)} rounds: " + ", ".join(f"{v:.2g}x" for v in speedups)
+        if status == "inconclusive":
+            note += (": the rounds reach both sides of the bands (the machine's load varied), so the verdict is "
+                     "inconclusive")
     return claim("timing", "a brute force computation of G_k by optimized C++ code took (representatively) 1.44 s "
                  "... the feedforward evaluation of the network took 0.08 s on a Nvidia V100 GPU.",
-                 f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, timing_status(r_stream, r_best, t.rounds), REPORT,
-                 note, varies=True, maps=t.maps or None)
+                 f"1.44 s; 0.08 s ({paper_ratio:.0f}x)", reproduced, status, REPORT, note, varies=True,
+                 maps=t.maps or None)
 
 
 def claims(comp: Comparison, val: Validation, ex: Example, sc: Scale, wc: WeightsCheck, t: Timing,
-           alpha: float, other_weights: pd.DataFrame, percentiles=None) -> list[dict]:
-    """The report's claim rows, in the registry's order (``other_weights``: :func:`other_weights_table`
-    on the example map, for ``surrogate-weights-net``; ``percentiles``: :func:`example_percentiles`)."""
-    return [dplus_claim(comp, val, sc, alpha), example_claim(ex, percentiles=percentiles), scale_claim(sc, wc.maps),
-            weights_claim(wc), weights_net_claim(other_weights, sc, ex.maps), timing_claim(t)]
+           plan: dict, other_weights: pd.DataFrame, percentiles=None, hits: dict | None = None) -> list[dict]:
+    """The report's claim rows, in the registry's order. ``plan``: the profile's ``plan`` section
+    (alpha, min_untied, chance_factor, timing_factor); ``other_weights``: :func:`other_weights_table`
+    on the example map, for ``surrogate-weights-net``; ``percentiles``: :func:`example_percentiles`;
+    ``hits``: :func:`hit_rates` (default: from ``val`` with the plan's ``chance_factor``), the
+    check before every row that judges through a network."""
+    if hits is None:
+        hits = hit_rates(val, float(plan["chance_factor"]))
+    return [dplus_claim(comp, sc, plan, hits), example_claim(ex, percentiles=percentiles, sc=sc, hits=hits),
+            scale_claim(sc, wc.maps), weights_claim(wc), weights_net_claim(other_weights, sc, ex.maps, hits),
+            timing_claim(t, plan)]

@@ -1,5 +1,6 @@
 """The workflow's commands: ``repro study batch``, ``repro surrogate data | plus | train`` and
-``repro report index | digest | plotly-js | city-figure`` (the rules call them).
+``repro report index | digest | plotly-js | city-figure | plan`` (the rules call them; ``plan`` writes
+the analysis plan, ``docs/analysis-plan.md``).
 
 Errors are one line on stderr with exit code 2, as in every ``repro`` command; every argument and
 every dataset manifest read is checked before any work, and a failed step leaves no folder it made.
@@ -20,12 +21,15 @@ from repro.analyses.reporting import (banner, checked_claims, facts_path, machin
                                       stale_reports, stamp, write_plotly_js)
 from repro.base.checks import is_int
 from repro.base.errors import ReproError
-from repro.base.files import check_output, check_outputs, input_file, load_json, made_dirs
+from repro.analyses.plan import plan_values
+from repro.analyses.plan_doc import plan_markdown
+from repro.base.files import atomic_path, check_output, check_outputs, input_file, load_json, made_dirs
 from repro.base.progress import Progress
 from repro.city.bundle import MapBundle
 from repro.interfaces.options import add, check_map_args, commands, eps_arg, number, seed_arg, whole_number
 from repro.learned.data import FORMAT, PLUS_FRACTION, build_dataset, compose_plus
-from repro.maps.environments import grid_crops, source_files
+from repro.maps.environments import source_files
+from repro.maps.selection import study_squares
 from repro.placement.problem import METHODS
 
 PROG = "repro surrogate"
@@ -254,11 +258,10 @@ def _batch(a) -> int:
     if not 0 <= a.batch < a.n_batches:
         raise ReproError(f"--batch must be in 0..{a.n_batches - 1}, got {a.batch}")
     check_map_args(a.size, a.crop_px, a.source)
-    if a.crops == "grid":
-        n_squares = len(grid_crops(a.source, a.crop_px, seed=a.map_seed))
-        if a.n_maps > n_squares:
-            raise ReproError(f"{a.source} holds {n_squares} non-overlapping squares of {a.crop_px} px, not "
-                             f"{a.n_maps}; lower --n-maps or --crop-px")
+    if a.crops == "grid":  # checked before any map runs: too few squares (or a short selection) is one line
+        study_squares(a.source, a.crop_px, a.size, a.n_maps, a.map_seed, a.select)
+    elif a.select != "all":
+        raise ReproError(f"--select {a.select} chooses among grid squares; give --crops grid")
     models = {}
     for item in items(a.models, "--models"):
         if "=" not in item or not item.split("=", 1)[0] or not item.split("=", 1)[1]:
@@ -311,7 +314,8 @@ def _batch(a) -> int:
                     idx, n_maps=a.n_maps, map_seed=a.map_seed, size=a.size, crop_px=a.crop_px, source=a.source,
                     methods=methods, seeds=seeds, spread_methods=spread, spread_seeds=spread_seeds, where=a.where,
                     k=a.k, eps=a.eps, target=a.target, thresholds=thresholds, max_sensors=a.max_sensors,
-                    models=models, table=a.table != "no", progress=bar, crops=a.crops)
+                    models=models, table=a.table != "no", progress=bar, crops=a.crops,
+                    select=a.select)
             write_tables(summary, traces, summary_path, traces_path, timings)
         except BaseException:
             for p, was in existed.items():  # never leave one of the two tables without the other
@@ -357,9 +361,42 @@ def _report(a) -> int:
         raise ReproError(f"--results-dir {a.results_dir!r} does not exist")
     digest = results_digest(a.results_dir) if a.results_dir else None
     page_stamp = stamp(a.profile, a.commit)
-    lines = banner(read_facts(list(a.claims) + present), machine_words())
+    facts = read_facts(list(a.claims) + present)
+    lines = banner(facts, machine_words())
+    plans = [f["plan"] for f in facts.values() if isinstance(f, dict) and isinstance(f.get("plan"), dict)]
     render_index(rows, a.out, page_stamp, [Path(r).name for r in reports],
-                 notes=a.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]), banner_lines=lines)
+                 notes=a.note, digest=digest, stale=stale_reports(rows, page_stamp["commit"]), banner_lines=lines,
+                 plan=plans[0] if plans else None)
+    return 0
+
+
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _plan(a) -> int:
+    import yaml
+
+    cfg = {}
+    for f in a.params:
+        input_file(f, "--params")
+        try:
+            data = yaml.safe_load(Path(f).read_text())
+        except yaml.YAMLError as err:
+            raise ReproError(f"--params {f!r} is not YAML: {str(err).splitlines()[0]}") from None
+        if not isinstance(data, dict):
+            raise ReproError(f"--params {f!r} must hold a mapping of profile keys")
+        cfg = _merged(cfg, data)
+    check_outputs([("--out", a.out)], [("--params", f) for f in a.params])
+    try:
+        text = plan_markdown(plan_values(cfg), cfg.get("profile", "default"))
+    except ValueError as err:
+        raise ReproError(f"--params: {err}") from None
+    with atomic_path(a.out) as tmp:
+        Path(tmp).write_text(text)
     return 0
 
 
@@ -429,6 +466,9 @@ def add_commands(sub) -> None:
     b.add_argument("--crops", choices=["random", "grid"], default="random",
                    help="grid: map i is the i-th of the source's non-overlapping squares in a seeded order "
                         "(masks: and osm: sources; default random crops)")
+    b.add_argument("--select", choices=["all", "paper"], default="all",
+                   help="with --crops grid: all (the first --n-maps squares of the seeded order) or paper (the squares "
+                        "whose building statistics are the paper's maps', repro.maps.selection)")
     b.add_argument("--summary", required=True)
     b.add_argument("--traces", required=True)
     b.set_defaults(func=_batch)
@@ -495,6 +535,11 @@ def add_commands(sub) -> None:
     pj = rs.add_parser("plotly-js", help="write the plotly.js bundle the interactive figures load")
     pj.add_argument("--out", required=True)
     pj.set_defaults(func=_report, cmd="plotly-js")
+    pl = rs.add_parser("plan", help="write the analysis plan (Markdown) with a profile's plan values")
+    pl.add_argument("--params", nargs="+", default=["params/default.yaml"],
+                    help="profile files merged key by key in order (default: params/default.yaml)")
+    pl.add_argument("--out", required=True, help="the Markdown file (docs/analysis-plan.md for the default profile)")
+    pl.set_defaults(func=_plan)
     dg = rs.add_parser("digest", help="print the results digest of a folder, and each file's")
     dg.add_argument("root")
     dg.set_defaults(func=_report, cmd="digest")

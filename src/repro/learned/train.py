@@ -25,6 +25,14 @@ device). Timings (seconds per epoch) are not part of the history: they go to ``t
 beside the model, so that the model, its checkpoint and ``history.json`` are the same bytes on
 every rerun.
 
+Early stopping (``patience``, the workflow's ``surrogate_full`` target): ``epochs`` is then the
+most epochs; after each one the held-out hit rate (``val_argmax_in_set_G``, :data:`MONITOR`) is
+compared with the best so far (:func:`early_stop`: a strictly higher rate is an improvement, NaN
+none); the checkpoint keeps the best epoch's weights beside the last one's, training stops after
+``patience`` epochs without improvement, and ``model.pt`` holds the best epoch's weights with the
+whole history and ``early_stopping`` (its record: best epoch, epochs run, why it stopped). A resumed
+run finds the stop already reached and writes the model without training.
+
 Validation metrics, per epoch, on the validation maps: the loss; per channel the relative RMSE
 (RMSE / RMS of the target); and the greedy-relevant ones: how often the network's argmax over the
 candidates lies in the true (1 - eps) choice set of G_3, and the ratio G_3(argmax) / max G_3
@@ -38,6 +46,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -51,7 +60,11 @@ from repro.learned.infer import (TORCH_THREADS_ENV, Surrogate, net_forward, pad_
 from repro.learned.model import FCDenseNet, TiramisuConfig, n_parameters
 
 __all__ = ["TORCH_THREADS_ENV", "set_torch_threads", "environment", "pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
-           "pick_device"]
+           "pick_device", "MONITOR", "Stopping", "early_stop", "named_config", "main"]
+
+#: The validation metric early stopping follows: the held-out hit rate (the network's argmax inside
+#: the true (1 - val_eps) choice set of G_3).
+MONITOR = "val_argmax_in_set_G"
 
 
 class GainSamples:
@@ -117,6 +130,52 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     """Mean squared error over the cells where ``mask`` is 1, all channels. pred/target (B, C, H, W)."""
     m = mask[:, None]
     return ((pred - target) ** 2 * m).sum() / (m.sum() * pred.shape[1]).clamp_min(1.0)
+
+
+class Stopping(NamedTuple):
+    """:func:`early_stop`'s answer: ``stop`` (no improvement for ``patience`` epochs), ``best``
+    (0-based index of the best epoch so far), ``since`` (epochs after it)."""
+    stop: bool
+    best: int
+    since: int
+
+
+def early_stop(scores, patience: int) -> Stopping:
+    """Early stopping on a history of held-out hit rates ``scores`` (one per epoch, in order; NaN
+    where no validation sample could be scored). The best epoch is the first one with the highest
+    rate (a later epoch must be strictly higher to replace it; NaN never improves, and with no rate
+    at all the first epoch is the best); ``stop`` when ``patience`` (>= 1) epochs have followed the
+    best one. A pure function: the same history gives the same answer, however often it is asked
+    (a resumed run asks it of the checkpoint's history)."""
+    if int(patience) != patience or patience < 1:
+        raise ReproError(f"patience must be a whole number >= 1, got {patience!r}")
+    vals = [float(v) for v in scores]
+    if not vals:
+        raise ReproError("early stopping needs the rate of at least one epoch")
+    best, top = 0, -np.inf
+    for i, v in enumerate(vals):
+        if np.isfinite(v) and v > top:
+            best, top = i, v
+    since = len(vals) - 1 - best
+    return Stopping(since >= patience, best, since)
+
+
+def named_config(text) -> TiramisuConfig:
+    """A network's configuration: 'paper', 'reduced', or a dict (or its JSON text) of
+    :class:`TiramisuConfig` fields; anything else is a ReproError."""
+    from repro.learned.model import PAPER, REDUCED
+
+    named = {"paper": PAPER, "reduced": REDUCED}
+    if isinstance(text, str) and text in named:
+        return named[text]
+    try:
+        d = json.loads(text) if isinstance(text, str) else text
+        if not isinstance(d, dict):
+            raise TypeError(f"a {type(d).__name__}")
+        return TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    except (ValueError, TypeError) as err:
+        usage = "the model must be 'paper', 'reduced' or a JSON object of TiramisuConfig fields"
+        raise ReproError(f"{usage} ({err})"[:300]) from None
 
 
 def _setup_key(setup: dict) -> str:
@@ -205,13 +264,15 @@ def evaluate(model, samples: GainSamples, scales, device, eps: float = 0.01, bat
 def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: int = 8, lr: float = 1e-3,
           seed: int = 0, val_eps: float = 0.01, device: str | None = None, channels_last: bool = False,
           bf16: bool = False, max_train: int | None = None, norm: str = "sample", restart_if_changed: bool = False,
-          torch_threads: int | None = None, progress: bool = True, log=print) -> dict:
+          torch_threads: int | None = None, patience: int | None = None, progress: bool = True, log=print) -> dict:
     """Train a network on ``dataset`` (a dataset folder or manifest); write ``out_dir/model.pt``.
 
     ``max_train``: use at most this many training samples (evenly spaced over the split).
-    Resumes from ``out_dir/checkpoint.pt`` when its setup matches (the number of epochs may grow);
-    a checkpoint of another setup is an error, or with ``restart_if_changed`` is discarded.
-    Returns the model file's dict.
+    ``patience``: early stopping on the held-out hit rate (:func:`early_stop`; ``epochs`` is then the
+    most): the model keeps the best epoch's weights; None trains ``epochs`` epochs and keeps the last.
+    Resumes from ``out_dir/checkpoint.pt`` when its setup matches (the number of epochs and the
+    patience may grow); a checkpoint of another setup is an error, or with ``restart_if_changed`` is
+    discarded. Returns the model file's dict.
     """
     from tqdm import tqdm
 
@@ -223,6 +284,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         raise ReproError(f"learning rate must be > 0, got {lr!r}")
     if norm not in NORMS:
         raise ReproError(f"norm must be one of {NORMS}, got {norm!r}")
+    if patience is not None and (int(patience) != patience or patience < 1):
+        raise ReproError(f"patience must be a whole number >= 1, got {patience!r}")
     man = load_manifest(dataset)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -245,6 +308,9 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
              "epochs": int(epochs), "batch_size": int(batch_size), "lr": float(lr), "seed": int(seed),
              "val_eps": float(val_eps), "channels_last": bool(channels_last), "bf16": bool(bf16), "norm": norm,
              "torch_threads": int(n_threads) if dev.type == "cpu" else None}
+    if patience is not None:  # only then: a run without early stopping keeps its setup, and its bits
+        setup["early_stopping"] = MONITOR
+    key = _setup_key({k: v for k, v in setup.items() if k != "epochs"})
     env = environment(dev)
     timings_path = out / "timings.json"
     torch.manual_seed(seed)
@@ -254,10 +320,11 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     ck_path = out / "checkpoint.pt"
     history, start = [], 0
+    best_state = None  # with patience: the best epoch's weights (CPU)
     times = []
     scales = None
     ck = torch.load(ck_path, map_location=dev, weights_only=True) if ck_path.exists() else None
-    if ck is not None and ck["setup_key"] != _setup_key({k: v for k, v in setup.items() if k != "epochs"}):
+    if ck is not None and ck["setup_key"] != key:
         if not restart_if_changed:
             raise ReproError(f"the checkpoint in {str(out)!r} was made with another setup; remove it, use "
                              "another output folder, or pass --restart-if-changed")
@@ -267,6 +334,8 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         history, start, scales = ck["history"], ck["epoch"] + 1, np.asarray(ck["scales"])
+        if ck.get("best_state") is not None:  # on the CPU, as it was saved, whatever device resumes
+            best_state = {k: v.cpu() for k, v in ck["best_state"].items()}
         times = read_timings(timings_path)[:start]
         if start > epochs:
             raise ReproError(f"the checkpoint in {str(out)!r} is at epoch {start}, past the {epochs} asked for; ask "
@@ -280,7 +349,12 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     sc = torch.as_tensor(scales, dtype=torch.float32, device=dev)[None, :, None, None]
     log(f"{man.name}: {len(tr)} training samples ({len(train_maps)} maps), {len(va)} validation "
         f"({len({r.map_key for r in va.refs})} maps), {n_parameters(model):,} parameters, device {dev}")
+    stopping = early_stop([r[MONITOR] for r in history], patience) if patience is not None and history else None
+    if stopping is not None and stopping.stop:
+        log(f"{man.name}: stopped early already (best epoch {stopping.best + 1} of {len(history)})")
     for epoch in range(start, int(epochs)):
+        if stopping is not None and stopping.stop:
+            break
         model.train()
         order = np.random.default_rng([seed, epoch]).permutation(len(tr))
         t0 = time.perf_counter()
@@ -311,16 +385,79 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
         log(f"{man.name} epoch {epoch + 1}: train loss {row['train_loss']:.4f}, val loss {val['loss']:.4f}, "
             f"argmax in choice set {val['argmax_in_set_G']:.2f}, gain ratio {val['gain_ratio_G']:.3f} "
             f"({train_s:.0f} s)")
-        _save_atomic({"setup_key": _setup_key({k: v for k, v in setup.items() if k != "epochs"}),
-                      "model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
-                      "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state(),
-                      "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None},
-                     ck_path)
+        ck_data = {"setup_key": key, "model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,
+                   "epoch": epoch, "scales": list(map(float, scales)), "torch_rng": torch.get_rng_state(),
+                   "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None}
+        if patience is not None:
+            stopping = early_stop([r[MONITOR] for r in history], patience)
+            if stopping.best == epoch:
+                best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+            ck_data["best_state"] = best_state
+            log(f"{man.name} epoch {epoch + 1}: best epoch {stopping.best + 1} (hit rate "
+                f"{history[stopping.best][MONITOR]:.3f}), {stopping.since} of {patience} without improvement")
+        _save_atomic(ck_data, ck_path)
         save_json(timings_path, {"epochs": times, "environment": env})
-    result = {"config": config.to_dict(), "state": {k: v.cpu() for k, v in model.state_dict().items()},
+    state = {k: v.cpu() for k, v in model.state_dict().items()}
+    record = None
+    if patience is not None:
+        if not history:
+            raise ReproError(f"{man.name}: early stopping trained no epoch")
+        stopping = early_stop([r[MONITOR] for r in history], patience)
+        if best_state is None:
+            raise ReproError(f"the checkpoint in {str(out)!r} has no best epoch's weights; remove it")
+        state = best_state
+        record = {"monitor": MONITOR, "patience": int(patience), "max_epochs": int(epochs),
+                  "best_epoch": stopping.best + 1, "best": float(history[stopping.best][MONITOR]),
+                  "epochs_run": len(history), "stopped": "patience" if stopping.stop else "max_epochs"}
+        log(f"{man.name}: best epoch {record['best_epoch']} of {record['epochs_run']} (hit rate {record['best']:.3f}), "
+            f"stopped by {record['stopped']}")
+    result = {"config": config.to_dict(), "state": state,
               "scales": list(map(float, scales)), "k": config.n_classes - 1, "label_weights": list(LABEL_WEIGHTS),
               "levels": levels, "history": history, "setup": setup, "map_shape": list(tr.shape), "norm": norm,
               "n_parameters": n_parameters(model), "environment": env}
+    extra = {} if record is None else {"early_stopping": record}
+    result.update(extra)
     _save_atomic(result, out / "model.pt")
-    save_json(out / "history.json", {"setup": setup, "environment": env, "history": history})
+    save_json(out / "history.json", {"setup": setup, "environment": env, "history": history, **extra})
     return result
+
+
+def main(argv=None) -> int:
+    """``python -m repro.learned.train``: train one network with early stopping on the held-out hit
+    rate (the workflow's ``surrogate_full`` target; ``repro surrogate train`` trains a fixed number
+    of epochs). Writes ``--out``/model.pt, history.json, timings.json and the checkpoint it resumes
+    from. Returns the exit status (2 with a message for a ReproError)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m repro.learned.train", description=main.__doc__.split("\n\n")[0])
+    ap.add_argument("--data", required=True, help="the dataset folder (its manifest.json)")
+    ap.add_argument("--out", required=True, help="the output folder")
+    ap.add_argument("--config", default="reduced", help="paper, reduced, or a JSON object of TiramisuConfig fields")
+    ap.add_argument("--max-epochs", type=int, required=True)
+    ap.add_argument("--patience", type=int, required=True, help="epochs without a better held-out hit rate")
+    ap.add_argument("--batch-size", type=int, default=8)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--val-eps", type=float, default=0.01)
+    ap.add_argument("--max-train", type=int, default=None, help="at most this many training samples (default all)")
+    ap.add_argument("--device", default="auto", help="auto (the GPU when there is one), cpu, cuda or cuda:N")
+    ap.add_argument("--channels-last", action="store_true")
+    ap.add_argument("--bf16", action="store_true")
+    ap.add_argument("--norm", choices=list(NORMS), default="sample")
+    ap.add_argument("--restart-if-changed", action="store_true",
+                    help="discard a checkpoint made with another setup instead of stopping")
+    a = ap.parse_args(argv)
+    try:
+        if a.max_train is not None and a.max_train < 2:
+            raise ReproError(f"--max-train must be >= 2, got {a.max_train}")
+        train(a.data, a.out, config=named_config(a.config), epochs=a.max_epochs, batch_size=a.batch_size, lr=a.lr,
+              seed=a.seed, val_eps=a.val_eps, device=a.device, channels_last=a.channels_last, bf16=a.bf16,
+              max_train=a.max_train, norm=a.norm, restart_if_changed=a.restart_if_changed, patience=a.patience)
+    except ReproError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

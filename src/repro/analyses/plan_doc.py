@@ -1,0 +1,84 @@
+"""The analysis plan rendered: every registered claim's :class:`repro.analyses.plan.Plan` with
+the values of a profile's ``plan`` section, as rows (the index's appendix) and as Markdown
+(``docs/analysis-plan.md``, written by ``repro report plan``)."""
+
+from __future__ import annotations
+
+from repro.analyses import ANALYSES
+from repro.analyses.claims import STATUS_MEANING
+from repro.analyses.plan import PLAN_KEYS, fill, plan_keys_of, plan_values
+
+__all__ = ["plan_rows", "plan_markdown"]
+
+
+def plan_rows(values: dict) -> list[dict]:
+    """Every registered claim's plan with the profile's values: one dict per claim with ``id``,
+    ``where``, ``class`` and each :class:`Plan` field as text (decision as 'outcome -> status'
+    lines), in the registry's order."""
+    values = plan_values(values)
+    rows = []
+    for a in ANALYSES:
+        for c in a.claims:
+            if c.plan is None:
+                continue
+            p = c.plan
+            plan_keys_of(p)
+            rows.append({"id": c.id, "where": c.where, "class": c.cls, "analysis": a.name,
+                         "hypothesis": fill(p.hypothesis, values), "contrary": fill(p.contrary, values),
+                         "population": fill(p.population, values), "statistic": fill(p.statistic, values),
+                         "test": fill(p.test, values), "margin": fill(p.margin, values) or "none",
+                         "family": fill(p.family, values) or "none (stands alone)",
+                         "mde": fill(p.mde, values) or "not applicable",
+                         "validity": [fill(v, values) for v in p.validity],
+                         "decision": [(fill(o, values), s) for o, s in p.decision], "rule": p.rule})
+    return rows
+
+
+def plan_markdown(values: dict, profile: str = "default") -> str:
+    """The analysis plan as a Markdown document (``docs/analysis-plan.md`` is this for the
+    default profile; a test keeps the two the same)."""
+    v = plan_values(values)
+    out = ["# Analysis plan", "",
+           "Written before the data: for every claim of the paper the project checks, what is tested, on which maps, "
+           "by which statistic and test, with which margin, corrected in which family, and which outcome gives which "
+           "status. The rules in `src/repro/analyses` apply exactly this; the claims table (`reports/index.html`) "
+           "names each row's entry here by its id, and its appendix repeats this table.", "",
+           f"This page is generated from the registry (`repro.analyses`, each claim's `Plan`) with the values of the "
+           f"`{profile}` profile's `plan` section (`repro report plan --out docs/analysis-plan.md` writes "
+           "it; a test keeps it in step).", "", "## Values", "", "| key | value | meaning |", "|---|---|---|"]
+    out += [f"| `{k}` | {v[k]} | {m} |" for k, m in PLAN_KEYS.items()]
+    out += ["", "## Conventions of every paired test", "",
+            "- The unit is a map: each method runs once (placement seed 0) on the same maps; the count is the sensors "
+            "a run needs to reach the threshold, and a run that never reaches it within `max_sensors` counts as "
+            "`max_sensors + 1` (censored; the count it needs is at least that).",
+            "- Maps without any building are left out of every paired test of sensor counts: every method needs "
+            "exactly k sensors there, so they are ties by construction and carry no information about the "
+            "methods. They are counted and reported.",
+            "- Ties (a difference of zero after any shift by a margin) are dropped (Wilcoxon's own zero method); "
+            f"a test with fewer than `min_untied` = {v['min_untied']} untied maps cannot reach alpha and gives "
+            "'inconclusive'.",
+            "- Equivalence (\"no gap\", \"as competitive\"): two one-sided Wilcoxon signed-rank tests (TOST) on the "
+            f"per-map log ratio of the counts against +-log({v['equivalence_ratio']}); equivalent when both reject "
+            "(p = the larger). Beyond the margin: a one-sided test that the log ratio exceeds the margin on one side "
+            "(p = the smaller side, Bonferroni x2).",
+            "- A claim with several component tests (every pair, every method) is an intersection-union test: its "
+            "p-value is the largest of its components'. Claims of one family are then corrected together by Holm's "
+            f"step-down method at alpha = {v['alpha']}.",
+            "- Scale: a row measured below half the paper's scale (data, network) is 'reproduced at reduced scale' or "
+            "'contrary at reduced scale'; at half or more, 'reproduced' or 'not reproduced'.",
+            "- Validity comes before a verdict: a failed check gives 'inconclusive' with its reason in the row.", "",
+            "## Statuses", ""]
+    out += [f"- **{s}**: {m}" for s, m in STATUS_MEANING.items()]
+    out += ["", "## Claims", ""]
+    for r in plan_rows(v):
+        out += [f"### `{r['id']}`", "", f"*{r['where']}* · class: {r['class']} · report: {r['analysis']} · "
+                f"rule: `{r['rule']}`", "",
+                f"- **Hypothesis**: {r['hypothesis']}", f"- **Contrary**: {r['contrary']}",
+                f"- **Population**: {r['population']}", f"- **Statistic**: {r['statistic']}",
+                f"- **Test**: {r['test']}", f"- **Margin**: {r['margin']}", f"- **Family**: {r['family']}",
+                f"- **Smallest effect it can see**: {r['mde']}"]
+        if r["validity"]:
+            out += ["- **Before the verdict**:"] + [f"  - {c}" for c in r["validity"]]
+        out += ["- **Decision**:"] + [f"  - {o} -> **{s}**" for o, s in r["decision"]]
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
