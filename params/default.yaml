@@ -139,8 +139,8 @@ notebooks:
     target: 0.9
     max_sensors: 200
     place_seed: 0
-    spacing_maps: 10            # spaced-out sensors (Section 3.1): the first study maps with a building
-    spacing_sensors: 20         # Algorithm 1's sensors a run, with each weighting (about 1 min of the report)
+    spacing_maps: 8             # spaced-out sensors (Section 3.1): the first study maps with a building
+    spacing_sensors: 15         # Algorithm 1's sensors a run, with each weighting (8 x 15: about 1 min of CPU)
   calibration:
     alpha: 0.05
   geometry:

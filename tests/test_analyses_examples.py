@@ -99,9 +99,9 @@ def test_hidden_fraction_is_one_minus_the_street_ceiling(ex):
     assert f"{100 * ex.hidden_fraction_r3:.3f}%" in A.rooftop_text(ex) and "R3" in A.rooftop_text(ex)
 
 
-@pytest.mark.parametrize("sensor_height, every", [(0.0, 1), (0.05, 3)])
-def test_r3_ceiling_equals_the_minimum_of_every_candidates_r3_viewshed(sensor_height, every):
-    h = blocky_map(20, seed=4)
+@pytest.mark.parametrize("sensor_height, every, sampled", [(0.0, 1, False), (0.05, 3, False), (0.0, 2, True)])
+def test_r3_ceiling_equals_the_minimum_of_every_candidates_r3_viewshed(sensor_height, every, sampled):
+    h = sample_environment(24, 5, crop_px=48).heights if sampled else blocky_map(20, seed=4)
     cand = np.argwhere(h == 0)[::every]  # every third street cell: some street columns hold no sensor
     ref = np.min([np.minimum(viewshed(h, c, sensor_height, model="r3"), 1.0) for c in cand], axis=0)
     got = A.r3_ceiling_psi1(h, cand, sensor_height)

@@ -441,7 +441,7 @@ ANALYSES = (
                        test="one-sided Wilcoxon signed-rank test of the log ratio against log({spacing_ratio}) at "
                             "alpha = {alpha}",
                        mde="repro.analyses.inference.mde_signed_rank at the untied maps, one-sided, 80% power: "
-                           "0.80 standard deviations of the log ratio at 10 maps",
+                           "0.90 standard deviations of the log ratio at 8 maps (the default profile's)",
                        validity=("at least {min_untied} untied maps (fewer cannot reach alpha): inconclusive",),
                        decision=(("the one-sided test rejects: further apart with non-increasing weights",
                                   "reproduced"),

@@ -32,7 +32,6 @@ import re
 import time
 from dataclasses import dataclass, field
 
-import numba as nb
 import numpy as np
 
 from repro.analyses.plots import new_figure as _figure
@@ -44,17 +43,17 @@ from repro.base.errors import ReproError
 from repro.placement.problem import Placement, Problem, place
 from repro.analyses.plots import OBSTACLE, draw_buildings_3d, draw_coverage_curves, draw_order, order_at_height, \
     order_vertical_slice
-from repro.engine.viewsheds import _r3_target, sensor_heights, viewshed
+from repro.engine.viewsheds import r3_ceiling_psi1, viewshed
 from repro.analyses.inference import mde_signed_rank, signed_rank, verdict_directional
 
 __all__ = ["PaperExample", "PAPER", "PAPER_TARGET", "METHODS", "REPORT", "ExampleMap", "load_map", "RunAt", "Examples",
            "compute", "coverage_at_count", "slice_row", "hidden_depth", "hidden_fraction", "summary_table",
            "summary_text", "rooftop_text", "snapshot_figure", "snapshots", "coverage_figure", "rooftop_figure",
-           "view_3d", "order_of_points", "RunNumbers", "coverage_verdict", "count_verdict", "rooftop_verdict",
+           "view_3d", "order_of_points", "RunNumbers", "coverage_verdict", "count_verdict",
            "claim_rows", "claims", "run_view_3d", "rooftop", "percentile_of", "study_values", "PAPER_NUMBERS",
            "percentile_table", "scale_conflict_text", "facts", "my_numbers", "r3_ceiling_psi1", "rooftop_status",
            "MAJORITY_PCT", "COVERED_PCT", "TOLERANCE_PCT", "majority_order1_status", "covered_order1_status",
-           "ORDER1_CLAIMS", "order1_shares", "SPACING_WEIGHTS", "Spacing", "nearest_neighbour_median", "spacing",
+           "FIRST_ORDER_IDS", "ORDER1_CLAIMS", "order1_shares", "SPACING_WEIGHTS", "Spacing", "nearest_neighbour_median", "spacing",
            "spacing_status", "spacing_frame", "spacing_text", "spacing_figure", "spacing_claim"]
 
 REPORT = "examples.html"
@@ -313,56 +312,6 @@ def hidden_fraction(depth, heights, top: float = 1.0) -> float:
     """The unseen volume ``dx^2 * sum(depth)`` as a fraction of V_free (DESIGN.md's measure)."""
     d = np.asarray(depth, dtype=np.float64)
     return float(cell_area(d.shape) * d.sum() / free_volume(heights, top))
-
-
-@nb.njit(cache=True, parallel=True)
-def _r3_floor(heights, cand, zos, targets, top, out):
-    """For each target column, the lowest height any candidate sees over it by R3, clipped to
-    ``top``; a scan over the candidates stops once one sees the column from its floor."""
-    for j in nb.prange(targets.shape[0]):
-        r1, c1 = targets[j, 0], targets[j, 1]
-        h = heights[r1, c1]
-        best = top
-        for i in range(cand.shape[0]):
-            r0, c0 = cand[i, 0], cand[i, 1]
-            if r0 == r1 and c0 == c1:
-                v = h
-            else:
-                v = _r3_target(heights, r0, c0, zos[i], r1, c1)
-                if v < h:
-                    v = h
-            if v < best:
-                best = v
-            if best <= h:
-                break
-        out[j] = best
-
-
-def r3_ceiling_psi1(heights, candidates, sensor_height=0.0, top: float = 1.0) -> np.ndarray:
-    """The street ceiling's Psi_1 by the sight-line reference R3: over each column, the lowest
-    height (domain units) that any of ``candidates`` sees by R3, min over x of
-    min(max(g_x, heights), top); (M, N) float64.
-
-    Exact, and cheap enough for every street cell of a 128 x 128 map (seconds, not the minutes of
-    a full R3 table): a column that holds a candidate is seen from its floor (R3's own rule,
-    :func:`repro.engine.viewsheds.viewshed` with ``model="r3"``), and the scan over the candidates
-    for any other column stops as soon as one sees it from its floor, so only the columns some
-    of the free space of which stays hidden are scanned whole. ``candidates``: (n, 2) cells;
-    ``sensor_height``: one mount or one per candidate (domain units)."""
-    h = np.ascontiguousarray(np.asarray(heights, dtype=np.float64))
-    cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.int64).reshape(-1, 2))
-    zos = h[cand[:, 0], cand[:, 1]] + sensor_heights(sensor_height, len(cand))
-    out = np.array(h, dtype=np.float64)  # candidate columns: seen from the floor
-    held = np.zeros(h.shape, dtype=bool)
-    held[cand[:, 0], cand[:, 1]] = True
-    targets = np.ascontiguousarray(np.argwhere(~held).astype(np.int64))
-    vals = np.empty(len(targets), dtype=np.float64)
-    if len(targets) and len(cand):
-        _r3_floor(h, cand, zos, targets, float(top), vals)
-    elif len(targets):
-        vals[:] = top
-    out[targets[:, 0], targets[:, 1]] = vals
-    return np.minimum(out, top)
 
 
 def compute(ex_map: ExampleMap, k: int = 3, eps: float = 0.01, target: float = 0.9, max_sensors: int = 200,
@@ -776,6 +725,9 @@ def covered_order1_status(order1_pct: float) -> str:
     return "differs" if o1 >= COVERED_PCT - TOLERANCE_PCT else "not reproduced"
 
 
+#: The order-1 claims' ids (the rows :func:`claim_rows` writes through ``_order1_row``).
+FIRST_ORDER_IDS = ("example-alg1-10-order1", "example-alg2-9-order1")
+
 #: The order-1 claims: id -> (method, snapshot count, what is judged, the study maps' criterion).
 ORDER1_CLAIMS = {
     "example-alg1-10-order1": ("lazy", 10, f"order-1 coverage > {MAJORITY_PCT:g}%",
@@ -896,8 +848,6 @@ def study_values(summary, traces, method: str, n_early: int, max_sensors: int, t
     (%) after ``n_early`` sensors (the run's last value when it stopped sooner, at the target) and
     the sensors for ``threshold`` order 3 (``max_sensors + 1`` when not reached). Returns
     (coverage, counts), float64 arrays over the maps the method ran on, in map order."""
-    import pandas as pd
-
     col = f"n{round(100 * threshold)}"
     s = summary[(summary["method"] == method) & (summary["where"] == "street") & (summary["seed"] == 0)]
     s = s.sort_values("map")

@@ -38,7 +38,6 @@ free volume V_free unless a name ends in ``_pct``; times are seconds.
 
 from __future__ import annotations
 
-import os
 import re
 import tempfile
 from dataclasses import dataclass, field
@@ -62,6 +61,7 @@ from repro.learned.net_greedy import surrogate_greedy
 from repro.engine.viewsheds import candidate_cells, viewshed
 from repro.analyses import batches as study
 from repro.analyses import inference as inf
+from repro.analyses.reporting import machine_words
 
 __all__ = ["REPORT", "DATASETS", "GREEDY_DATASETS", "COMPARED", "PAIRS", "PAPER_PARAMETERS", "PAPER_EPOCHS",
            "PAPER_EXAMPLE", "PAPER_TIMING", "OTHER_WEIGHTS", "CHECK_WEIGHTS", "SLICE_HEIGHT",
@@ -1031,6 +1031,16 @@ class Scale:
     text: str
 
 
+def epochs_trained(meta: dict) -> int:
+    """The epochs a network's saved weights come from: its early stopping's best epoch when it
+    trained with early stopping (``surrogate_full``: ``setup["epochs"]`` is then the maximum), else
+    the epochs of its setup."""
+    es = meta.get("early_stopping")
+    if isinstance(es, dict) and es.get("best_epoch") is not None:
+        return int(es["best_epoch"])
+    return int(meta["setup"]["epochs"])
+
+
 def scale(inputs: Inputs, surrogate: dict | None = None) -> Scale:
     """:class:`Scale` of ``inputs`` (``surrogate``: the profile's section, for its ``max_train``)."""
     man, nets = inputs.manifests, inputs.nets
@@ -1040,7 +1050,7 @@ def scale(inputs: Inputs, surrogate: dict | None = None) -> Scale:
         rows[f"{dataset_label(k)}: training split"] = (man[k].n_samples("train"), PAPER_SIZES[k])
         rows[f"{dataset_label(k)}: samples the network trained on"] = (nets[k].meta["setup"]["n_train"], PAPER_SIZES[k])
     n_par = int(nets["dplus"].meta["n_parameters"])
-    epochs = int(nets["dplus"].meta["setup"]["epochs"])
+    epochs = epochs_trained(nets["dplus"].meta)
     rows["network parameters"] = (n_par, PAPER_PARAMETERS)
     rows["epochs"] = (epochs, PAPER_EPOCHS)
     t = pd.DataFrame(rows, index=["here", "paper"]).T
@@ -1087,7 +1097,7 @@ def facts(inputs: Inputs, sc: Scale, hits: dict | None = None, timing: "Timing |
     out = {"samples_trained": trained, "paper_samples": int(PAPER_SIZES["d0"]),
            "trained_ratio": trained / PAPER_SIZES["d0"], "data_ratio": sc.data_ratio,
            "parameters": int(inputs.nets["dplus"].meta["n_parameters"]), "param_ratio": sc.param_ratio,
-           "epochs": int(inputs.nets["dplus"].meta["setup"]["epochs"]), "epoch_ratio": sc.epoch_ratio,
+           "epochs": epochs_trained(inputs.nets["dplus"].meta), "epoch_ratio": sc.epoch_ratio,
            "cpu_isa": f"{pin} (dispatched: {env.get('cpu_capability')})" if pin else None,
            "samples_per_network": per,
            "networks_from": networks_from(inputs.model_paths, inputs.built_here)}
@@ -1184,8 +1194,6 @@ def exact_times(pr: Problem, psi: np.ndarray, repeats: int = 3, brute_repeats: i
 def hardware_words(gpu: str | None = None) -> str:
     """The machine the timing ran on, in words: :func:`repro.analyses.reporting.machine_words`
     (CPU model, cores, OS) and the GPU's name, or 'no GPU' when torch sees none."""
-    from repro.analyses.reporting import machine_words
-
     return f"{machine_words()}; " + (f"GPU {gpu}" if gpu else "no GPU")
 
 

@@ -52,6 +52,7 @@ __all__ = [
     "sector_masks",
     "sectors_for",
     "NO_SECTORS",
+    "r3_ceiling_psi1",
 ]
 
 
@@ -621,6 +622,57 @@ def sensor_heights(sensor_height, n: int) -> np.ndarray:
     if a.size and (not np.all(np.isfinite(a)) or np.any(a < 0)):
         raise ReproError(f"sensor height must be a finite number >= 0, got {sensor_height!r}"[:200])
     return np.ascontiguousarray(np.broadcast_to(a, (int(n),)), dtype=np.float64)
+
+
+@nb.njit(cache=True, parallel=True)
+def _r3_floor(heights, cand, zos, targets, top, out):
+    """For each target column, the lowest height any candidate sees over it by R3, clipped to
+    ``top``; a scan over the candidates stops once one sees the column from its floor."""
+    for j in nb.prange(targets.shape[0]):
+        r1, c1 = targets[j, 0], targets[j, 1]
+        h = heights[r1, c1]
+        best = top
+        for i in range(cand.shape[0]):
+            r0, c0 = cand[i, 0], cand[i, 1]
+            if r0 == r1 and c0 == c1:
+                v = h
+            else:
+                v = _r3_target(heights, r0, c0, zos[i], r1, c1)
+                if v < h:
+                    v = h
+            if v < best:
+                best = v
+            if best <= h:
+                break
+        out[j] = best
+
+
+def r3_ceiling_psi1(heights, candidates, sensor_height=0.0, top: float = 1.0) -> np.ndarray:
+    """The street ceiling's Psi_1 by the sight-line reference R3: over each column, the lowest
+    height (domain units) that any of ``candidates`` sees by R3, min over x of
+    min(max(g_x, heights), top); (M, N) float64.
+
+    Exact, and cheap enough for every street cell of a 128 x 128 map (seconds, not the minutes of
+    a full R3 table): a column that holds a candidate is seen from its floor (R3's own rule,
+    :func:`repro.engine.viewsheds.viewshed` with ``model="r3"``), and the scan over the candidates
+    for any other column stops as soon as one sees it from its floor, so only the columns some
+    of the free space of which stays hidden are scanned whole. ``candidates``: (n, 2) cells;
+    ``sensor_height``: one mount or one per candidate (domain units)."""
+    h = np.ascontiguousarray(np.asarray(heights, dtype=np.float64))
+    cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.int64).reshape(-1, 2))
+    zos = h[cand[:, 0], cand[:, 1]] + sensor_heights(sensor_height, len(cand))
+    out = np.array(h, dtype=np.float64)  # candidate columns: seen from the floor
+    held = np.zeros(h.shape, dtype=bool)
+    held[cand[:, 0], cand[:, 1]] = True
+    targets = np.ascontiguousarray(np.argwhere(~held).astype(np.int64))
+    vals = np.empty(len(targets), dtype=np.float64)
+    if len(targets) and len(cand):
+        _r3_floor(h, cand, zos, targets, float(top), vals)
+    elif len(targets):
+        vals[:] = top
+    out[targets[:, 0], targets[:, 1]] = vals
+    return np.minimum(out, top)
+
 
 
 def kind_mounts(spec: dict, heights, cells) -> np.ndarray:
