@@ -102,7 +102,6 @@ surrogate:                    # the learned gain (issue [5]); the paper's sizes 
     max_train: null           # training samples per network (null: all of the split)
     max_epochs: 60            # at most
     patience: 5               # epochs without a better held-out hit rate before it stops
-    device: auto              # auto (the GPU when there is one), cpu, cuda or cuda:N
     torch_threads: 1          # the rule's threads (CPU; the networks' bits depend on it): two side by side at -j2
     runtime: 1440             # minutes a cluster job asks for (resources otherwise surrogate_train's)
     gpu: 0                    # GPUs a cluster job asks for

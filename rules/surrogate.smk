@@ -88,7 +88,7 @@ rule surrogate_train:
 # all their training samples (surrogate.full.max_train: null) until the held-out hit rate stops
 # improving (surrogate.full.patience epochs without a better one, at most surrogate.full.max_epochs),
 # keeping the best epoch's weights (repro.learned.train.early_stop); the GPU when there is one
-# (surrogate.full.device: auto). It resumes from its checkpoint like surrogate_train. Its own folder
+# (no rule pins a device: the trainer takes the GPU of the node it lands on). It resumes from its checkpoint like surrogate_train. Its own folder
 # (surrogate/full/): the default run's networks are untouched.
 FULL = N["full"]
 FULL_TRAIN = {**N["train"], **{key: FULL[key] for key in ("model", "max_train")}}
@@ -124,7 +124,7 @@ rule surrogate_full_train:
         "{params.env} python -m repro.learned.train --data {params.data} --out {params.folder} "
         "--config {params.config} --max-epochs {params.f[max_epochs]} --patience {params.f[patience]} "
         "--batch-size {params.t[batch_size]} --lr {params.t[lr]} --seed {params.t[seed]} "
-        "--val-eps {params.t[val_eps]} --norm {params.t[norm]} --device {params.f[device]} --restart-if-changed"
+        "--val-eps {params.t[val_eps]} --norm {params.t[norm]} --restart-if-changed"
         "{params.max_train}{params.flags} > {log} 2>&1"
 
 

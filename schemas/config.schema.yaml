@@ -180,7 +180,7 @@ properties:
         type: object
         additionalProperties: false
         description: the heavier target surrogate_full (early stopping on the held-out hit rate; not part of all)
-        required: [model, max_train, max_epochs, patience, device, torch_threads, runtime, gpu]
+        required: [model, max_train, max_epochs, patience, torch_threads, runtime, gpu]
         properties:
           model:
             oneOf:
@@ -199,7 +199,6 @@ properties:
           max_train: {oneOf: [{type: "null"}, {type: integer, minimum: 2}], description: "training samples per network; null: all"}
           max_epochs: {$ref: "#/definitions/count"}
           patience: {$ref: "#/definitions/count", description: "epochs without a better held-out hit rate before it stops"}
-          device: {type: string, pattern: "^(auto|cpu|cuda(:[0-9]+)?)$"}
           torch_threads: {$ref: "#/definitions/count"}
           runtime: {$ref: "#/definitions/count", description: "minutes a cluster job asks for"}
           gpu: {type: integer, minimum: 0}

@@ -1,14 +1,12 @@
 """repro.analyses.bounds: the verdicts flip with the evidence (synthetic inputs), and on a tiny map
 the exact optima and minima agree with brute force over all subsets."""
 
-import importlib
 import itertools
 
 import numpy as np
 import pytest
 
-from repro.analyses import REGISTRY, claim_spec
-from repro.analyses.plan import plan_keys_of
+from repro.analyses import REGISTRY
 from repro.analyses import bounds as A
 from repro.engine.objective import objective, order_volumes, psi_of
 from repro.base.errors import ReproError
@@ -216,19 +214,5 @@ RULE_CASES = {
                       ("inconclusive", dict(viol=_viol(const=0, inc=0)))],
 }
 
-
-def _rule(cid):
-    module, _, name = claim_spec(cid).plan.rule.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
-@pytest.mark.parametrize("cid, status, kwargs", [(c, s, kw) for c, cases in RULE_CASES.items() for s, kw in cases])
-def test_each_plan_rule_reaches_each_status_of_its_table(cid, status, kwargs):
-    assert _rule(cid)(**kwargs) == status
-
-
-def test_every_bounds_claim_has_a_plan_and_its_cases_cover_its_decision_table():
-    for c in REGISTRY["bounds"].claims:
-        assert c.plan is not None, c.id
-        plan_keys_of(c.plan)
-        assert {s for s, _ in RULE_CASES[c.id]} == set(c.plan.statuses()), c.id
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.

@@ -150,12 +150,14 @@ def test_claims_statuses_follow_the_evidence():
     ok = {r["id"]: r for r in A.claims(runs, sc, _cmp(True), None)}
     assert list(ok) == ["map-scale", "map-scale-real", "synthetic-vs-real"]
     assert "best at crop_px 32 (1 m per cell), D = 0.00" in ok["map-scale-real"]["reproduced"]
-    assert ok["synthetic-vs-real"]["status"] == "reproduced"
+    # measured, not judged (not a claim of the paper): the rule's outcome is in the note
+    assert ok["synthetic-vs-real"]["status"] == "assumption" and ": reproduced (measured, not judged" in \
+        ok["synthetic-vs-real"]["note"]
     assert ok["synthetic-vs-real"]["maps"] == ("synthetic generator, map seeds 2000-2007; real OpenStreetMap extracts "
                                                "helsinki, kotka, map seeds 2000-2007")
     assert ok["map-scale-real"]["maps"] == "real OpenStreetMap extracts helsinki, kotka, map seeds 2000-2007"
     bad = {r["id"]: r for r in A.claims(runs, sc, _cmp(False), None)}
-    assert bad["synthetic-vs-real"]["status"] == "differs"
+    assert bad["synthetic-vs-real"]["status"] == "assumption" and ": differs (measured" in bad["synthetic-vs-real"]["note"]
     assert A.synthetic_vs_real_status({"adequate": True}) == "reproduced"
 
 
@@ -186,7 +188,7 @@ def test_a_tiny_sweep_end_to_end(tiny):
     assert "synthetic" in ex.index and ex["maps"].sum() == 6
     rows = A.claims(runs, sc, cmp, None)
     assert [r["id"] for r in rows] == ["map-scale", "map-scale-real", "synthetic-vs-real"]
-    assert rows[2]["status"] == A.synthetic_vs_real_status(cmp.verdict)
+    assert rows[2]["status"] == "assumption" and f": {A.synthetic_vs_real_status(cmp.verdict)} (measured" in rows[2]["note"]
     assert len(A.comparison_report(cmp)) == 7
     again = A.make_runs(runs.summary.drop(columns="kind"), runs.traces.drop(columns="kind"), 16)
     assert A.calibrate(again).dists == sc.dists  # the same tables, the same numbers

@@ -2,7 +2,6 @@
 read at the paper's snapshot counts, the street ceiling, the verdicts (which flip with the
 evidence), the figures' axes and marks, and the interactive 3D view's traces and size."""
 
-import importlib
 import json
 from types import SimpleNamespace
 
@@ -13,9 +12,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from conftest import blocky_map
-from repro.analyses import REGISTRY, claim_spec, method_label
+from repro.analyses import REGISTRY, method_label
 from repro.analyses import examples as A
-from repro.analyses.plan import plan_keys_of
 from repro.maps.environments import sample_environment
 from repro.placement.problem import Problem, place
 from repro.analyses.plots import order_at_height
@@ -530,19 +528,5 @@ RULE_CASES = {
                    ("inconclusive", dict(log_ratios=_WIDE[:4], spacing_ratio=1, alpha=0.05, min_untied=6))],
 }
 
-
-def _rule(cid):
-    module, _, name = claim_spec(cid).plan.rule.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
-@pytest.mark.parametrize("cid, status, kwargs", [(c, s, kw) for c, cases in RULE_CASES.items() for s, kw in cases])
-def test_each_plan_rule_reaches_each_status_of_its_table(cid, status, kwargs):
-    assert _rule(cid)(**kwargs) == status
-
-
-def test_every_examples_claim_has_a_plan_and_its_cases_cover_its_decision_table():
-    for c in REGISTRY["examples"].claims:
-        assert c.plan is not None, c.id
-        plan_keys_of(c.plan)  # names known plan keys only
-        assert {s for s, _ in RULE_CASES[c.id]} == set(c.plan.statuses()), c.id
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.

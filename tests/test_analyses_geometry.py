@@ -137,25 +137,8 @@ RULE_CASES = {"geometry": [
     ("inconclusive", dict(dplus_tail=_HI, d0_tail=_LO, **_R, ratio=0.9, drawn=1)),  # the validity check
 ]}
 
-
-@pytest.mark.parametrize("claim_id, status, kwargs",
-                         [(c, s, k) for c, cases in RULE_CASES.items() for s, k in cases])
-def test_rule_cases(claim_id, status, kwargs):
-    from importlib import import_module
-
-    from repro.analyses import claim_spec
-
-    plan = claim_spec(claim_id).plan
-    mod, fn = plan.rule.split(":")
-    assert getattr(import_module(mod), fn)(**kwargs) == status
-    assert status in plan.statuses()
-
-
-def test_rule_cases_cover_every_status_of_the_plan():
-    from repro.analyses import claim_spec
-
-    for claim_id, cases in RULE_CASES.items():
-        assert {s for s, _ in cases} == set(claim_spec(claim_id).plan.statuses())
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.
 
 
 def _view(stats):

@@ -8,10 +8,8 @@ import pytest
 import yaml
 from pathlib import Path
 
-from repro.analyses import claim_spec
 from repro.analyses import study as A
 from repro.analyses import study_claims as C
-from repro.analyses.plan import resolve
 
 from test_analyses_study import both, fake_maps, fake_tables
 
@@ -49,9 +47,8 @@ RULE_CASES = {
 }
 
 
-@pytest.mark.parametrize("cid,status,kwargs", [(c, s, k) for c, cases in RULE_CASES.items() for s, k in cases])
-def test_each_rule_reaches_each_status_of_its_plan(cid, status, kwargs):
-    assert resolve(claim_spec(cid).plan.rule)(**kwargs) == status
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.
 
 
 def test_rules_refuse_impossible_evidence():

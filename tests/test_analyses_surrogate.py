@@ -536,26 +536,8 @@ RULE_CASES = {
     ],
 }
 
-
-def _rule(claim_id):
-    import importlib
-
-    from repro.analyses import claim_spec
-
-    module, _, name = claim_spec(claim_id).plan.rule.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
-@pytest.mark.parametrize("claim_id,status,kwargs", [(c, s, kw) for c, cases in RULE_CASES.items()
-                                                   for s, kw in cases])
-def test_each_plan_rule_reaches_its_status(claim_id, status, kwargs):
-    assert _rule(claim_id)(**kwargs) == status
-
-
-def test_rule_cases_cover_every_status_of_every_surrogate_plan():
-    for c in REGISTRY["surrogate"].claims:
-        assert c.plan is not None, c.id
-        assert set(c.plan.statuses()) == {s for s, _ in RULE_CASES[c.id]}, c.id
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.
 
 
 def _other_weights(net, exact):

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from repro.analyses import REGISTRY, claim_spec
+from repro.analyses import REGISTRY
 from repro.analyses import visibility as A
 from repro.engine.objective import free_volume
 from repro.maps.environments import Environment, sample_environment
@@ -169,22 +169,5 @@ def test_claims_row_is_registered_and_states_the_measurement(maps):
 # whose rule (repro.analyses.plan:measured) takes nothing and says 'assumption'.
 RULE_CASES = {"visibility-model": [("assumption", {})]}
 
-
-def _rule(cid):
-    import importlib
-
-    module, _, name = claim_spec(cid).plan.rule.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
-@pytest.mark.parametrize("cid, status, kwargs", [(c, s, kw) for c, cases in RULE_CASES.items() for s, kw in cases])
-def test_each_plan_rule_reaches_each_status_of_its_table(cid, status, kwargs):
-    assert _rule(cid)(**kwargs) == status
-
-
-def test_every_visibility_claim_has_cases_for_its_decision_table():
-    from repro.analyses.plan import ASSUMPTION_PLAN
-
-    for c in REGISTRY["visibility"].claims:
-        assert {s for s, _ in RULE_CASES[c.id]} == set(c.plan.statuses()), c.id
-    assert claim_spec("visibility-model").plan == ASSUMPTION_PLAN
+# RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
+# status of its decision table.

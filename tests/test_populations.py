@@ -253,7 +253,7 @@ def test_population_table_and_lines():
     assert line.startswith("4 squares chosen like the paper's maps: 3 of Helsinki centre, 1 of Kotka (suburban);")
     assert "building fraction median 0.61" in line and "unlike the paper's maps" in line
     line = composition_line(pops["like"])
-    assert line.startswith("10 synthetic maps (seeds 7-16);") and line.endswith("; like the paper's maps")
+    assert line.startswith("10 synthetic maps (seeds 7-16);") and line.endswith("; like the paper's maps by their medians (the plan's rule; the tails may differ)")
     assert population_caveat(pops["like"]) == ""
     assert population_caveat(pops["dense"]).startswith("judged on maps unlike the paper's: ")
 
