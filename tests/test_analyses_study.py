@@ -183,7 +183,10 @@ def _study(saturate: bool, random_worse: bool = True, alg2_worse: bool = False):
     if alg2_worse:
         par = [3, 3] + [c + 6 for c in lazy[2:9]] + [22]
     rnd = [3, 3, 14, 19, 22, 18, 25, 27, 24, 30] if random_worse else lazy[:9] + [16]
-    street = fake_tables(maps, {"lazy": lazy, "parallel": par, "random": rnd})
+    # the stalled map's street ceiling below 90%: it can stall (a run short of 90% under a 100% ceiling ran out of
+    # sensors: budget-limited, not a stall)
+    street = fake_tables(maps, {"lazy": lazy, "parallel": par, "random": rnd},
+                         ceiling=[1.0] * 9 + [0.88] if saturate else None)
     anyw = fake_tables(maps, {"lazy": [3, 3, 5, 6, 7, 6, 8, 9, 8, 10], "parallel": par, "random": rnd},
                        where="anywhere")
     spread = fake_tables(maps, {"lazy": [3, 3, 9, 10, 12, 12, 14, 15, 13, 17], "random": [3, 3] + [20] * 8}, seed=1)
@@ -225,13 +228,15 @@ def test_claims_are_the_registered_ones_with_test_alpha_and_population_stated():
         assert "Holm" in by[cid]["reproduced"], cid
     for r in rows:
         assert "10 maps, 8 of them with buildings" in r["note"] and "seeds 100-109" in r["maps"], r["id"]
-    assert by["study-90-random"]["status"] == "reproduced"
+    # 10 maps: a fifth of the paper's 50, so a decided row is 'at reduced scale'
+    assert by["study-90-random"]["status"] == "reproduced at reduced scale"
+    assert "scale 0.20 of the paper's 50 maps" in by["study-90-random"]["note"]
     # random needs far more at 70% too, but on 8 maps the smallest beyond-the-margin p (2^-8 x 2 sides x 3 pairs =
     # 0.023) does not survive Holm over the population's family: the measurement cannot decide
     assert by["study-70"]["status"] == "inconclusive"
-    assert by["study-alg2"]["status"] == "reproduced"  # within one sensor on every map
+    assert by["study-alg2"]["status"] == "reproduced at reduced scale"  # within one sensor on every map
     assert by["premature-saturation"]["status"] == "inconclusive"  # every street ceiling 100%: no map can stall
-    assert by["street-restriction"]["status"] == "reproduced"
+    assert by["street-restriction"]["status"] == "reproduced at reduced scale"
     assert C.claims(res, PLAN) == rows  # a pure function of the result
 
 

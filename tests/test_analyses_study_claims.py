@@ -20,23 +20,46 @@ _EQ = dict(alpha=0.05, min_untied=6)
 #: claim id -> [(status, keyword arguments of the plan's rule)]: every status of its decision table
 RULE_CASES = {
     "study-70": [("reproduced", dict(p_equivalent=0.001, p_beyond=1.0, untied=30, **_EQ)),
+                 ("reproduced at reduced scale", dict(p_equivalent=0.001, p_beyond=1.0, untied=20, ratio=0.4, **_EQ)),
                  ("not reproduced", dict(p_equivalent=0.9, p_beyond=0.001, untied=30, **_EQ)),
+                 ("contrary at reduced scale", dict(p_equivalent=0.9, p_beyond=0.001, untied=10, ratio=0.2, **_EQ)),
                  ("inconclusive", dict(p_equivalent=0.2, p_beyond=0.3, untied=30, **_EQ))],
     "study-alg2": [("reproduced", dict(p_equivalent=0.01, p_beyond=0.9, untied=40, **_EQ)),
+                   ("reproduced at reduced scale", dict(p_equivalent=0.01, p_beyond=0.9, untied=12, ratio=0.3, **_EQ)),
                    ("not reproduced", dict(p_equivalent=0.6, p_beyond=0.004, untied=40, **_EQ)),
+                   ("contrary at reduced scale", dict(p_equivalent=0.6, p_beyond=0.004, untied=12, ratio=0.3, **_EQ)),
                    ("inconclusive", dict(p_equivalent=0.001, p_beyond=1.0, untied=5, **_EQ))],
-    "study-90-random": [("reproduced", dict(p_for=1e-6, p_against=1.0, untied=30, **_EQ)),
-                        ("not reproduced", dict(p_for=0.4, p_against=0.5, untied=30, **_EQ)),
-                        ("inconclusive", dict(p_for=0.03, p_against=1.0, untied=4, **_EQ))],
-    "street-restriction": [("reproduced", dict(p_for=1e-4, p_against=1.0, untied=20, **_EQ)),
-                           ("not reproduced", dict(p_for=1.0, p_against=1e-3, untied=20, **_EQ)),
-                           ("inconclusive", dict(p_for=0.02, p_against=1.0, untied=3, **_EQ))],
+    "study-90-random": [("reproduced", dict(p_for=1e-6, p_against=1.0, p_equivalent=1.0, untied=30, **_EQ)),
+                        ("reproduced at reduced scale", dict(p_for=1e-4, p_against=1.0, p_equivalent=1.0, untied=12,
+                                                             ratio=0.24, **_EQ)),
+                        ("not reproduced", dict(p_for=0.4, p_against=0.5, p_equivalent=0.001, untied=30, **_EQ)),
+                        ("contrary at reduced scale", dict(p_for=0.9, p_against=0.01, p_equivalent=1.0, untied=12,
+                                                           ratio=0.24, **_EQ)),
+                        ("inconclusive", dict(p_for=0.03, p_against=1.0, p_equivalent=1.0, untied=4, **_EQ)),
+                        ("inconclusive", dict(p_for=0.2, p_against=0.6, p_equivalent=0.3, untied=30, **_EQ))],
+    "street-restriction": [("reproduced", dict(p_for=1e-4, p_against=1.0, p_equivalent=1.0, untied=20, **_EQ)),
+                           ("reproduced at reduced scale", dict(p_for=1e-4, p_against=1.0, p_equivalent=1.0,
+                                                                untied=12, ratio=0.2, **_EQ)),
+                           ("not reproduced", dict(p_for=1.0, p_against=1e-3, p_equivalent=1.0, untied=20, **_EQ)),
+                           ("contrary at reduced scale", dict(p_for=0.5, p_against=0.5, p_equivalent=0.01, untied=12,
+                                                              ratio=0.2, **_EQ)),
+                           ("inconclusive", dict(p_for=0.02, p_against=1.0, p_equivalent=1.0, untied=3, **_EQ))],
     "study-under-100": [("reproduced", dict(p_majority=1e-5, p_minority=1.0, iqr_low=1.0, iqr_high=5.0, alpha=0.05)),
+                        ("reproduced at reduced scale", dict(p_majority=1e-3, p_minority=1.0, iqr_low=1.0,
+                                                             iqr_high=5.0, alpha=0.05, ratio=0.2)),
                         ("not reproduced", dict(p_majority=1e-5, p_minority=1.0, iqr_low=-6.0, iqr_high=-1.0,
                                                 alpha=0.05)),
-                        ("inconclusive", dict(p_majority=0.3, p_minority=0.4, iqr_low=1.0, iqr_high=5.0, alpha=0.05))],
-    "study-consistent": [("reproduced", dict(low=0.5, high=4.0)), ("not reproduced", dict(low=-3.0, high=-0.5)),
-                         ("inconclusive", dict(low=-1.0, high=2.0))],
+                        ("contrary at reduced scale", dict(p_majority=0.9, p_minority=0.01, iqr_low=1.0, iqr_high=5.0,
+                                                           alpha=0.05, ratio=0.2)),
+                        ("inconclusive", dict(p_majority=0.3, p_minority=0.4, iqr_low=1.0, iqr_high=5.0, alpha=0.05)),
+                        ("inconclusive", dict(p_majority=1e-5, p_minority=1.0, iqr_low=1.0, iqr_high=5.0, alpha=0.05,
+                                              censored=0.3))],
+    "study-consistent": [("reproduced", dict(intervals=[(0.5, 4.0, 0.0), (1.0, 3.0, 0.1)])),
+                         ("reproduced at reduced scale", dict(intervals=[(0.5, 4.0, 0.0), (1.0, 3.0, 0.0)], ratio=0.3)),
+                         ("not reproduced", dict(intervals=[(0.5, 4.0, 0.0), (-3.0, -0.5, 0.0)])),
+                         ("contrary at reduced scale", dict(intervals=[(-3.0, -0.5, 0.0)], ratio=0.3)),
+                         ("inconclusive", dict(intervals=[(0.5, 4.0, 0.0), (-1.0, 2.0, 0.0)])),
+                         ("inconclusive", dict(intervals=[(0.5, 4.0, 0.4)]))],
     "alg2-stopping": [("reproduced", dict(guarantee_runs=50, counterexamples=0)),
                       ("not reproduced", dict(guarantee_runs=50, counterexamples=1)),
                       ("inconclusive", dict(guarantee_runs=0, counterexamples=0))],
@@ -45,7 +68,6 @@ RULE_CASES = {
                              ("inconclusive", dict(observed=0, contrary=0, capable=0)),
                              ("inconclusive", dict(observed=0, contrary=0, capable=4))],
 }
-
 
 # RULE_CASES: tests/test_plan.py calls each plan's rule with each case and checks that the cases reach every
 # status of its decision table.
@@ -57,7 +79,7 @@ def test_rules_refuse_impossible_evidence():
     with pytest.raises(ValueError):
         C.status_saturation(observed=1, contrary=2, capable=1)
     with pytest.raises(ValueError):  # significant both ways
-        C.status_street(p_for=0.01, p_against=0.01, untied=20, alpha=0.05, min_untied=6)
+        C.status_street(p_for=0.01, p_against=0.01, p_equivalent=1.0, untied=20, alpha=0.05, min_untied=6)
 
 
 def _study(lazy, par, rnd, anywhere=None, stop_par=None, ceiling=None):

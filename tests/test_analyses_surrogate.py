@@ -157,7 +157,7 @@ def test_dplus_verdict_flips_with_the_evidence_the_scale_and_the_networks():
     st = A.dplus_status
     assert st(0.01, 0.99, 8, 0.05, 6, 1.0) == "reproduced"
     assert st(0.01, 0.99, 8, 0.05, 6, 0.1) == "reproduced at reduced scale"
-    assert st(0.20, 0.80, 8, 0.05, 6, 1.0) == "not reproduced"  # no effect at the paper's scale
+    assert st(0.20, 0.80, 8, 0.05, 6, 1.0) == "inconclusive"  # no effect shown: low power is not contrary
     assert st(0.99, 0.01, 8, 0.05, 6, 1.0) == "not reproduced"  # significant the other way
     assert st(0.99, 0.01, 8, 0.05, 6, 0.4) == "contrary at reduced scale"
     assert st(0.20, 0.80, 8, 0.05, 6, 0.49) == "inconclusive"  # undecided, at reduced scale
@@ -500,7 +500,7 @@ RULE_CASES = {
         ("reproduced at reduced scale", {**_DP, "p_for": 0.001, "p_against": 0.99, "ratio": 0.06}),
         ("not reproduced", {**_DP, "p_for": 0.99, "p_against": 0.001, "ratio": 1.0}),
         ("contrary at reduced scale", {**_DP, "p_for": 0.99, "p_against": 0.001, "ratio": 0.06}),
-        ("not reproduced", {**_DP, "p_for": 0.3, "p_against": 0.7, "ratio": 0.5}),
+        ("inconclusive", {**_DP, "p_for": 0.3, "p_against": 0.7, "ratio": 0.5}),  # low power is not contrary
         ("inconclusive", {**_DP, "p_for": 0.3, "p_against": 0.7, "ratio": 0.49}),
     ],
     "surrogate-example": [

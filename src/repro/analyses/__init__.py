@@ -100,20 +100,29 @@ _STUDY = {key: f"study.{key}" for key in ("n_maps", "map_size", "crop_px", "map_
 
 _ALPHA = "Wilcoxon signed-rank test on paired maps at the profile's alpha"
 
-_POP = ("the study's maps: 50 sampled maps like the paper's ('randomly sampling 50 environments' of 128 x 128 cells "
-        "from 256 px crops of 1 m building footprints, 2 m per cell), compared with the paper's dataset by the study "
-        "report's building statistics; the paired tests use the maps with at least one building")
-_PAIRED = ("paired by map; counts censored at max_sensors + 1; ties dropped; fewer than {min_untied} untied maps is "
-           "inconclusive")
+_POP = ("the study's sampled maps (study.n_maps: 50 in the default profile, the paper's 'randomly sampling 50 "
+        "environments'; 128 x 128 cells from 256 px crops of 1 m building footprints, 2 m per cell), compared with the "
+        "paper's dataset by the study report's building statistics (a row says when its population does not match); "
+        "the paired tests use the maps with at least one building; scale = maps / 50")
+_PAIRED = ("paired by map; counts censored at max_sensors + 1; ties dropped (differences rounded to 12 decimals after "
+           "a shift by the margin); too few untied maps (fewer than {min_untied}, or than it takes for the smallest "
+           "one-sided p to survive Holm over the family) is inconclusive")
 _HOLM = "the study's verdicts on one population: every p-value below (each claim's favourable and contrary tests), Holm"
-_MDE = ("reported per row: the shift a signed-rank test detects with power 0.8 at alpha {alpha} on the row's untied "
-        "maps, in standard deviations of the paired differences (about 0.43 at 45 maps)")
-_EQ_DECISION = (("equivalent within the margin (TOST, Holm p < {alpha})", "reproduced"),
-                ("beyond the margin on one side (Holm p < {alpha})", "not reproduced"),
-                ("neither, or fewer than {min_untied} untied maps", "inconclusive"))
-_DIR_DECISION = (("the claimed direction (one-sided, Holm p < {alpha})", "reproduced"),
-                 ("the other direction, or no difference on enough maps to see one", "not reproduced"),
-                 ("fewer than {min_untied} untied maps", "inconclusive"))
+_MDE = ("reported per row: the shift a one-sided signed-rank test detects with power 0.8 at alpha {alpha} / the "
+        "family's size (Holm's strictest step) on the row's untied maps, in standard deviations of the paired "
+        "differences")
+_EQ_DECISION = (("equivalent within the margin (TOST, Holm p < {alpha}), at least 25 maps", "reproduced"),
+                ("equivalent, below 25 maps (half the paper's 50)", "reproduced at reduced scale"),
+                ("beyond the margin on one side (Holm p < {alpha}), at least 25 maps", "not reproduced"),
+                ("beyond the margin, below 25 maps", "contrary at reduced scale"),
+                ("neither, or too few untied maps", "inconclusive"))
+_DIR_DECISION = (("the claimed direction (one-sided, Holm p < {alpha}), at least 25 maps", "reproduced"),
+                 ("the claimed direction, below 25 maps", "reproduced at reduced scale"),
+                 ("the other direction, or equivalence within the margin (TOST: no difference to find), at least 25 "
+                  "maps", "not reproduced"),
+                 ("the other direction or equivalence, below 25 maps", "contrary at reduced scale"),
+                 ("none of these (a difference neither shown nor ruled out), or too few untied maps",
+                  "inconclusive"))
 _M = "repro.analyses.study_claims:"
 
 _STUDY_CLAIMS = (
@@ -154,12 +163,18 @@ _STUDY_CLAIMS = (
                    population=_POP, statistic="the share of maps under {under_limit}; IQR(random) - IQR(Algorithm 1) "
                                               "of the counts at 90%",
                    test="exact one-sided binomial against {majority} (both ways); paired percentile bootstrap (2,000 "
-                        "resamples of the maps, seed 0) 95% interval of the IQR difference",
+                        "resamples of the maps, seed 0) 1 - {alpha} interval of the IQR difference",
                    family=_HOLM + " (the binomial p-values; the bootstrap interval stands at 95%)",
                    mde="the binomial test at 45 maps rejects from a share of about 0.64",
-                   decision=(("both halves favourable", "reproduced"),
-                             ("either half contrary (share below, or interval below 0)", "not reproduced"),
-                             ("otherwise (a share near {majority}, an interval holding 0)", "inconclusive")),
+                   validity=("more than a quarter of either method's runs never reaching 90% puts a quartile on the "
+                             "censoring value: the consistency half is then inconclusive",),
+                   decision=(("both halves favourable, at least 25 maps", "reproduced"),
+                             ("both favourable, below 25 maps", "reproduced at reduced scale"),
+                             ("either half contrary (share below, or interval below 0), at least 25 maps",
+                              "not reproduced"),
+                             ("either contrary, below 25 maps", "contrary at reduced scale"),
+                             ("otherwise (a share near {majority}, an interval holding 0, censoring)",
+                              "inconclusive")),
                    rule=_M + "status_under_100")),
     ClaimSpec("study-consistent", "Figure 11; Section 4.4", "statistics over maps",
               "Algorithm 1 and Algorithm 2 each spread less across maps than random in the sensors they need for 90% "
@@ -168,11 +183,16 @@ _STUDY_CLAIMS = (
                               "each has a smaller interquartile range of the sensors needed for 90% across maps",
                    contrary="an interval of IQR(random) - IQR(method) below 0 for either method",
                    population=_POP, statistic="IQR(random) - IQR(method) of the counts at 90%",
-                   test="paired percentile bootstrap, 2,000 resamples of the maps (seed 0), 95% interval, per method; "
-                        "both must hold", family="",
+                   test="paired percentile bootstrap, 2,000 resamples of the maps (seed 0), a 1 - {alpha}/2 interval "
+                        "per method (Bonferroni over the two); both must hold", family="",
+                   validity=("more than a quarter of either method's runs never reaching 90%: that method's interval "
+                             "is inconclusive (a quartile on the censoring value)",),
                    mde="an interval's width is reported; it shrinks as 1/sqrt(maps)",
-                   decision=(("both intervals above 0", "reproduced"), ("either below 0", "not reproduced"),
-                             ("an interval holds 0", "inconclusive")), rule=_M + "status_consistent")),
+                   decision=(("both intervals above 0, at least 25 maps", "reproduced"),
+                             ("both above 0, below 25 maps", "reproduced at reduced scale"),
+                             ("either below 0, at least 25 maps", "not reproduced"),
+                             ("either below 0, below 25 maps", "contrary at reduced scale"),
+                             ("an interval holds 0, or censoring", "inconclusive")), rule=_M + "status_figure11")),
     ClaimSpec("study-alg2", "Figures 9 and 11; Section 4.4", "statistics over maps",
               "Algorithm 2 equivalent to Algorithm 1 in sensors for 90% within a ratio of 1.25 (TOST on the per-map "
               "count ratio, Holm); not reproduced when a two-sided difference lies beyond the margin",
@@ -445,9 +465,9 @@ ANALYSES = (
                        validity=("at least {min_untied} untied maps (fewer cannot reach alpha): inconclusive",),
                        decision=(("the one-sided test rejects: further apart with non-increasing weights",
                                   "reproduced"),
-                                 ("it does not, with enough maps (or the test the other way rejects)",
+                                 ("the test the other way rejects: closer with non-increasing weights",
                                   "not reproduced"),
-                                 ("fewer than {min_untied} untied maps", "inconclusive")),
+                                 ("neither rejects, or fewer than {min_untied} untied maps", "inconclusive")),
                        rule="repro.analyses.examples:spacing_status")),
     )),
     AnalysisSpec("study", "Study: every method on the sampled maps (Figures 9-11)", "synthetic", 1,
@@ -464,13 +484,12 @@ ANALYSES = (
                   "beat a random pick (their held-out hit rate's 95% lower bound above chance_factor x a random "
                   "pick's) and enough maps must be untied, else inconclusive; significantly fewer is reproduced (at "
                   "reduced scale below half the paper's data or parameters); significantly more is contrary (not "
-                  "reproduced, or contrary at reduced scale); no significant difference is not reproduced at the "
-                  "paper's scale, inconclusive below half of it",
+                  "reproduced, or contrary at reduced scale); no significant difference either way is inconclusive (low "
+                  "power is not evidence against the claim)",
                   plan=Plan(
                       hypothesis="Algorithm 1 choosing by the D_+ network needs fewer sensors for 90% order-3 "
                                  "coverage than choosing by the D_0 network, on the same maps",
-                      contrary="the D_+ network needs more sensors (the one-sided test the other way rejects), or, "
-                               "at half the paper's scale or more, no difference shows",
+                      contrary="the D_+ network needs more sensors (the one-sided test the other way rejects)",
                       population="the study's maps (placement seed 0, street sensors), never trained on: drawn as "
                                  "the datasets' maps are, from the same generator with other seeds; the paper does "
                                  "not state the maps it compared the networks on",
@@ -492,8 +511,7 @@ ANALYSES = (
                                  "reproduced at reduced scale"),
                                 ("D_+ more (p < {alpha}), at half the paper's scale or more", "not reproduced"),
                                 ("D_+ more (p < {alpha}), below half the paper's scale", "contrary at reduced scale"),
-                                ("neither test rejects, at half the paper's scale or more", "not reproduced"),
-                                ("neither test rejects, below half the paper's scale", "inconclusive")),
+                                ("neither test rejects: a difference neither shown nor ruled out", "inconclusive")),
                       rule="repro.analyses.surrogate:dplus_status")),
         ClaimSpec("surrogate-example", "Figure 6", "single example map",
                   "within 10 percentage points of 57% at 20 sensors, and within 25% of 47 sensors for 90% (the "

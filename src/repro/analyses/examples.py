@@ -1078,8 +1078,8 @@ def spacing_status(log_ratios, spacing_ratio: float, alpha: float, min_untied: i
     log ratio (non-increasing over constant weights' median nearest-neighbour distance) against
     log(``spacing_ratio``), by :func:`repro.analyses.inference.verdict_directional`: 'inconclusive'
     with fewer than ``min_untied`` untied maps; 'reproduced' when the test that the ratio is above
-    the bar rejects at ``alpha``; 'not reproduced' otherwise (the test the other way rejects, or
-    neither does with enough maps to see it)."""
+    the bar rejects at ``alpha``; 'not reproduced' when the test the other way rejects; neither:
+    'inconclusive'."""
     d = np.asarray(log_ratios, dtype=np.float64) - np.log(float(spacing_ratio))
     up, down = signed_rank(d, "greater"), signed_rank(d, "less")
     return verdict_directional(up["p"], down["p"], up["untied"], float(alpha), int(min_untied))

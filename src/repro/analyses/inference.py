@@ -24,8 +24,8 @@ import numpy as np
 from repro.analyses.claims import HALF_SCALE
 
 __all__ = ["min_p", "signed_rank", "tost", "beyond_margin", "intersection_union", "holm", "hodges_lehmann",
-           "log_ratio", "binom_greater", "binom_less", "lower_bound", "upper_bound", "mde_signed_rank",
-           "paired_bootstrap", "verdict_equivalence", "verdict_directional", "verdict_existence",
+           "scaled", "log_ratio", "binom_greater", "binom_less", "lower_bound", "upper_bound", "mde_signed_rank",
+           "paired_bootstrap", "verdict_equivalence", "verdict_directional", "min_untied_for", "verdict_existence",
            "verdict_majority"]
 
 
@@ -56,6 +56,12 @@ def signed_rank(d, alternative: str = "two-sided") -> dict:
     return {"p": p, "untied": n, "positive": int((nz > 0).sum()), "negative": int((nz < 0).sum())}
 
 
+def _exact(d: np.ndarray) -> np.ndarray:
+    """Shifted differences rounded to 12 decimals, so that a difference exactly at the margin (a
+    count ratio of exactly 1.25: 25 / 20) is a tie whatever the float rounding of the logs."""
+    return np.round(np.asarray(d, float), 12)
+
+
 def tost(d, margin: float) -> dict:
     """Equivalence of the location of ``d`` to 0 within +-``margin`` (> 0): two one-sided
     signed-rank tests, H1: location > -margin and H1: location < +margin. Returns {"p" (the
@@ -63,7 +69,7 @@ def tost(d, margin: float) -> dict:
     if not margin > 0:
         raise ValueError(f"an equivalence margin must be > 0, got {margin!r}")
     d = np.asarray(d, float)
-    lo, hi = signed_rank(d + margin, "greater"), signed_rank(d - margin, "less")
+    lo, hi = signed_rank(_exact(d + margin), "greater"), signed_rank(_exact(d - margin), "less")
     return {"p": max(lo["p"], hi["p"]), "p_lower": lo["p"], "p_upper": hi["p"],
             "untied": min(lo["untied"], hi["untied"])}
 
@@ -75,7 +81,7 @@ def beyond_margin(d, margin: float) -> dict:
     if not margin >= 0:
         raise ValueError(f"a margin must be >= 0, got {margin!r}")
     d = np.asarray(d, float)
-    above, below = signed_rank(d - margin, "greater"), signed_rank(d + margin, "less")
+    above, below = signed_rank(_exact(d - margin), "greater"), signed_rank(_exact(d + margin), "less")
     side = 1 if above["p"] <= below["p"] else -1
     return {"p": min(1.0, 2 * min(above["p"], below["p"])), "side": side, "p_above": above["p"],
             "p_below": below["p"], "untied": above["untied"] if side == 1 else below["untied"]}
@@ -190,7 +196,10 @@ def paired_bootstrap(stat, arrays, n_boot: int, seed: int, conf: float = 0.95) -
 # ---------------------------------------------------------------------------------------------
 
 
-def _scaled(favourable: bool, contrary: bool, ratio: float) -> str:
+def scaled(favourable: bool, contrary: bool, ratio: float) -> str:
+    """A decided outcome qualified by scale: favourable 'reproduced' (below half the paper's
+    ``ratio``: 'reproduced at reduced scale'), contrary 'not reproduced' ('contrary at reduced
+    scale'), neither 'inconclusive'."""
     small = ratio < HALF_SCALE
     if favourable:
         return "reproduced at reduced scale" if small else "reproduced"
@@ -209,25 +218,35 @@ def verdict_equivalence(p_equivalent: float, p_beyond: float, untied: int, alpha
     otherwise (the interval straddles the margin)."""
     if not valid or untied < min_untied:
         return "inconclusive"
-    return _scaled(p_equivalent < alpha, p_beyond < alpha, ratio)
+    return scaled(p_equivalent < alpha, p_beyond < alpha, ratio)
 
 
 def verdict_directional(p_for: float, p_against: float, untied: int, alpha: float, min_untied: int,
-                        ratio: float = 1.0, valid: bool = True) -> str:
+                        ratio: float = 1.0, valid: bool = True, p_equivalent: float = 1.0) -> str:
     """A directional claim (A needs fewer sensors than B): 'inconclusive' when a check failed or
     too few pairs were untied; 'reproduced' (at reduced scale below half the paper's ``ratio``)
     when the one-sided test in the claim's direction rejects; 'not reproduced' (or 'contrary at
-    reduced scale') when the one-sided test the other way rejects, or, at half the paper's scale
-    or more, when neither does (the effect did not show with enough maps to see it);
-    'inconclusive' when neither does below half the scale."""
+    reduced scale') when the one-sided test the other way rejects, or, the claimed direction not
+    shown, when the two are equivalent within the plan's margin (``p_equivalent`` < alpha: no
+    difference to find);
+    'inconclusive' when none of these rejects (a difference neither shown nor ruled out: low
+    power is not evidence against a claim)."""
     if not valid or untied < min_untied:
         return "inconclusive"
     if p_for < alpha and p_against < alpha:
         raise ValueError("a claim cannot be significant both ways")
-    st = _scaled(p_for < alpha, p_against < alpha, ratio)
-    if st == "inconclusive" and ratio >= HALF_SCALE:
-        return "not reproduced"
-    return st
+    # a difference shown in the claim's direction holds even when it is small enough to be equivalent
+    return scaled(p_for < alpha, p_for >= alpha and (p_against < alpha or p_equivalent < alpha), ratio)
+
+
+def min_untied_for(family_size: int, alpha: float, floor: int = 1, sided: str = "one") -> int:
+    """The fewest untied pairs whose smallest exact p-value (:func:`min_p`) survives Holm over a
+    family of ``family_size`` tests at ``alpha`` (min_p x family_size < alpha), at least ``floor``:
+    fewer cannot reach alpha whatever the maps say."""
+    n = max(1, int(floor))
+    while min_p(n, sided) * max(1, int(family_size)) >= alpha:
+        n += 1
+    return n
 
 
 def verdict_existence(observed: int, contrary: int, capable: int) -> str:
@@ -252,4 +271,4 @@ def verdict_majority(k: int, n: int, majority: float, alpha: float, ratio: float
     'inconclusive' (no maps, or the share too close to the bar for these maps)."""
     if n == 0:
         return "inconclusive"
-    return _scaled(binom_greater(k, n, majority) < alpha, binom_less(k, n, majority) < alpha, ratio)
+    return scaled(binom_greater(k, n, majority) < alpha, binom_less(k, n, majority) < alpha, ratio)

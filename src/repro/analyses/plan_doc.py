@@ -55,17 +55,22 @@ def plan_markdown(values: dict, profile: str = "default") -> str:
             "exactly k sensors there, so they are ties by construction and carry no information about the "
             "methods. They are counted and reported.",
             "- Ties (a difference of zero after any shift by a margin) are dropped (Wilcoxon's own zero method); "
-            f"a test with fewer than `min_untied` = {v['min_untied']} untied maps cannot reach alpha and gives "
-            "'inconclusive'.",
+            f"a test with fewer than `min_untied` = {v['min_untied']} untied maps, or with too few for its smallest "
+            "exact p-value to survive Holm over its family (2^-n x the family's size < alpha), cannot reach alpha "
+            "and gives 'inconclusive'.",
+            "- A directional claim is 'not reproduced' when the test the other way rejects, or when the two are shown "
+            "equivalent within the margin (TOST: no difference to find); a difference neither shown nor ruled out "
+            "is 'inconclusive': low power is not evidence against a claim.",
             "- Equivalence (\"no gap\", \"as competitive\"): two one-sided Wilcoxon signed-rank tests (TOST) on the "
             f"per-map log ratio of the counts against +-log({v['equivalence_ratio']}); equivalent when both reject "
             "(p = the larger). Beyond the margin: a one-sided test that the log ratio exceeds the margin on one side "
-            "(p = the smaller side, Bonferroni x2).",
+            "(p = the smaller side, Bonferroni x2). Shifted differences are rounded to 12 decimals before ties are "
+            "dropped, so a count ratio of exactly the margin (25 / 20) is a tie whatever the rounding of the logs.",
             "- A claim with several component tests (every pair, every method) is an intersection-union test: its "
             "p-value is the largest of its components'. Claims of one family are then corrected together by Holm's "
             f"step-down method at alpha = {v['alpha']}.",
-            "- Scale: a row measured below half the paper's scale (data, network) is 'reproduced at reduced scale' or "
-            "'contrary at reduced scale'; at half or more, 'reproduced' or 'not reproduced'.",
+            "- Scale: a row measured below half the paper's scale (its 50 maps; data, network) is 'reproduced at "
+            "reduced scale' or 'contrary at reduced scale'; at half or more, 'reproduced' or 'not reproduced'.",
             "- Validity comes before a verdict: a failed check gives 'inconclusive' with its reason in the row.", "",
             "## Statuses", ""]
     out += [f"- **{s}**: {m}" for s, m in STATUS_MEANING.items()]

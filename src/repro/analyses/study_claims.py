@@ -24,8 +24,9 @@ from repro.analyses.plan import plan_values
 from repro.analyses.populations import composition_line, population_caveat
 from repro.analyses.study import CORE, HEIGHTS_WORDS, SUBSETS, StudyResult, maps_line
 
-__all__ = ["STUDY_IDS", "Evidence", "evidence", "status_no_gap", "status_random_worse", "status_under_100",
+__all__ = ["STUDY_IDS", "PAPER_N_MAPS", "Evidence", "evidence", "status_no_gap", "status_random_worse", "status_under_100",
            "status_alg2", "status_saturation", "status_street", "status_alg2_stopping", "status_consistent",
+           "status_figure11",
            "consistency", "population_words", "claims", "family_table", "side_by_side", "facts"]
 
 #: The study's claims, in the order of the claims table (each also judged on the real squares).
@@ -34,6 +35,8 @@ STUDY_IDS = ("study-70", "study-90-random", "study-under-100", "study-consistent
 
 _REPORT = "study.html"
 _TESTED = SUBSETS[1]  # the paired tests' population: maps with at least one building
+#: The paper's study: "randomly sampling 50 environments"; the scale of every study row is ours over this.
+PAPER_N_MAPS = 50
 _BOOT = 2000  # bootstrap resamples of the consistency intervals
 _BOOT_SEED = 0
 
@@ -43,65 +46,85 @@ _BOOT_SEED = 0
 # ---------------------------------------------------------------------------------------------
 
 
-def status_no_gap(p_equivalent: float, p_beyond: float, untied: int, alpha: float, min_untied: int) -> str:
+def status_no_gap(p_equivalent: float, p_beyond: float, untied: int, alpha: float, min_untied: int,
+                  ratio: float = 1.0) -> str:
     """study-70: every pair of the paper's three methods equivalent within the margin (TOST,
     intersection-union, Holm-corrected ``p_equivalent`` < alpha): 'reproduced'; some pair beyond
     the margin (``p_beyond`` < alpha): 'not reproduced'; else, or with fewer than ``min_untied``
-    untied maps in some pair, 'inconclusive'."""
-    return inf.verdict_equivalence(p_equivalent, p_beyond, untied, alpha, min_untied)
+    untied maps in some pair, 'inconclusive'. Below half the paper's 50 maps (``ratio``) the first
+    two are 'reproduced at reduced scale' and 'contrary at reduced scale'."""
+    return inf.verdict_equivalence(p_equivalent, p_beyond, untied, alpha, min_untied, ratio)
 
 
-def status_alg2(p_equivalent: float, p_beyond: float, untied: int, alpha: float, min_untied: int) -> str:
+def status_alg2(p_equivalent: float, p_beyond: float, untied: int, alpha: float, min_untied: int,
+                ratio: float = 1.0) -> str:
     """study-alg2: Algorithm 2 equivalent to Algorithm 1 within the margin at 90% (TOST):
-    'reproduced'; beyond the margin either way: 'not reproduced'; else 'inconclusive'."""
-    return inf.verdict_equivalence(p_equivalent, p_beyond, untied, alpha, min_untied)
+    'reproduced'; beyond the margin either way: 'not reproduced'; else 'inconclusive' (scale as
+    :func:`status_no_gap`)."""
+    return inf.verdict_equivalence(p_equivalent, p_beyond, untied, alpha, min_untied, ratio)
 
 
-def status_random_worse(p_for: float, p_against: float, untied: int, alpha: float, min_untied: int) -> str:
+def status_random_worse(p_for: float, p_against: float, p_equivalent: float, untied: int, alpha: float,
+                        min_untied: int, ratio: float = 1.0) -> str:
     """study-90-random: random needs more sensors than each exact method (one-sided,
     intersection-union ``p_for`` < alpha): 'reproduced'; random significantly fewer than some
-    method (``p_against`` < alpha), or no difference shown on these many maps: 'not reproduced';
-    too few untied maps: 'inconclusive'."""
-    return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied)
+    method (``p_against``), or equivalent to one within the margin (``p_equivalent``): 'not
+    reproduced'; neither shown, or too few untied maps: 'inconclusive' (scale as
+    :func:`status_no_gap`)."""
+    return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied, ratio, p_equivalent=p_equivalent)
 
 
-def status_street(p_for: float, p_against: float, untied: int, alpha: float, min_untied: int) -> str:
+def status_street(p_for: float, p_against: float, p_equivalent: float, untied: int, alpha: float, min_untied: int,
+                  ratio: float = 1.0) -> str:
     """street-restriction: Algorithm 1 needs fewer sensors anywhere than on the streets (one-sided
-    ``p_for`` < alpha): 'reproduced'; more anywhere (``p_against`` < alpha) or no difference:
-    'not reproduced'; too few untied maps: 'inconclusive'."""
-    return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied)
+    ``p_for`` < alpha): 'reproduced'; more anywhere (``p_against``) or the two equivalent within
+    the margin (``p_equivalent``): 'not reproduced'; neither shown, or too few untied maps:
+    'inconclusive' (scale as :func:`status_no_gap`)."""
+    return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied, ratio, p_equivalent=p_equivalent)
 
 
-def status_consistent(low: float, high: float) -> str:
+def status_consistent(low: float, high: float, censored: float = 0.0, ratio: float = 1.0) -> str:
     """A "more consistent than random" half: the bootstrap interval [low, high] of the
     difference IQR(random) - IQR(method) of the sensors needed: 'reproduced' when it lies above
-    0, 'not reproduced' when below, 'inconclusive' when it holds 0 (or is not a number)."""
-    if math.isnan(low) or math.isnan(high):
+    0, 'not reproduced' when below, 'inconclusive' when it holds 0 (or is not a number) or when
+    more than a quarter of either method's runs never reached the threshold (``censored``, 0-1:
+    a quartile then sits on the censoring value, and the IQR measures the cap, not the spread);
+    below half the paper's 50 maps (``ratio``), at reduced scale."""
+    if math.isnan(low) or math.isnan(high) or censored > 0.25:
         return "inconclusive"
-    if low > 0:
-        return "reproduced"
-    if high < 0:
-        return "not reproduced"
-    return "inconclusive"
+    return inf.scaled(low > 0, high < 0, ratio)
+
+
+def status_figure11(intervals, ratio: float = 1.0) -> str:
+    """study-consistent: each of Algorithm 1 and Algorithm 2 more consistent than random.
+    ``intervals``: one (low, high, censored) per method (:func:`status_consistent` each); all
+    favourable: 'reproduced'; any contrary: 'not reproduced'; else 'inconclusive' (at reduced
+    scale below half the paper's 50 maps)."""
+    if not intervals:
+        return "inconclusive"
+    return _combine([status_consistent(lo, hi, c, ratio) for lo, hi, c in intervals])
 
 
 def _combine(statuses) -> str:
-    """Every half must hold: any 'not reproduced' wins, then any 'inconclusive', else 'reproduced'."""
+    """Every half must hold: any contrary status wins, then 'inconclusive', then a reduced scale,
+    else 'reproduced'."""
     statuses = list(statuses)
-    for s in ("not reproduced", "inconclusive"):
+    for s in ("not reproduced", "contrary at reduced scale", "inconclusive", "reproduced at reduced scale"):
         if s in statuses:
             return s
     return "reproduced"
 
 
-def status_under_100(p_majority: float, p_minority: float, iqr_low: float, iqr_high: float, alpha: float) -> str:
+def status_under_100(p_majority: float, p_minority: float, iqr_low: float, iqr_high: float, alpha: float,
+                     censored: float = 0.0, ratio: float = 1.0) -> str:
     """study-under-100, both halves: Algorithm 1 reaches 90% with fewer than ``under_limit``
     sensors on most maps (exact binomial, H1: share > majority, ``p_majority`` < alpha; the share
     significantly below the majority, ``p_minority`` < alpha, is contrary), and is more
-    consistent than random (:func:`status_consistent` of its interval). Both favourable:
-    'reproduced'; either contrary: 'not reproduced'; else 'inconclusive'."""
-    share = "reproduced" if p_majority < alpha else "not reproduced" if p_minority < alpha else "inconclusive"
-    return _combine([share, status_consistent(iqr_low, iqr_high)])
+    consistent than random (:func:`status_consistent` of its interval, ``censored``). Both
+    favourable: 'reproduced'; either contrary: 'not reproduced'; else 'inconclusive'; below half
+    the paper's 50 maps (``ratio``), at reduced scale."""
+    share = inf.scaled(p_majority < alpha, p_minority < alpha, ratio)
+    return _combine([share, status_consistent(iqr_low, iqr_high, censored, ratio)])
 
 
 def status_saturation(observed: int, contrary: int, capable: int) -> str:
@@ -130,20 +153,25 @@ def status_alg2_stopping(guarantee_runs: int, counterexamples: int) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def consistency(method: np.ndarray, random: np.ndarray, n_boot: int = _BOOT, seed: int = _BOOT_SEED) -> dict:
+def consistency(method: np.ndarray, random: np.ndarray, n_boot: int = _BOOT, seed: int = _BOOT_SEED,
+                conf: float = 0.95, censor: float | None = None) -> dict:
     """IQR(random) - IQR(method) of the sensors needed ((n,) censored counts of the same maps) and
-    its paired percentile bootstrap 95% interval (the maps resampled). Returns {"diff", "low",
-    "high", "iqr method", "iqr random"} (NaN with fewer than 2 maps)."""
+    its paired percentile bootstrap ``conf`` interval (the maps resampled); ``censored``: the larger
+    share of either method's runs at ``censor`` (never reached). Returns {"diff", "low", "high",
+    "iqr method", "iqr random", "censored", "conf"} (NaN with fewer than 2 maps)."""
     def iqr(x):
         q1, q3 = np.percentile(x, [25, 75])
         return q3 - q1
 
     m, r = np.asarray(method, float), np.asarray(random, float)
+    cens = max(float(np.mean(m >= censor)), float(np.mean(r >= censor))) if censor is not None and len(m) else 0.0
     if len(m) < 2:
         nan = float("nan")
-        return {"diff": nan, "low": nan, "high": nan, "iqr method": nan, "iqr random": nan}
-    est, lo, hi = inf.paired_bootstrap(lambda a, b: iqr(b) - iqr(a), [m, r], n_boot, seed)
-    return {"diff": est, "low": lo, "high": hi, "iqr method": float(iqr(m)), "iqr random": float(iqr(r))}
+        return {"diff": nan, "low": nan, "high": nan, "iqr method": nan, "iqr random": nan, "censored": cens,
+                "conf": conf}
+    est, lo, hi = inf.paired_bootstrap(lambda a, b: iqr(b) - iqr(a), [m, r], n_boot, seed, conf)
+    return {"diff": est, "low": lo, "high": hi, "iqr method": float(iqr(m)), "iqr random": float(iqr(r)),
+            "censored": cens, "conf": conf}
 
 
 class Evidence(dict):
@@ -151,6 +179,9 @@ class Evidence(dict):
     p, Holm-adjusted p) for every p-value of the population's verdicts."""
 
     family: dict
+    min_untied: int
+    family_size: int
+    ratio: float
 
 
 def _counts(res: StudyResult, column: str) -> pd.DataFrame:
@@ -197,6 +228,10 @@ def evidence(res: StudyResult, plan: dict) -> Evidence:
     raw["study-90-random: random worse"] = inf.intersection_union([x["p_for"] for x in comp]) if comp else float("nan")
     raw["study-90-random: random better"] = (min(1.0, len(comp) * min(x["p_against"] for x in comp)) if comp
                                              else float("nan"))
+    for x in comp:  # random as good as the method within the margin: no difference to find
+        x["p_eq"] = inf.tost(inf.log_ratio(c90[x["method"]].to_numpy(), c90["random"].to_numpy()), margin)["p"]
+    raw["study-90-random: random equivalent to one"] = (min(1.0, len(comp) * min(x["p_eq"] for x in comp)) if comp
+                                                        else float("nan"))
     nets = [m for m in methods if m.startswith("surrogate:") and "random" in methods]
     ev["study-90-random"] = {"components": comp, "untied": min((x["untied"] for x in comp), default=0),
                              "networks": [dict(_directional(c90["random"].to_numpy(), c90[m].to_numpy()), method=m)
@@ -209,13 +244,16 @@ def evidence(res: StudyResult, plan: dict) -> Evidence:
         raw["study-under-100: few"] = inf.binom_less(k, n, maj)
         net = {m: float((c90[m] < limit).mean()) for m in methods if m.startswith("surrogate:")}
         ev["study-under-100"] = {"k": k, "n": n, "networks": net,
-                                 "consistency": consistency(c90["lazy"].to_numpy(), c90["random"].to_numpy())
+                                 "consistency": consistency(c90["lazy"].to_numpy(), c90["random"].to_numpy(),
+                                                            conf=1 - float(v["alpha"]), censor=res.censor)
                                  if "random" in methods else None,
                                  "random under": float((c90["random"] < limit).mean()) if "random" in methods else None}
     else:
         ev["study-under-100"] = None
     # study-consistent (Figure 11): Algorithm 1 and 2 more consistent than random
-    ev["study-consistent"] = {m: consistency(c90[m].to_numpy(), c90["random"].to_numpy())
+    conf = 1 - float(v["alpha"]) / max(1, len(exact))  # both intervals must hold: Bonferroni over the two
+    ev["study-consistent"] = {m: consistency(c90[m].to_numpy(), c90["random"].to_numpy(), conf=conf,
+                                             censor=res.censor)
                               for m in exact} if "random" in methods and len(c90) else {}
     # study-alg2: TOST at 90%
     if "lazy" in methods and "parallel" in methods and len(c90):
@@ -231,8 +269,10 @@ def evidence(res: StudyResult, plan: dict) -> Evidence:
         street = s["street n90"].astype("Float64").fillna(float(res.censor)).to_numpy(float)
         anyw = s["anywhere n90"].astype("Float64").fillna(float(res.censor)).to_numpy(float)
         e = _directional(street, anyw)
-        e.update({"median street": float(np.median(street)), "median anywhere": float(np.median(anyw))})
+        e.update({"median street": float(np.median(street)), "median anywhere": float(np.median(anyw)),
+                  "p_eq": inf.tost(inf.log_ratio(street, anyw), margin)["p"]})
         raw["street-restriction: fewer anywhere"], raw["street-restriction: more anywhere"] = e["p_for"], e["p_against"]
+        raw["street-restriction: equivalent"] = e["p_eq"]
         ev["street-restriction"] = e
     else:
         ev["street-restriction"] = None
@@ -240,11 +280,15 @@ def evidence(res: StudyResult, plan: dict) -> Evidence:
     sat = res.saturation
     ran = sat[sat["ran"]]
     target = 0.9
-    capable = int((ran["street ceiling"] < target + float(v["stall_margin"])).sum())
-    observed = int(ran["saturated"].sum())
-    lifted = int(ran["lifted"].sum())
+    can = ran["street ceiling"] < target + float(v["stall_margin"])
+    capable = int(can.sum())
+    # a stall is coverage saturating short of the target on a map that can stall; a run that ran out of
+    # sensors with its ceiling well above the target is budget-limited, reported apart
+    observed = int((ran["saturated"] & can).sum())
+    lifted = int((ran["lifted"] & can).sum())
     ev["premature-saturation"] = {"observed": observed, "lifted": lifted, "contrary": observed - lifted if
-                                  res.anywhere else 0, "capable": max(capable, observed), "ran": int(len(ran)),
+                                  res.anywhere else 0, "capable": capable, "ran": int(len(ran)),
+                                  "budget-limited": int((ran["saturated"] & ~can).sum()),
                                   "ceiling below target": int((ran["street ceiling"] < target).sum()),
                                   "min ceiling": float(ran["street ceiling"].min()) if len(ran) else float("nan"),
                                   "anywhere": res.anywhere}
@@ -263,6 +307,11 @@ def evidence(res: StudyResult, plan: dict) -> Evidence:
                            if dup is not None and (par["stop_reason"] == "target").any() else None}
     adj = inf.holm(raw)
     ev.family = {k: (raw[k], adj[k]) for k in raw}
+    m = sum(not math.isnan(x) for x in raw.values())
+    # fewer untied maps than this cannot give a one-sided p that survives Holm over the family
+    ev.min_untied = inf.min_untied_for(m, float(v["alpha"]), int(v["min_untied"]))
+    ev.family_size = m
+    ev.ratio = res.n_maps(SUBSETS[0]) / PAPER_N_MAPS
     return ev
 
 
@@ -303,10 +352,12 @@ def _adj(family: dict, name: str) -> float:
     return family[name][1] if name in family else float("nan")
 
 
-def _mde(untied: int, alpha: float) -> str:
-    m = inf.mde_signed_rank(untied, alpha)
-    return (f"the smallest shift these {untied} untied maps detect (power 0.8, alpha {alpha:g}): "
-            + (f"{m:.2f} SD of the paired differences" if math.isfinite(m) else "none (too few maps)"))
+def _mde(untied: int, alpha: float, family_size: int) -> str:
+    a = alpha / max(1, family_size)  # Holm's first step: the strictest level a test of the family meets
+    m = inf.mde_signed_rank(untied, a, sided="one")
+    return (f"the smallest shift these {untied} untied maps detect (one-sided, power 0.8, alpha {alpha:g} / "
+            f"{family_size} = {a:.2g}): " + (f"{m:.2f} SD of the paired differences" if math.isfinite(m) else
+                                                "none (too few maps)"))
 
 
 def _scale_words(res: StudyResult) -> str:
@@ -332,9 +383,11 @@ def claims(res: StudyResult, plan: dict, real: bool = False, population: str | N
     (default: :func:`population_words`)."""
     v = plan_values(plan)
     population = population_words(res) if population is None else population
-    a, mu = float(v["alpha"]), int(v["min_untied"])
     ev = evidence(res, v)
-    fam = ev.family
+    a, mu, ratio, fam = float(v["alpha"]), ev.min_untied, ev.ratio, ev.family
+
+    def mde(untied):
+        return _mde(untied, a, ev.family_size)
     scale = _scale_words(res)
     pop = f" Population: {population}" if population else ""
     r = float(v["equivalence_ratio"])
@@ -342,42 +395,45 @@ def claims(res: StudyResult, plan: dict, real: bool = False, population: str | N
     # study-70
     e = ev["study-70"]
     if e["pairs"]:
-        st = status_no_gap(_adj(fam, "study-70: equivalent"), _adj(fam, "study-70: beyond"), e["untied"], a, mu)
+        st = status_no_gap(_adj(fam, "study-70: equivalent"), _adj(fam, "study-70: beyond"), e["untied"], a, mu, ratio)
         words = "; ".join(f"{method_label(x['b'])} / {method_label(x['a'])} {x['ratio']:.3f} (TOST p = {x['p_eq']:.2g}, "
                           f"beyond p = {x['p_beyond']:.2g}, two-sided p = {x['p_two']:.2g}, more on {x['b more on']} / "
                           f"fewer on {x['b fewer on']} maps)" for x in e["pairs"])
         out["study-70"] = (f"equivalence within x{r:g} (TOST on the per-map count ratio), every pair, "
                            f"{_p(fam, 'study-70: equivalent')}; some pair beyond the margin {_p(fam, 'study-70: beyond')}",
                            st, f"{scale}; paired location of each ratio: {words}; fewest untied maps {e['untied']}; "
-                           f"{_mde(e['untied'], a)}")
+                           f"{mde(e['untied'])}")
     else:
         out["study-70"] = ("the paper's three methods did not all run", "not yet", scale)
     # study-90-random
     e = ev["study-90-random"]
     if e["components"]:
         st = status_random_worse(_adj(fam, "study-90-random: random worse"), _adj(fam, "study-90-random: random better"),
-                                 e["untied"], a, mu)
+                                 _adj(fam, "study-90-random: random equivalent to one"), e["untied"], a, mu, ratio)
         comp = "; ".join(f"vs {method_label(x['method'])}: random more on {x['more on']} / fewer on {x['fewer on']} maps, "
                          f"median difference {x['median']:+g}, one-sided p = {x['p_for']:.2g}" for x in e["components"])
         nets = "; ".join(f"{method_label(x['method'])}: random more on {x['more on']} / fewer on {x['fewer on']}, "
                          f"one-sided p = {x['p_for']:.2g}" for x in e["networks"]) or "none ran"
         out["study-90-random"] = (f"random needs more than Algorithm 1 and Algorithm 2 (one-sided signed-rank, "
                                   f"intersection-union) {_p(fam, 'study-90-random: random worse')}; fewer than either "
-                                  f"{_p(fam, 'study-90-random: random better')}", st,
+                                  f"{_p(fam, 'study-90-random: random better')}; as good as either within the "
+                                  f"margin {_p(fam, 'study-90-random: random equivalent to one')}", st,
                                   f"{scale}; {comp}; the networks, reported and not judged here (their validity is the "
-                                  f"surrogate report's): {nets}; {_mde(e['untied'], a)}")
+                                  f"surrogate report's): {nets}; {mde(e['untied'])}")
     else:
         out["study-90-random"] = ("random and the exact methods did not all run", "not yet", scale)
     # study-under-100
     e = ev["study-under-100"]
     if e is not None and e["consistency"] is not None:
         c = e["consistency"]
-        st = status_under_100(_adj(fam, "study-under-100: most"), _adj(fam, "study-under-100: few"), c["low"], c["high"], a)
+        st = status_under_100(_adj(fam, "study-under-100: most"), _adj(fam, "study-under-100: few"), c["low"], c["high"], a,
+                              c["censored"], ratio)
         nets = ", ".join(f"{method_label(m)} {100 * s:.0f}%" for m, s in e["networks"].items()) or "no network ran"
         out["study-under-100"] = (
             f"under {v['under_limit']} sensors on {e['k']} of {e['n']} maps (share > {v['majority']:g}: exact binomial "
             f"{_p(fam, 'study-under-100: most')}); more consistent than random: IQR {c['iqr method']:g} vs "
-            f"{c['iqr random']:g} sensors, difference {c['diff']:+g}, bootstrap 95% [{c['low']:+g}, {c['high']:+g}]", st,
+            f"{c['iqr random']:g} sensors, difference {c['diff']:+g}, bootstrap {100 * c['conf']:g}% [{c['low']:+g}, "
+            f"{c['high']:+g}]", st,
             f"{scale}; random is under {v['under_limit']} on {100 * e['random under']:.0f}% of the maps too (the share "
             f"alone separates little at this scale); the network half, reported and not judged here: {nets}")
     else:
@@ -385,22 +441,24 @@ def claims(res: StudyResult, plan: dict, real: bool = False, population: str | N
     # study-consistent
     e = ev["study-consistent"]
     if e:
-        sts = [status_consistent(x["low"], x["high"]) for x in e.values()]
+        st = status_figure11([(x["low"], x["high"], x["censored"]) for x in e.values()], ratio)
         words = "; ".join(f"{method_label(m)}: IQR {x['iqr method']:g} vs random's {x['iqr random']:g}, difference "
-                          f"{x['diff']:+g}, bootstrap 95% [{x['low']:+g}, {x['high']:+g}]" for m, x in e.items())
-        out["study-consistent"] = (f"spread of the sensors needed for 90% against random's: {words}", _combine(sts),
+                          f"{x['diff']:+g}, bootstrap {100 * x['conf']:g}% [{x['low']:+g}, {x['high']:+g}]"
+                          + (f" (never reached on {100 * x['censored']:.0f}% of one method's runs: the IQR measures the "
+                             "cap)" if x["censored"] > 0.25 else "") for m, x in e.items())
+        out["study-consistent"] = (f"spread of the sensors needed for 90% against random's: {words}", st,
                                    f"{scale}; 'with fewer sensors' is the study-90-random row")
     else:
         out["study-consistent"] = ("random and the exact methods did not all run", "not yet", scale)
     # study-alg2
     e = ev["study-alg2"]
     if e is not None:
-        st = status_alg2(_adj(fam, "study-alg2: equivalent"), _adj(fam, "study-alg2: beyond"), e["untied"], a, mu)
+        st = status_alg2(_adj(fam, "study-alg2: equivalent"), _adj(fam, "study-alg2: beyond"), e["untied"], a, mu, ratio)
         out["study-alg2"] = (
             f"Algorithm 2 / Algorithm 1 at 90%: paired location {e['ratio']:.3f}; equivalent within x{r:g} (TOST) "
             f"{_p(fam, 'study-alg2: equivalent')}; beyond the margin {_p(fam, 'study-alg2: beyond')}", st,
             f"{scale}; two-sided signed-rank p = {e['p_two']:.2g}, Algorithm 2 more on {e['b more on']} / fewer on "
-            f"{e['b fewer on']} maps ({e['untied']} untied after the shift); {_mde(e['untied'], a)}")
+            f"{e['b fewer on']} maps ({e['untied']} untied after the shift); {mde(e['untied'])}")
     else:
         out["study-alg2"] = ("the two algorithms did not both run", "not yet", scale)
     # alg2-stopping
@@ -426,20 +484,22 @@ def claims(res: StudyResult, plan: dict, real: bool = False, population: str | N
             f"maps, lifted by sensors anywhere on {e['lifted']}{why}", st,
             f"{scale}; maps that can stall (street ceiling below 90% + {100 * v['stall_margin']:g} points): "
             f"{e['capable']}; street ceiling below 90%: {e['ceiling below target']}; lowest street ceiling "
-            f"{100 * e['min ceiling']:.1f}%")
+            f"{100 * e['min ceiling']:.1f}%; runs short of 90% on maps that cannot stall (budget-limited, not a "
+            f"stall): {e['budget-limited']}")
     else:
         out["premature-saturation"] = ("the study ran no 'anywhere' placement", "not yet", scale)
     # street-restriction
     e = ev["street-restriction"]
     if e is not None:
         st = status_street(_adj(fam, "street-restriction: fewer anywhere"), _adj(fam, "street-restriction: more anywhere"),
-                           e["untied"], a, mu)
+                           _adj(fam, "street-restriction: equivalent"), e["untied"], a, mu, ratio)
         out["street-restriction"] = (
             f"Algorithm 1 for 90%: median {e['median anywhere']:g} sensors anywhere vs {e['median street']:g} on the "
             f"streets; fewer anywhere {_p(fam, 'street-restriction: fewer anywhere')}, more anywhere "
-            f"{_p(fam, 'street-restriction: more anywhere')}", st,
+            f"{_p(fam, 'street-restriction: more anywhere')}; equivalent within the margin "
+            f"{_p(fam, 'street-restriction: equivalent')}", st,
             f"{scale}; the streets need more on {e['more on']} / fewer on {e['fewer on']} maps (more candidates need not "
-            f"give fewer sensors: greedy is not optimal); {_mde(e['untied'], a)}")
+            f"give fewer sensors: greedy is not optimal); {mde(e['untied'])}")
     else:
         out["street-restriction"] = ("the study ran no 'anywhere' placement", "not yet", scale)
     fam_words = "; ".join(f"{k}: {raw:.2g} -> {adj:.2g}" for k, (raw, adj) in fam.items())
@@ -451,6 +511,8 @@ def claims(res: StudyResult, plan: dict, real: bool = False, population: str | N
         words, paper = _WORDS[cid]
         if real:
             words = f"{words} [judged on real footprints]"
+        note = (f"{note}; scale {ratio:.2f} of the paper's {PAPER_N_MAPS} maps; fewest untied maps a test needs "
+                f"here {mu} (its smallest p must survive Holm over {ev.family_size})")
         note = f"{note}.{pop} Holm family ({len(fam)} p-values of this population's verdicts, raw -> adjusted): {fam_words}"
         rows.append(claim(cid + sx, words, paper, reproduced, status, _REPORT, note, maps=maps))
     return rows

@@ -570,8 +570,7 @@ def dplus_status(p_for: float, p_against: float, untied: int, alpha: float, min_
     untied; 'reproduced' (at reduced scale below half the paper's ``ratio``) when the one-sided
     signed-rank test of "D_+'s network needs fewer sensors for 90%" rejects (``p_for`` <
     ``alpha``); contrary ('not reproduced', or 'contrary at reduced scale') when the test the other
-    way rejects (``p_against``); neither: 'not reproduced' at half the paper's scale or more,
-    'inconclusive' below."""
+    way rejects (``p_against``); neither: 'inconclusive' (low power is not evidence against it)."""
     return inf.verdict_directional(p_for, p_against, untied, alpha, min_untied, ratio,
                                    valid=bool(dplus_valid and d0_valid))
 
