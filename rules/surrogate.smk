@@ -121,8 +121,8 @@ rule surrogate_full_train:
         **{**rule_resources("surrogate_train"), "gpu": FULL["gpu"],
            "runtime": _scaled(FULL["runtime"], config["resources"]["retry_factor"])},
     shell:
-        "{params.env} python -m repro.learned.train --data {params.data} --out {params.folder} "
-        "--config {params.config} --max-epochs {params.f[max_epochs]} --patience {params.f[patience]} "
+        "{params.env} repro surrogate train --data {params.data} --out {params.folder} "
+        "--config {params.config} --epochs {params.f[max_epochs]} --patience {params.f[patience]} "
         "--batch-size {params.t[batch_size]} --lr {params.t[lr]} --seed {params.t[seed]} "
         "--val-eps {params.t[val_eps]} --norm {params.t[norm]} --restart-if-changed"
         "{params.max_train}{params.flags} > {log} 2>&1"

@@ -10,8 +10,9 @@ import torch
 
 from repro.base.errors import ReproError
 from repro.learned.data import build_dataset
-from repro.learned.model import REDUCED, TiramisuConfig
-from repro.learned.train import MONITOR, Stopping, early_stop, main, named_config, train
+from repro.learned.model import TiramisuConfig
+from repro.interfaces.cli import main
+from repro.learned.train import MONITOR, Stopping, early_stop, train
 
 TINY = TiramisuConfig(down_blocks=(1,) * 6, up_blocks=(1,) * 6, bottleneck_layers=1, growth_rate=4,
                       out_chans_first_conv=8)
@@ -40,15 +41,6 @@ def test_early_stop_refuses_what_it_cannot_judge():
             early_stop([0.1], bad)
     with pytest.raises(ReproError, match="at least one epoch"):
         early_stop([], 2)
-
-
-def test_named_config():
-    assert named_config("reduced") == REDUCED
-    assert named_config(TINY.to_dict()) == TINY
-    assert named_config(json.dumps(TINY.to_dict())) == TINY
-    for bad in ("big", "[1, 2]", '{"depth": 3}'):
-        with pytest.raises(ReproError, match="TiramisuConfig"):
-            named_config(bad)
 
 
 @pytest.fixture(scope="module")
@@ -93,13 +85,13 @@ def test_training_stops_keeps_the_best_epoch_and_resumes_to_the_same_bits(toy, t
         train(toy, tmp_path / "fixed", epochs=6, patience=2, **kw)
 
 
-def test_module_cli(toy, tmp_path, capsys):
+def test_repro_surrogate_train_with_patience(toy, tmp_path, capsys):
     out = tmp_path / "net"
-    rc = main(["--data", str(toy), "--out", str(out), "--config", json.dumps(TINY.to_dict()), "--max-epochs", "2",
-               "--patience", "1", "--device", "cpu"])
+    rc = main(["surrogate", "train", "--data", str(toy), "--out", str(out), "--config", json.dumps(TINY.to_dict()),
+               "--epochs", "2", "--patience", "1", "--device", "cpu"])
     assert rc == 0 and (out / "model.pt").is_file()
     rec = json.loads((out / "history.json").read_text())["early_stopping"]
     assert rec["max_epochs"] == 2 and rec["patience"] == 1 and 1 <= rec["epochs_run"] <= 2
-    assert main(["--data", str(toy), "--out", str(out), "--config", "huge", "--max-epochs", "2",
-                 "--patience", "1"]) == 2
+    assert main(["surrogate", "train", "--data", str(toy), "--out", str(tmp_path / "other"), "--config", "huge",
+                 "--epochs", "2", "--patience", "1"]) == 2
     assert "TiramisuConfig" in capsys.readouterr().err

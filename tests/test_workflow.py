@@ -293,8 +293,8 @@ def test_the_heavier_training_target_and_its_models_when_they_exist(tmp_path):
         return r.stdout + r.stderr
 
     out = dry("surrogate_full")
-    runs = re.findall(r"python -m repro.learned.train (.*?) >", out)
-    assert len(runs) == 3 and all("--patience 1" in r and "--max-epochs 2" in r for r in runs)
+    runs = [r for r in re.findall(r"repro surrogate train (.*?) >", out) if "/full/" in r]
+    assert len(runs) == 3 and all("--patience 1" in r and "--epochs 2" in r for r in runs)
     assert {re.search(r"--out (\S+)", r).group(1) for r in runs} == {f"results/ci/surrogate/full/{ds}"
                                                                     for ds in ("d0", "deps", "dplus")}
     assert "surrogate_full_train" not in dry()  # not part of the default target

@@ -228,7 +228,7 @@ def _train(a) -> None:
         check_output(out / "model.pt", "--out")
         train(a.data, a.out, config=config, epochs=a.epochs, batch_size=a.batch_size, lr=a.lr,
               seed=a.seed, val_eps=a.val_eps, device=a.device, channels_last=a.channels_last, bf16=a.bf16,
-              max_train=a.max_train, norm=a.norm, restart_if_changed=a.restart_if_changed)
+              max_train=a.max_train, norm=a.norm, restart_if_changed=a.restart_if_changed, patience=a.patience)
 
 
 # --------------------------------------------------------------------------------------------
@@ -501,7 +501,11 @@ def add_commands(sub) -> None:
     t.add_argument("--data", required=True)
     t.add_argument("--out", required=True)
     t.add_argument("--config", default="reduced", help="paper, reduced, or a JSON object of TiramisuConfig fields")
-    t.add_argument("--epochs", type=whole_number(1), required=True)
+    t.add_argument("--epochs", type=whole_number(1), required=True,
+                   help="epochs to train; with --patience, the most it trains")
+    t.add_argument("--patience", type=whole_number(1), default=None,
+                   help="stop after this many epochs without a better held-out hit rate and keep the best epoch's "
+                        "weights (the workflow's surrogate_full)")
     t.add_argument("--batch-size", type=whole_number(1), default=8)
     t.add_argument("--lr", type=number(0, lo_open=True, what="learning rate"), default=1e-3)
     add(t, "--seed")

@@ -60,7 +60,7 @@ from repro.learned.infer import (TORCH_THREADS_ENV, Surrogate, net_forward, pad_
 from repro.learned.model import FCDenseNet, TiramisuConfig, n_parameters
 
 __all__ = ["TORCH_THREADS_ENV", "set_torch_threads", "environment", "pad_to", "GainSamples", "sample_scale", "choice_metrics", "target_scales", "masked_mse", "train", "evaluate", "load_model", "Surrogate",
-           "pick_device", "MONITOR", "Stopping", "early_stop", "named_config", "main"]
+           "pick_device", "MONITOR", "Stopping", "early_stop"]
 
 #: The validation metric early stopping follows: the held-out hit rate (the network's argmax inside
 #: the true (1 - val_eps) choice set of G_3).
@@ -158,24 +158,6 @@ def early_stop(scores, patience: int) -> Stopping:
             best, top = i, v
     since = len(vals) - 1 - best
     return Stopping(since >= patience, best, since)
-
-
-def named_config(text) -> TiramisuConfig:
-    """A network's configuration: 'paper', 'reduced', or a dict (or its JSON text) of
-    :class:`TiramisuConfig` fields; anything else is a ReproError."""
-    from repro.learned.model import PAPER, REDUCED
-
-    named = {"paper": PAPER, "reduced": REDUCED}
-    if isinstance(text, str) and text in named:
-        return named[text]
-    try:
-        d = json.loads(text) if isinstance(text, str) else text
-        if not isinstance(d, dict):
-            raise TypeError(f"a {type(d).__name__}")
-        return TiramisuConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-    except (ValueError, TypeError) as err:
-        usage = "the model must be 'paper', 'reduced' or a JSON object of TiramisuConfig fields"
-        raise ReproError(f"{usage} ({err})"[:300]) from None
 
 
 def _setup_key(setup: dict) -> str:
@@ -420,44 +402,3 @@ def train(dataset, out_dir, *, config: TiramisuConfig, epochs: int, batch_size: 
     _save_atomic(result, out / "model.pt")
     save_json(out / "history.json", {"setup": setup, "environment": env, "history": history, **extra})
     return result
-
-
-def main(argv=None) -> int:
-    """``python -m repro.learned.train``: train one network with early stopping on the held-out hit
-    rate (the workflow's ``surrogate_full`` target; ``repro surrogate train`` trains a fixed number
-    of epochs). Writes ``--out``/model.pt, history.json, timings.json and the checkpoint it resumes
-    from. Returns the exit status (2 with a message for a ReproError)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m repro.learned.train", description=main.__doc__.split("\n\n")[0])
-    ap.add_argument("--data", required=True, help="the dataset folder (its manifest.json)")
-    ap.add_argument("--out", required=True, help="the output folder")
-    ap.add_argument("--config", default="reduced", help="paper, reduced, or a JSON object of TiramisuConfig fields")
-    ap.add_argument("--max-epochs", type=int, required=True)
-    ap.add_argument("--patience", type=int, required=True, help="epochs without a better held-out hit rate")
-    ap.add_argument("--batch-size", type=int, default=8)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--val-eps", type=float, default=0.01)
-    ap.add_argument("--max-train", type=int, default=None, help="at most this many training samples (default all)")
-    ap.add_argument("--device", default="auto", help="auto (the GPU when there is one), cpu, cuda or cuda:N")
-    ap.add_argument("--channels-last", action="store_true")
-    ap.add_argument("--bf16", action="store_true")
-    ap.add_argument("--norm", choices=list(NORMS), default="sample")
-    ap.add_argument("--restart-if-changed", action="store_true",
-                    help="discard a checkpoint made with another setup instead of stopping")
-    a = ap.parse_args(argv)
-    try:
-        if a.max_train is not None and a.max_train < 2:
-            raise ReproError(f"--max-train must be >= 2, got {a.max_train}")
-        train(a.data, a.out, config=named_config(a.config), epochs=a.max_epochs, batch_size=a.batch_size, lr=a.lr,
-              seed=a.seed, val_eps=a.val_eps, device=a.device, channels_last=a.channels_last, bf16=a.bf16,
-              max_train=a.max_train, norm=a.norm, restart_if_changed=a.restart_if_changed, patience=a.patience)
-    except ReproError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
