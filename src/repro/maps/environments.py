@@ -69,8 +69,7 @@ __all__ = [
     "BUNDLED_NAMES",
     "MAX_MAP_SIZE",
     "validate_heights",
-    "random_obstacles_2d",
-]
+    "random_obstacles_2d", "square_mask"]
 
 MASK_SUFFIXES = (".tif", ".tiff", ".png")
 
@@ -366,7 +365,9 @@ def _source_mask(source: str, crop_px: int, rng: np.random.Generator, seed: int)
     raise ReproError(f"unknown environment source {source!r}; use 'synthetic', 'masks:DIR' or 'osm:SPEC'")
 
 
-def _square_mask(source: str, crop_px: int, crop_at) -> tuple[np.ndarray, dict]:
+def square_mask(source: str, crop_px: int, crop_at) -> tuple[np.ndarray, dict]:
+    """The 1 m footprint crop of one square ``crop_at`` = (mask file or extract, row0, col0) of
+    :func:`grid_crops` ((crop_px, crop_px), as the source holds it) and where it came from."""
     item, r0, c0 = crop_at
     r0, c0 = int(r0), int(c0)
     if source.startswith("osm:"):
@@ -471,7 +472,7 @@ def sample_environment(
     if crop_at is None:
         mask, meta = _source_mask(source, crop_px, rng, seed)
     else:
-        mask, meta = _square_mask(source, crop_px, crop_at)
+        mask, meta = square_mask(source, crop_px, crop_at)
     cells = resample_mask(mask, size)
     if heights == "uniform":
         h, labels, n = heights_from_mask(cells, rng)

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from repro.base.errors import ReproError
-from repro.maps.environments import grid_crops, load_mask, osm_mask, resample_mask
+from repro.maps.environments import grid_crops, resample_mask, square_mask
 from repro.maps.statistics import PAPER_MAPS, QUARTILES, SPARSE_FRACTION, PaperMaps, map_buildings
 
 __all__ = ["SELECTIONS", "square_crop", "square_table", "match_loss", "choose_matching", "select_paper_squares",
@@ -43,9 +43,7 @@ SELECTIONS = ("all", "paper")
 def square_crop(source: str, crop_px: int, square) -> np.ndarray:
     """The 1 m footprint crop (bool (crop_px, crop_px), True = building) of one square
     ``(mask file or extract, row0, col0)`` of :func:`repro.maps.environments.grid_crops`."""
-    item, r0, c0 = square
-    full = osm_mask(item) if source.startswith("osm:") else load_mask(item)
-    return np.asarray(full[int(r0):int(r0) + int(crop_px), int(c0):int(c0) + int(crop_px)], dtype=bool)
+    return np.asarray(square_mask(source, int(crop_px), square)[0], dtype=bool)
 
 
 def square_table(source: str, crop_px: int, size: int, seed: int = 0) -> pd.DataFrame:
