@@ -13,9 +13,10 @@ Data flow::
 Conventions. A count of sensors is the number placed when order-3 coverage (of the free volume)
 first reaches the threshold; a run that never reaches it within ``max_sensors`` counts as
 ``max_sensors + 1`` (:attr:`StudyResult.censor`), as in :func:`repro.analyses.batches.paired_tests`. Every
-statistic is given on *all maps* (the primary, what the claims are judged on) and on the
-*non-empty maps* (building fraction > 0): a map without a building is seen to 100% by any 3
-sensors, so such maps are ties in every paired test. The paper's comparison is at street level
+statistic is given on *all maps* and on the *non-empty maps* (building fraction > 0): a map
+without a building is seen to 100% by any 3 sensors, so such maps are ties in every paired test,
+and the verdicts' paired tests (:mod:`repro.analyses.study_claims`, by the analysis plan) use the
+non-empty maps. The paper's comparison is at street level
 (``where == "street"``), placement seed 0; the ``anywhere`` runs (sensors on any cell, rooftops
 included) answer what the street restriction costs.
 """
