@@ -72,6 +72,20 @@ def plan_markdown(values: dict, profile: str = "default") -> str:
             "- Scale: a row measured below half the paper's scale (its 50 maps; data, network) is 'reproduced at "
             "reduced scale' or 'contrary at reduced scale'; at half or more, 'reproduced' or 'not reproduced'.",
             "- Validity comes before a verdict: a failed check gives 'inconclusive' with its reason in the row.", "",
+            "## Revisions, and what had been seen", "",
+            "- The rules were revised once, after a review of the code and before any verdict of the default "
+            "profile had been computed (only the CI profile's toy results and unit-test inputs had been seen): "
+            "a directional claim not shown either way became 'inconclusive' instead of 'not reproduced'; the fewest "
+            "untied maps a test needs was sized for Holm over its family; every study row took its scale (maps / "
+            "the paper's 50); ties at the margin were made exact; the smallest detectable effect became one-sided "
+            "at alpha / the family; the consistency intervals took their level from alpha and became inconclusive "
+            "under censoring; a stall was counted only on a map that can stall.",
+            "- The spaced-out claim's size (8 maps x 15 sensors) was cut from 10 x 20 for its cost in the default "
+            "run after both sizes had been measured once; both gave the same verdict.",
+            "- The real squares are selected to match the paper's building statistics (`study.real.select: paper`) "
+            "from the statistics of the candidate squares alone, before any placement ran on them; the matching "
+            "rule (medians inside the paper's quartiles, the share under 2% inside its range) was fixed first.",
+            "",
             "## Statuses", ""]
     out += [f"- **{s}**: {m}" for s, m in STATUS_MEANING.items()]
     out += ["", "## Claims", ""]
