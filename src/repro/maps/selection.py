@@ -57,14 +57,26 @@ def square_table(source: str, crop_px: int, size: int, seed: int = 0) -> pd.Data
     ``n_buildings``, ``area_median_m2`` (m^2; NaN without buildings), all of the map of ``size``
     cells made from the square (``crop_px / size`` m per cell).
     """
-    cell_m = int(crop_px) / int(size)
     rows = []
-    for sq in grid_crops(source, crop_px, seed=seed):
-        f, areas = map_buildings(resample_mask(square_crop(source, crop_px, sq), int(size)), cell_m)
+    squares = grid_crops(source, crop_px, seed=seed)
+    for sq, (f, areas) in zip(squares, _square_buildings(source, crop_px, size, squares)):
         rows.append({"item": sq[0], "row0": int(sq[1]), "col0": int(sq[2]), "building_fraction": f,
                      "n_buildings": int(areas.size),
                      "area_median_m2": float(np.median(areas)) if areas.size else float("nan")})
     return pd.DataFrame(rows, columns=["item", "row0", "col0", "building_fraction", "n_buildings", "area_median_m2"])
+
+
+def _square_buildings(source: str, crop_px: int, size: int, squares) -> list[tuple[float, np.ndarray]]:
+    """:func:`repro.maps.statistics.map_buildings` of the map (``size`` cells, ``crop_px / size`` m
+    per cell) of each square: (building fraction, building areas in m^2)."""
+    cell_m = int(crop_px) / int(size)
+    return [map_buildings(resample_mask(square_crop(source, crop_px, sq), int(size)), cell_m) for sq in squares]
+
+
+def _enough(source: str, squares: list, crop_px: int, n_maps: int) -> None:
+    if int(n_maps) > len(squares):
+        raise ReproError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}; "
+                         "lower n_maps or crop_px, or add extracts")
 
 
 def _quartiles_sorted(x: np.ndarray) -> np.ndarray:
@@ -158,16 +170,9 @@ def select_paper_squares(source: str, crop_px: int, size: int, n_maps: int, seed
     per cell), listed in the seeded order. Deterministic in its arguments; a :class:`ReproError`
     when the source holds fewer than ``n_maps`` squares."""
     squares = grid_crops(source, crop_px, seed=seed)
-    if int(n_maps) > len(squares):
-        raise ReproError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}; "
-                         "lower n_maps or add extracts")
-    cell_m = int(crop_px) / int(size)
-    fr, nb, areas = [], [], []
-    for sq in squares:
-        f, a = map_buildings(resample_mask(square_crop(source, crop_px, sq), int(size)), cell_m)
-        fr.append(f)
-        nb.append(a.size)
-        areas.append(a)
+    _enough(source, squares, crop_px, n_maps)
+    stats = _square_buildings(source, crop_px, size, squares)
+    fr, nb, areas = [f for f, _ in stats], [a.size for _, a in stats], [a for _, a in stats]
     chosen = sorted(choose_matching(fr, nb, areas, n_maps, reference))
     return [squares[i] for i in chosen]
 
@@ -181,9 +186,7 @@ def study_squares(source: str, crop_px: int, size: int, n_maps: int, seed: int =
     source holds fewer squares than ``n_maps`` or ``select`` is unknown."""
     if select == "all":
         squares = grid_crops(source, crop_px, seed=seed)
-        if int(n_maps) > len(squares):
-            raise ReproError(f"{source} holds {len(squares)} non-overlapping squares of {crop_px} px, not {n_maps}; "
-                             "lower --n-maps or --crop-px")
+        _enough(source, squares, crop_px, n_maps)
         return squares[: int(n_maps)]
     if select == "paper":
         return select_paper_squares(source, crop_px, size, n_maps, seed)
